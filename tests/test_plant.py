@@ -9,6 +9,7 @@ import venv
 from pathlib import Path
 
 import numpy as np
+import paper_reference
 import pytest
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
@@ -193,3 +194,81 @@ def test_model_found_from_installed_wheel(tmp_path):
     assert out[0].startswith(str(env_dir))
     assert out[1] == str(Path(out[0]).parent / "models" / "ffsat_3r.sdf")
     assert out[2] == "9"
+
+
+def _random_state(plant, context, rng):
+    """A random floating-base state: unit quaternion, position, velocities, joint state."""
+    quaternion = rng.normal(size=4)
+    q = np.concatenate(
+        [
+            quaternion / np.linalg.norm(quaternion),
+            rng.uniform(-2, 2, 3),
+            rng.uniform(-np.pi, np.pi, 3),
+        ]
+    )
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, rng.uniform(-1, 1, plant.num_velocities()))
+
+
+def _to_paper(plant, context):
+    """The Drake state in the paper's generalised coordinates (eq. 6), via the reference."""
+    X_WB = plant.GetFreeBodyPose(context, plant.GetBodyByName("base"))
+    V_WB = plant.EvalBodySpatialVelocityInWorld(context, plant.GetBodyByName("base"))
+    return paper_reference.paper_coordinates(
+        X_WB.translation(),
+        X_WB.rotation().matrix(),
+        V_WB.rotational(),
+        V_WB.translational(),
+        plant.GetPositions(context)[P.joint_position_indices(plant)],
+        plant.GetVelocities(context)[P.joint_velocity_indices(plant)],
+    )
+
+
+def test_matches_the_papers_model(plant):
+    """At 100 random states, Drake's end-effector position, kinetic energy, centre of mass and
+    momentum equal the paper's model (eqs. 1-5, 13-17) computed independently in numpy."""
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(2)
+    frame_E = P.end_effector_frame(plant)
+    for _ in range(100):
+        _random_state(plant, context, rng)
+        q, qdot = _to_paper(plant, context)
+        # 1e-12 m: positions are O(1) m built from a dozen products; round-off is ~1e-15.
+        np.testing.assert_allclose(
+            frame_E.CalcPoseInWorld(context).translation(),
+            paper_reference.end_effector_position(q),
+            rtol=0,
+            atol=1e-12,
+        )
+        # 1e-10 relative: the energies are sums of O(1..100) terms; round-off is ~1e-14.
+        np.testing.assert_allclose(
+            plant.CalcKineticEnergy(context),
+            paper_reference.kinetic_energy(q, qdot),
+            rtol=1e-10,
+        )
+        p_WScm, h = P.com_and_momentum(plant, context)
+        np.testing.assert_allclose(p_WScm, paper_reference.center_of_mass(q), atol=1e-12)
+        np.testing.assert_allclose(
+            h[3:], paper_reference.linear_momentum(q, qdot), rtol=1e-10, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            h[:3], paper_reference.angular_momentum_about_com(q, qdot), rtol=1e-10, atol=1e-12
+        )
+
+
+def test_mass_matrix_matches_the_papers_energy(plant):
+    """Drake's M (in v) and the paper's M (in q̇, eq. 17) give the same kinetic energy
+    ½ vᵀ M v = ½ q̇ᵀ M_paper q̇ for every velocity: checked on the 9 basis directions and pairs
+    through the polarisation identity, at 20 random configurations."""
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        _random_state(plant, context, rng)
+        M = plant.CalcMassMatrix(context)
+        # Map v -> q̇ (paper) for each unit velocity direction: linear in v.
+        T = np.empty((9, 9))
+        for i in range(9):
+            plant.SetVelocities(context, np.eye(9)[i])
+            T[:, i] = _to_paper(plant, context)[1]
+        q, _ = _to_paper(plant, context)
+        np.testing.assert_allclose(T.T @ paper_reference.mass_matrix(q) @ T, M, atol=1e-10)
