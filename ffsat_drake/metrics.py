@@ -1,0 +1,48 @@
+"""Summary metrics of one scenario's results: the numbers in summary.csv and the sweeps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Metric name -> (description, unit), in the order of the summary table.
+METRICS = {
+    "rms_e": ("RMS |e| over the whole run", "m"),
+    "max_e": ("max |e| over the whole run", "m"),
+    "rms_e_steady": ("RMS |e| in the steady window", "m"),
+    "max_e_steady": ("max |e| in the steady window", "m"),
+    "final_e": ("|e| at the end", "m"),
+    "rms_u": ("RMS |u| of the applied torques", "N·m"),
+    "max_cond_G": ("max cond(Ḡ) seen by the controller", "1"),
+    "com_drift": ("max |p_com(t) − p_com(0)|", "m"),
+    "momentum_drift": ("max |h(t) − h(0)| (spatial momentum about the COM)", "N·m·s, N·s"),
+}
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(x * x, axis=-1)))) if len(x) else float("nan")
+
+
+def _max_norm(x: np.ndarray) -> float:
+    return float(np.max(np.linalg.norm(x, axis=-1))) if len(x) else float("nan")
+
+
+def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
+    """The steady window: t >= steady_fraction · (the run's duration)."""
+    return t >= steady_fraction * t[-1]
+
+
+def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict[str, float]:
+    """The METRICS of one run, from the true tracking error e and the logged signals."""
+    e, t = results["e"], results["t"]
+    steady = steady_mask(t, steady_fraction)
+    return {
+        "rms_e": _rms(e),
+        "max_e": _max_norm(e),
+        "rms_e_steady": _rms(e[steady]),
+        "max_e_steady": _max_norm(e[steady]),
+        "final_e": float(np.linalg.norm(e[-1])),
+        "rms_u": _rms(results["u"]),
+        "max_cond_G": float(np.max(results["cond_G"])),
+        "com_drift": _max_norm(results["com"] - results["com"][0]),
+        "momentum_drift": float(np.max(np.abs(results["momentum"] - results["momentum"][0]))),
+    }

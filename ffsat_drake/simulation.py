@@ -1,0 +1,227 @@
+"""Builds the closed-loop diagram of one Scenario and simulates it into the results arrays.
+
+The data flow (DESIGN.md)::
+
+    trajectory ─(y_d, ẏ_d, ÿ_d)──────────────────────────┐
+    plant.state ─► measurement_noise ─(estimated_state)─► controller ─u_cmd─► torque_noise ─u─►
+    plant.actuation
+
+A worker process builds everything from the plain Scenario value: nothing here pickles pydrake.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from ffsat_drake.io_decoupling import InputOutputDecouplingController
+from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
+from ffsat_drake.plant import (
+    JOINT_NAMES,
+    add_satellite,
+    com_and_momentum,
+    end_effector_frame,
+    euler_xyz,
+    joint_state_indices,
+    make_satellite_plant,
+)
+from ffsat_drake.scenarios import Scenario, scenario_to_dict
+from ffsat_drake.trajectory import CircleTrajectorySource, check_reachable
+
+#: The reach check's margin [m]: the path must stay this far inside the arm's reach.
+REACH_MARGIN = 0.05
+
+
+@dataclass
+class ScenarioDiagram:
+    """The built diagram and the handles a caller needs to run, inspect or extend it."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    controller: InputOutputDecouplingController
+    trajectory: CircleTrajectorySource
+    loggers: dict[str, VectorLogSink]
+
+
+def _model_file(scenario: Scenario):
+    return scenario.model_file or None
+
+
+def build_diagram(scenario: Scenario, *, builder: DiagramBuilder | None = None) -> ScenarioDiagram:
+    """Plant, controller, noise, trajectory and loggers for ``scenario``, wired as in DESIGN.md.
+    Pass a ``builder`` to add more (e.g. a visualiser) before it is built."""
+    builder = builder or DiagramBuilder()
+    plant, _ = add_satellite(builder, model_file=_model_file(scenario))
+    # Initial joint angles as plant defaults, so that seeding (which resets the state to the
+    # defaults) keeps them; the base starts at rest at the origin, identity orientation.
+    for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
+        plant.GetJointByName(name).set_default_angle(angle)
+    controller = builder.AddNamedSystem(
+        "controller",
+        InputOutputDecouplingController(
+            plant=make_satellite_plant(model_file=_model_file(scenario)),
+            kp=scenario.kp,
+            kd=scenario.kd,
+            mode=scenario.controller,
+            control_period=scenario.control_period,
+            max_condition_number=scenario.max_condition_number,
+        ),
+    )
+    measurement_noise = builder.AddSystem(
+        make_measurement_noise(
+            plant,
+            delta_q=scenario.delta_q,
+            delta_v=scenario.delta_v,
+            sample_period=scenario.noise_period,
+        )
+    )
+    torque_noise = builder.AddSystem(
+        make_torque_noise(plant, delta_u=scenario.delta_u, sample_period=scenario.noise_period)
+    )
+    trajectory = builder.AddNamedSystem(
+        "trajectory",
+        CircleTrajectorySource(
+            radius=scenario.trajectory.radius,
+            omega=scenario.trajectory.omega,
+            center=scenario.trajectory.center,
+        ),
+    )
+    builder.Connect(plant.get_state_output_port(), measurement_noise.GetInputPort("signal"))
+    builder.Connect(
+        measurement_noise.GetOutputPort("noisy_signal"),
+        controller.GetInputPort("estimated_state"),
+    )
+    builder.Connect(
+        trajectory.GetOutputPort("desired_trajectory"),
+        controller.GetInputPort("desired_trajectory"),
+    )
+    builder.Connect(controller.GetOutputPort("actuation"), torque_noise.GetInputPort("signal"))
+    builder.Connect(torque_noise.GetOutputPort("noisy_signal"), plant.get_actuation_input_port())
+
+    logged = {
+        "state": plant.get_state_output_port(),
+        "e_controller": controller.GetOutputPort("tracking_error"),
+        "u_cmd": controller.GetOutputPort("actuation"),
+        "u": torque_noise.GetOutputPort("noisy_signal"),
+        "measurement_noise": measurement_noise.GetOutputPort("noise"),
+        "noise_u": torque_noise.GetOutputPort("noise"),
+        "cond_G": controller.GetOutputPort("condition_number"),
+    }
+    loggers = {}
+    for key, port in logged.items():
+        loggers[key] = LogVectorOutput(port, builder, publish_period=scenario.log_period)
+        loggers[key].set_name(f"{key}_logger")
+    diagram = builder.Build()
+    diagram.set_name(f"scenario_{scenario.id}")
+    return ScenarioDiagram(diagram, plant, controller, trajectory, loggers)
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """The checks done before any simulation: the model loads and the path is reachable from
+    the initial pose. Raises ModelError or UnreachableTrajectoryError."""
+    plant = make_satellite_plant(model_file=_model_file(scenario))
+    for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
+        plant.GetJointByName(name).set_default_angle(angle)
+    source = CircleTrajectorySource(
+        radius=scenario.trajectory.radius,
+        omega=scenario.trajectory.omega,
+        center=scenario.trajectory.center,
+    )
+    check_reachable(plant, plant.CreateDefaultContext(), source, margin=REACH_MARGIN)
+
+
+def simulate(scenario: Scenario) -> dict[str, np.ndarray]:
+    """Runs ``scenario`` and returns the results-contract arrays (DESIGN.md), ``meta`` included.
+
+    Raises SingularityError (from the controller) if the arm reaches a dynamic singularity.
+    """
+    start = time.perf_counter()
+    built = build_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    seed_context(built.diagram, context, scenario.seed)
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.duration)
+    logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
+    results = _post_process(built, logs)
+    results["meta"] = np.array(json.dumps(_meta(scenario, time.perf_counter() - start)))
+    return results
+
+
+def _post_process(built: ScenarioDiagram, logs) -> dict[str, np.ndarray]:
+    """The true tracking error, base orientation, COM and momentum from the logged true state."""
+    plant = built.plant
+    nq = plant.num_positions()
+    t = logs["state"].sample_times()
+    x = logs["state"].data().T
+    q, v = x[:, :nq], x[:, nq:]
+    context = plant.CreateDefaultContext()
+    frame_E, frame_W = end_effector_frame(plant), plant.world_frame()
+    base = plant.GetBodyByName("base")
+    K = len(t)
+    y, y_dot = np.empty((K, 3)), np.empty((K, 3))
+    euler, com, momentum = np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 6))
+    for k in range(K):
+        plant.SetPositionsAndVelocities(context, x[k])
+        y[k] = frame_E.CalcPoseInWorld(context).translation()
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame_E, np.zeros(3), frame_W, frame_W
+        )
+        y_dot[k] = J @ v[k]
+        euler[k] = euler_xyz(plant.EvalBodyPoseInWorld(context, base).rotation())
+        com[k], momentum[k] = com_and_momentum(plant, context)
+    desired = built.trajectory.evaluate(t)
+    joints = joint_state_indices(plant)
+    measurement_noise = logs["measurement_noise"].data().T[:, joints]
+    return {
+        "t": t,
+        "y": y,
+        "y_d": desired[:, :3],
+        "e": y - desired[:, :3],
+        "e_dot": y_dot - desired[:, 3:6],
+        "e_controller": logs["e_controller"].data().T,
+        "q": q,
+        "v": v,
+        "q_names": np.array(plant.GetPositionNames(add_model_instance_prefix=False)),
+        "v_names": np.array(plant.GetVelocityNames(add_model_instance_prefix=False)),
+        "euler_xyz": np.unwrap(euler, axis=0),
+        "u_cmd": logs["u_cmd"].data().T,
+        "u": logs["u"].data().T,
+        "noise_q": measurement_noise[:, :3],
+        "noise_v": measurement_noise[:, 3:],
+        "noise_u": logs["noise_u"].data().T,
+        "com": com,
+        "momentum": momentum,
+        "cond_G": logs["cond_G"].data()[0],
+    }
+
+
+def _meta(scenario: Scenario, wall_time: float) -> dict:
+    return {
+        "scenario": scenario_to_dict(scenario),
+        "wall_time": wall_time,
+        "versions": {
+            "ffsat_drake": _package_version("ffsat_drake"),
+            "drake": _package_version("drake"),
+            "numpy": np.__version__,
+            "python": platform.python_version(),
+        },
+    }
+
+
+def _package_version(name: str) -> str:
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "unknown"
