@@ -31,10 +31,7 @@ from pydrake.geometry import (
     MeshcatVisualizer,
     MeshcatVisualizerParams,
     Rgba,
-    SceneGraph,
 )
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.scenarios import Scenario
 
@@ -114,29 +111,6 @@ def start_meshcat(*, port: int | None = None) -> Meshcat:
     """A Meshcat server on localhost (``port`` None: the first free one from 7000); print its
     ``web_url()`` and open it in a browser to watch live."""
     return Meshcat(MeshcatParams(host="localhost", port=port))
-
-
-class _VisualizingBuilder(DiagramBuilder):
-    """A DiagramBuilder that adds a MeshcatVisualizer on the scene graph when it is built.
-
-    ``simulation.build_diagram`` builds the builder it is given, and the scene graph only exists
-    inside it, so the visualiser is connected in ``Build()``.
-    """
-
-    def __init__(self, meshcat: Meshcat, params: MeshcatVisualizerParams):
-        super().__init__()
-        self._meshcat = meshcat
-        self._params = params
-        self.visualizer: MeshcatVisualizer | None = None
-
-    def Build(self):  # noqa: N802 - Drake's name
-        scene_graphs = [s for s in self.GetSystems() if isinstance(s, SceneGraph)]
-        if len(scene_graphs) != 1:
-            raise RuntimeError(f"expected one SceneGraph in the diagram, found {len(scene_graphs)}")
-        self.visualizer = MeshcatVisualizer.AddToBuilder(
-            self, scene_graphs[0], self._meshcat, self._params
-        )
-        return super().Build()
 
 
 def framing_points(scenario: Scenario) -> np.ndarray:
@@ -221,8 +195,7 @@ def record_animation(
     Raises AnimationPathError for an unusable path (before simulating), SingularityError if the
     arm reaches a dynamic singularity (nothing is written then).
     """
-    from ffsat_drake.noise import seed_context
-    from ffsat_drake.simulation import build_diagram
+    from ffsat_drake.simulation import build_diagram, make_simulator
 
     path = check_html_path(path)
     if not (math.isfinite(frame_rate) and frame_rate > 0):
@@ -230,15 +203,18 @@ def record_animation(
     meshcat = meshcat or start_meshcat()
     meshcat.Delete(DESIRED_PATH)  # the visualiser replaces its own /drake/visualizer
     meshcat.DeleteRecording()
-    builder = _VisualizingBuilder(meshcat, MeshcatVisualizerParams(publish_period=1 / frame_rate))
-    built = build_diagram(scenario, builder=builder)
-    visualizer = builder.visualizer
-    draw_scene_extras(meshcat, scenario)
+    params = MeshcatVisualizerParams(publish_period=1 / frame_rate)
+    added = {}
 
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
-    context = simulator.get_mutable_context()
-    seed_context(built.diagram, context, scenario.seed)
+    def add_visualizer(builder, built):
+        added["visualizer"] = MeshcatVisualizer.AddToBuilder(
+            builder, built.scene_graph, meshcat, params
+        )
+
+    built = build_diagram(scenario, add_extras=add_visualizer)
+    visualizer = added["visualizer"]
+    draw_scene_extras(meshcat, scenario)
+    simulator = make_simulator(built, scenario)
     visualizer.StartRecording(set_transforms_while_recording=True)
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)

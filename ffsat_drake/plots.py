@@ -6,31 +6,32 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only; notebooks pick their own backend before importing this
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.figure import Figure
 
 
 def _save(fig, path: Path) -> Path:
+    """Writes the figure atomically (a hidden temporary file, then a rename)."""
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
+    tmp = path.with_name(f".{path.stem}.tmp.png")
     fig.savefig(tmp, dpi=120)
-    plt.close(fig)
     tmp.replace(path)
     return path
 
 
 def plot_xy_trajectory(results: Mapping[int, dict], path: Path) -> Path:
     """Fig. 2: the real and desired end-effector paths in the XY plane."""
-    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
     first = next(iter(results.values()))
-    ax.plot(first["y_d"][:, 0], first["y_d"][:, 1], "k--", lw=2, label="desired $y_d$")
-    for scenario_id, r in results.items():
-        ax.plot(r["y"][:, 0], r["y"][:, 1], lw=1, label=f"real, scenario {scenario_id}")
-        ax.plot(*r["y"][0, :2], "o", ms=4, color=ax.lines[-1].get_color())
+    ax.plot(first["y_d"][:, 0], first["y_d"][:, 1], "k--", lw=1.5, label="desired $y_d$", zorder=3)
+    # Thick to thin, so runs that overlap (they do, once converged) all stay visible.
+    widths = np.linspace(4.0, 1.0, len(results))
+    for (scenario_id, r), width in zip(results.items(), widths, strict=True):
+        (line,) = ax.plot(
+            r["y"][:, 0], r["y"][:, 1], lw=width, label=f"real, scenario {scenario_id}"
+        )
+        ax.plot(*r["y"][0, :2], "o", ms=5, color=line.get_color())
     ax.set(
         title="End-effector path in the XY plane (Fig. 2)",
         xlabel="x [m]",
@@ -44,10 +45,14 @@ def plot_xy_trajectory(results: Mapping[int, dict], path: Path) -> Path:
 
 def plot_euler_angles(results: Mapping[int, dict], path: Path) -> Path:
     """Fig. 3: the base's XYZ Euler angles (eq. 1) during the tracking task."""
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
-    for scenario_id, r in results.items():
+    fig = Figure(figsize=(7, 6))
+    axes = fig.subplots(3, 1, sharex=True)
+    widths = np.linspace(4.0, 1.0, len(results))  # thick to thin: overlapping runs stay visible
+    for (scenario_id, r), width in zip(results.items(), widths, strict=True):
         for i, ax in enumerate(axes):
-            ax.plot(r["t"], np.degrees(r["euler_xyz"][:, i]), lw=1, label=f"scenario {scenario_id}")
+            ax.plot(
+                r["t"], np.degrees(r["euler_xyz"][:, i]), lw=width, label=f"scenario {scenario_id}"
+            )
     for ax, name in zip(axes, ("α (about X)", "β (about Y)", "γ (about Z)"), strict=True):
         ax.set_ylabel(f"{name} [deg]")
         ax.grid(True, alpha=0.3)
@@ -59,7 +64,8 @@ def plot_euler_angles(results: Mapping[int, dict], path: Path) -> Path:
 
 def plot_errors(scenario_id: int, r: dict, path: Path) -> Path:
     """Figs. 4-12: e_x, e_y, e_z over time (linear), and |e| on a log scale."""
-    fig, (ax, ax_log) = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
+    fig = Figure(figsize=(7, 6))
+    ax, ax_log = fig.subplots(2, 1, sharex=True)
     for i, name in enumerate("xyz"):
         ax.plot(r["t"], r["e"][:, i], lw=1, label=f"$e_{name}$")
     title = f"Tracking errors, scenario {scenario_id}"
@@ -81,7 +87,8 @@ def plot_scenarios_overview(
     """The steady-window error per scenario, log scale: the paper's comparison at a glance."""
     ids = sorted(summary)
     values = [summary[i].get(metric, np.nan) for i in ids]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
     ax.bar([str(i) for i in ids], values, color="tab:blue")
     ax.set_yscale("log")
     ax.set(

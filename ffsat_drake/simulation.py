@@ -14,10 +14,12 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
@@ -44,10 +46,12 @@ REACH_MARGIN = 0.05
 
 @dataclass
 class ScenarioDiagram:
-    """The built diagram and the handles a caller needs to run, inspect or extend it."""
+    """The built diagram and the handles a caller needs to run, inspect or extend it
+    (``diagram`` is None while ``add_extras`` runs, before the build)."""
 
-    diagram: Diagram
+    diagram: Diagram | None
     plant: MultibodyPlant
+    scene_graph: SceneGraph
     controller: InputOutputDecouplingController
     trajectory: CircleTrajectorySource
     loggers: dict[str, VectorLogSink]
@@ -57,11 +61,16 @@ def _model_file(scenario: Scenario):
     return scenario.model_file or None
 
 
-def build_diagram(scenario: Scenario, *, builder: DiagramBuilder | None = None) -> ScenarioDiagram:
+def build_diagram(
+    scenario: Scenario,
+    *,
+    add_extras: Callable[[DiagramBuilder, ScenarioDiagram], None] | None = None,
+) -> ScenarioDiagram:
     """Plant, controller, noise, trajectory and loggers for ``scenario``, wired as in DESIGN.md.
-    Pass a ``builder`` to add more (e.g. a visualiser) before it is built."""
-    builder = builder or DiagramBuilder()
-    plant, _ = add_satellite(builder, model_file=_model_file(scenario))
+    ``add_extras(builder, handles)`` is called before the build, to add more (a visualiser, a
+    logger) to the same diagram."""
+    builder = DiagramBuilder()
+    plant, scene_graph = add_satellite(builder, model_file=_model_file(scenario))
     # Initial joint angles as plant defaults, so that seeding (which resets the state to the
     # defaults) keeps them; the base starts at rest at the origin, identity orientation.
     for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
@@ -121,9 +130,21 @@ def build_diagram(scenario: Scenario, *, builder: DiagramBuilder | None = None) 
     for key, port in logged.items():
         loggers[key] = LogVectorOutput(port, builder, publish_period=scenario.log_period)
         loggers[key].set_name(f"{key}_logger")
-    diagram = builder.Build()
-    diagram.set_name(f"scenario_{scenario.id}")
-    return ScenarioDiagram(diagram, plant, controller, trajectory, loggers)
+    built = ScenarioDiagram(None, plant, scene_graph, controller, trajectory, loggers)
+    if add_extras is not None:
+        add_extras(builder, built)
+    built.diagram = builder.Build()
+    built.diagram.set_name(f"scenario_{scenario.id}")
+    return built
+
+
+def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
+    """A Simulator for the built diagram with the scenario's integrator settings and noise seed
+    (the one place both are applied). Not yet initialised."""
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    seed_context(built.diagram, simulator.get_mutable_context(), scenario.seed)
+    return simulator
 
 
 def check_scenario(scenario: Scenario) -> None:
@@ -147,10 +168,8 @@ def simulate(scenario: Scenario) -> dict[str, np.ndarray]:
     """
     start = time.perf_counter()
     built = build_diagram(scenario)
-    simulator = Simulator(built.diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
-    context = simulator.get_mutable_context()
-    seed_context(built.diagram, context, scenario.seed)
+    simulator = make_simulator(built, scenario)
+    context = simulator.get_context()
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
