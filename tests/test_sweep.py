@@ -1,0 +1,390 @@
+"""The Monte Carlo campaign CLI: the plan (seeds, grid, run identity), campaign.csv and
+statistics.csv, local and Dask executors agreeing run for run, resuming an interrupted campaign,
+failed runs, and bad input (one line, exit code 2)."""
+
+import csv
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from ffsat_drake import statistics
+from ffsat_drake import sweep as W
+from ffsat_drake.metrics import METRICS
+from ffsat_drake.run import load_results
+
+SWEEP = [sys.executable, "-m", "ffsat_drake.sweep"]
+
+
+def _main(capsys, *args):
+    code = W.main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------------------------------------
+# The plan: no simulation.
+
+
+def test_plan_seeds_grid_and_order():
+    campaign = W.Campaign(scenarios=[4, 7], seeds=3, scale_noise=[0.1, 1.0], kp=[10.0, 20.0])
+    runs = W.plan(campaign)
+    assert len(runs) == 2 * 3 * 2 * 2
+    assert len({r.key for r in runs}) == len(runs)
+    # Seed k of scenario i is the scenario's own seed (1000 + i) + 1000 k: k = 0 is the paper's.
+    assert sorted({(r.scenario.id, r.scenario.seed) for r in runs}) == [
+        (4, 1004),
+        (4, 2004),
+        (4, 3004),
+        (7, 1007),
+        (7, 2007),
+        (7, 3007),
+    ]
+    assert [r.seed_index for r in runs] == sorted(r.seed_index for r in runs)  # seed-major
+    scaled = next(r for r in runs if r.scenario.id == 4 and r.scale == 0.1)
+    assert scaled.scenario.delta_q == pytest.approx(1e-3) and scaled.scenario.delta_u == 0.0
+    assert {r.kp for r in runs} == {"10.0", "20.0"} and {r.kd for r in runs} == {"50.0"}
+    assert float(runs[0].scenario.kd) == 50.0  # the scenario's own Kd when not in the grid
+    # A base seed gives every scenario the same seeds (common random numbers).
+    based = W.plan(W.Campaign(scenarios=[4, 7], seeds=2, seed=5))
+    assert sorted({r.scenario.seed for r in based}) == [5, 1005]
+
+
+def test_run_key_is_the_full_configuration():
+    (run,) = W.plan(W.Campaign(scenarios=[4], seeds=1, duration=2.0))
+    s = run.scenario
+    assert W.run_key(s) == run.key
+    for change in ({"seed": 7}, {"duration": 3.0}, {"kd": np.array(40.0)}, {"log_period": 0.02}):
+        assert W.run_key(W.dataclasses.replace(s, **change)) != run.key, change
+    assert W.run_key(W.dataclasses.replace(s, description="renamed")) == run.key
+
+
+def test_campaign_file(tmp_path):
+    (tmp_path / "mine.yaml").write_text("scenario_9: {delta_u: 0.002}\n")
+    path = tmp_path / "c.yaml"
+    path.write_text(
+        textwrap.dedent(
+            """\
+            scenarios: [9, 4]
+            seeds: 2
+            scale_noise: [0.5, 2]
+            kd: 40
+            duration: 1.5
+            config: mine.yaml
+            """
+        )
+    )
+    campaign = W.load_campaign(path)
+    assert campaign.scenarios == [9, 4] and campaign.seeds == 2 and campaign.kd == [40.0]
+    assert campaign.config == str(tmp_path / "mine.yaml")
+    runs = W.plan(campaign)
+    assert len(runs) == 2 * 2 * 2
+    assert {r.scenario.delta_u for r in runs if r.scenario.id == 9} == {0.001, 0.004}
+    assert {r.scenario.duration for r in runs} == {1.5}
+    path.write_text("seeds: 2\nnoise_scale: [1]\n")
+    with pytest.raises(W.ConfigError, match="unknown key 'noise_scale'"):
+        W.load_campaign(path)
+    path.write_text("seeds: two\n")
+    with pytest.raises(W.ConfigError, match="seeds = 'two'"):
+        W.load_campaign(path)
+
+
+def test_conclusions_from_known_rows(tmp_path):
+    """The paper's comparisons on made-up rows: state noise (4, 5) 10x torque noise (7, 8)."""
+    runs = W.plan(W.Campaign(scenarios=[4, 5, 7, 8, 0], seeds=3, duration=100.0))
+    spread = {0: 1.0, 1: 2.0, 2: 0.5}  # same spread in every scenario: gmean 1
+    level = {4: 1e-3, 5: 1e-3, 7: 1e-4, 8: 1e-4, 0: 1e-6}
+    rows = [
+        {
+            "run_key": r.key,
+            "status": "ok",
+            "rms_e_steady": level[r.scenario.id] * spread[r.seed_index],
+        }
+        for r in runs
+    ]
+    rows[-1] = {**rows[-1], "status": "failed", "rms_e_steady": math.nan}  # left out
+    found = {c["name"]: c for c in W.conclusions(runs, rows)}
+    assert set(found) == {"state_vs_torque", "torque_large_vs_small", "torque_on_state"}
+    main = found["state_vs_torque"]
+    assert main["a"] == [4, 5] and main["b"] == [7, 8] and (main["n_a"], main["n_b"]) == (6, 6)
+    assert main["ratio"] == pytest.approx(10.0, rel=1e-12)
+    assert main["ci_low"] > 1.0
+    assert found["torque_large_vs_small"]["ratio"] == pytest.approx(1.0, rel=1e-12)
+    text = W.write_conclusion(tmp_path, runs, rows)
+    lines = text.splitlines()
+    assert lines[0].startswith(
+        "large state noise (scenarios 4, 5) raises the steady error over torque noise alone "
+        "(scenarios 7, 8) by 10.0x (95 % CI "
+    )
+    assert lines[0].endswith("as the paper finds (section 8)")
+    assert lines[1].startswith(
+        "the larger torque noise (scenario 8) against the smaller (scenario 7): steady error "
+        "ratio 1.00x"
+    )
+    assert "not resolved: the interval contains 1" in lines[1]
+    assert "no significant effect, as the paper finds (section 7.2)" in lines[2]
+    written = (tmp_path / W.CONCLUSION_FILE).read_text()
+    assert all(line in written for line in lines) and "Note:" not in written  # 100 s runs
+    # Without both sides there is nothing to conclude.
+    alone = [r for r in runs if r.scenario.id in (0, 4)]
+    assert W.conclusions(alone, rows) == []
+    assert W.write_conclusion(tmp_path, alone, rows).startswith("No conclusion")
+
+
+# ---------------------------------------------------------------------------------------------
+# Campaigns.
+
+
+def _metrics_by_key(path):
+    return {
+        row["run_key"]: (row["scenario"], row["seed"], row["status"], [row[m] for m in METRICS])
+        for row in _rows(path)
+    }
+
+
+@pytest.fixture(scope="module")
+def local_campaign(tmp_path_factory):
+    out = tmp_path_factory.mktemp("local")
+    args = ["--scenarios", 4, 7, "--seeds", 2, "--duration", 1, "--jobs", 2, "--out", out]
+    assert W.main([str(a) for a in args]) == 0
+    return out
+
+
+def test_campaign_files(local_campaign):
+    rows = _rows(local_campaign / "campaign.csv")
+    assert list(rows[0]) == W.RUN_COLUMNS and len(rows) == 4
+    assert {(r["scenario"], r["seed"]) for r in rows} == {
+        ("4", "1004"),
+        ("4", "2004"),
+        ("7", "1007"),
+        ("7", "2007"),
+    }
+    assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
+    assert {r["delta_q"] for r in rows if r["scenario"] == "4"} == {"0.01"}
+    stats = _rows(local_campaign / "statistics.csv")
+    assert list(stats[0]) == W.STATISTICS_COLUMNS
+    assert len(stats) == 2 * len(METRICS)
+    # The statistics are those of the campaign rows.
+    for scenario in ("4", "7"):
+        values = [float(r["rms_e_steady"]) for r in rows if r["scenario"] == scenario]
+        (s,) = [r for r in stats if r["scenario"] == scenario and r["metric"] == "rms_e_steady"]
+        d = statistics.describe(values)
+        assert int(s["count"]) == 2 and float(s["mean"]) == pytest.approx(np.mean(values))
+        assert float(s["std"]) == pytest.approx(np.std(values, ddof=1), rel=1e-12)
+        assert float(s["ci_high"]) == pytest.approx(d["ci_high"], rel=1e-12)
+        assert float(s["ci_low"]) < float(s["mean"]) < float(s["ci_high"])
+    conclusion = (local_campaign / "conclusion.md").read_text()
+    assert "- large state noise (scenario 4) " in conclusion
+    assert "torque noise alone (scenario 7)" in conclusion
+    assert "95 % CI" in conclusion and "Welch" in conclusion and "n = 2 and 2 runs" in conclusion
+    assert "Note: the steady window starts at 0.6 s" in conclusion  # 1 s runs: transient
+    assert (local_campaign / W.DISTRIBUTION_FIGURE).stat().st_size > 10_000
+    assert not (local_campaign / W.NOISE_FIGURE).exists()  # no noise grid
+    assert not (local_campaign / "runs").exists()
+    assert "seeds: 2" in (local_campaign / "campaign.yaml").read_text()
+
+
+def test_dask_local_cluster_gives_identical_runs(local_campaign, tmp_path, capsys):
+    args = ["--scenarios", 4, 7, "--seeds", 2, "--duration", 1, "--out", tmp_path]
+    code, out, err = _main(capsys, *args, "--dask", "local", "--jobs", 2)
+    assert code == 0, err
+    assert "on the Dask cluster at tcp://127.0.0.1:" in out and "(2 worker(s))" in out
+    dask = _metrics_by_key(tmp_path / "campaign.csv")
+    local = _metrics_by_key(local_campaign / "campaign.csv")
+    assert dask == local  # same run keys, bit-identical metrics (exact float text)
+    workers = {row["worker"] for row in _rows(tmp_path / "campaign.csv")}
+    assert len(workers) >= 1 and all(":" in w for w in workers)
+
+
+def test_dask_scheduler_address(local_campaign, tmp_path, capsys):
+    """--dask ADDRESS: an existing scheduler (here a LocalCluster's), with and without workers."""
+    from dask.distributed import LocalCluster
+
+    kwargs = dict(threads_per_worker=1, processes=True, dashboard_address=":0")
+    with LocalCluster(n_workers=0, **kwargs) as empty:
+        code, _, err = _main(
+            capsys, "--scenarios", 4, "--seeds", 1, "--duration", 1, "--out", tmp_path / "none",
+            "--dask", empty.scheduler_address, "--dask-timeout", 1,
+        )  # fmt: skip
+        assert code == 2 and len(err.strip().splitlines()) == 1
+        assert "the scheduler has no worker after 1 s; start some with `dask worker tcp://" in err
+    with LocalCluster(n_workers=1, **kwargs) as cluster:
+        args = ["--scenarios", 4, 7, "--seeds", 2, "--duration", 1, "--out", tmp_path / "out"]
+        code, out, err = _main(capsys, *args, "--dask", cluster.scheduler_address)
+    assert code == 0, err
+    assert f"on the Dask cluster at {cluster.scheduler_address} (1 worker(s))" in out
+    assert _metrics_by_key(tmp_path / "out" / "campaign.csv") == _metrics_by_key(
+        local_campaign / "campaign.csv"
+    )
+
+
+def test_grid_and_saved_runs(tmp_path, capsys):
+    args = ["--scenarios", 8, "--seeds", 2, "--duration", 1, "--jobs", 1, "--out", tmp_path]
+    code, out, _ = _main(capsys, *args, "--scale-noise", 0.5, 2, "--kp", 10, 20, "--save-runs")
+    assert code == 0
+    rows = _rows(tmp_path / "campaign.csv")
+    assert len(rows) == 2 * 2 * 2
+    assert {(r["scale"], r["kp"], r["delta_u"]) for r in rows} == {
+        ("0.5", "10.0", "0.005"),
+        ("0.5", "20.0", "0.005"),
+        ("2.0", "10.0", "0.02"),
+        ("2.0", "20.0", "0.02"),
+    }
+    stats = _rows(tmp_path / "statistics.csv")
+    assert len(stats) == 4 * len(METRICS)
+    assert (tmp_path / W.NOISE_FIGURE).stat().st_size > 10_000
+    saved = sorted((tmp_path / "runs").glob("scenario_8_seed_*.npz"))
+    assert len(saved) == 8
+    row = rows[0]
+    results = load_results(
+        tmp_path / "runs" / f"scenario_8_seed_{row['seed']}_{row['run_key']}.npz"
+    )
+    e = np.linalg.norm(results["e"], axis=1)
+    assert float(row["final_e"]) == e[-1]  # the saved arrays are the run of the row
+    assert np.abs(results["noise_u"]).max() <= float(row["delta_u"])
+
+
+def test_failed_runs_are_recorded_and_the_campaign_goes_on(tmp_path, capsys):
+    config = tmp_path / "singular.yaml"
+    config.write_text("scenario_9: {max_condition_number: 2.0}\n")  # cond(Ḡ) ~ 10 at the start
+    out = tmp_path / "out"
+    args = ["--config", config, "--scenarios", 9, 0, "--seeds", 2, "--duration", 1]
+    args += ["--jobs", 2, "--out", out]
+    code, stdout, _ = _main(capsys, *args)
+    assert code == 1
+    rows = _rows(out / "campaign.csv")
+    failed = [r for r in rows if r["scenario"] == "9"]
+    assert len(rows) == 4 and len(failed) == 2
+    assert all(r["status"] == "failed" and "SingularityError" in r["error"] for r in failed)
+    assert all(r["rms_e_steady"] == "" for r in failed)
+    assert all(r["status"] == "ok" for r in rows if r["scenario"] == "0")
+    stats = [r for r in _rows(out / "statistics.csv") if r["metric"] == "rms_e_steady"]
+    assert [(s["scenario"], s["ok"], s["failed"], s["count"]) for s in stats] == [
+        ("9", "0", "2", "0"),
+        ("0", "2", "0", "2"),
+    ]
+    # A failed simulation is deterministic: done, unless --retry-failed.
+    code, stdout, _ = _main(capsys, *args)
+    assert code == 1 and "4 already in" in stdout and len(_rows(out / "campaign.csv")) == 4
+    code, stdout, _ = _main(capsys, *args, "--retry-failed")
+    assert code == 1 and "2 to run" in stdout and len(_rows(out / "campaign.csv")) == 6
+
+
+def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["--scenarios", "0", "7", "--seeds", "4", "--duration", "1", "--jobs", "1"]
+    args += ["--no-figures", "--out", str(out)]
+    process = subprocess.Popen(
+        SWEEP + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    path = out / "campaign.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if path.exists() and len(path.read_text().splitlines()) >= 3:  # header + 2 runs
+            break
+        time.sleep(0.02)
+    assert process.poll() is None, "the campaign finished before it could be interrupted"
+    os.kill(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    before = path.read_text()
+    done = len(before.splitlines()) - 1
+    assert 2 <= done < 8
+
+    code, stdout, _ = _main(capsys, *args)
+    assert code == 0
+    assert f"{done} already in" in stdout and f"{8 - done} to run" in stdout
+    assert stdout.count("] scenario ") == 8 - done  # the run counter: only the missing runs
+    after = path.read_text()
+    assert after.startswith(before)  # appended, the finished rows untouched
+    rows = _rows(path)
+    assert len(rows) == 8 and len({r["run_key"] for r in rows}) == 8
+
+    # A damaged last line (a run killed mid-write) is dropped and that run redone; more seeds
+    # extend the campaign with the new seeds only.
+    lines = after.splitlines(keepends=True)
+    path.write_text("".join(lines[:-1]) + lines[-1][:25])
+    code, stdout, _ = _main(capsys, *args[:4], "5", *args[5:])
+    assert code == 0 and "7 already in" in stdout and "3 to run" in stdout
+    rows = _rows(path)
+    assert len(rows) == 10 and len({r["run_key"] for r in rows}) == 10
+    assert sorted(int(r["seed_index"]) for r in rows) == [0, 0, 1, 1, 2, 2, 3, 3, 4, 4]
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad input.
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenarios", "4"], "--seeds is required"),
+        (["--seeds", "0"], "--seeds must be a positive integer, got 0"),
+        (["--seeds", "x"], "invalid int value: 'x'"),
+        (["--seeds", "2", "--scenarios", "42"], "no scenario with id 42"),
+        (["--seeds", "2", "--scale-noise", "-1"], "--scale-noise -1.0: the values must be"),
+        (["--seeds", "2", "--kp", "0"], "--kp 0.0: the values must be finite numbers > 0"),
+        (["--seeds", "2", "--kd", "5", "5"], "--kd lists 5.0 more than once"),
+        (["--seeds", "2", "--duration", "-1"], "duration = -1.0"),
+        (["--seeds", "2", "--jobs", "0"], "--jobs must be a positive integer, got 0"),
+        (["--seeds", "2", "--seed", "-3"], "--seed must be an integer >= 0, got -3"),
+        (["--seeds", "2", "--seed", str(2**32 - 1)], "seed = 4294968295"),
+        (["--campaign", "/nonexistent/c.yaml"], "/nonexistent/c.yaml"),
+        (["--seeds", "1", "--config", "/nonexistent/s.yaml"], "/nonexistent/s.yaml"),
+        (["--seeds", "1", "--dask-timeout", "0"], "--dask-timeout must be a number > 0"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, message, tmp_path, capsys):
+    code, out, err = _main(capsys, *args, "--out", tmp_path / "out")
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
+    result = subprocess.run(
+        SWEEP
+        + ["--scenarios", "4", "--seeds", "1", "--duration", "1", "--out", str(tmp_path)]
+        + ["--dask", "tcp://127.0.0.1:1", "--dask-timeout", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(
+        "python -m ffsat_drake.sweep: error: --dask tcp://127.0.0.1:1: no Dask scheduler "
+        "reachable there within 1 s"
+    )
+    assert not (tmp_path / "campaign.csv").exists()
+
+
+def test_dask_not_installed_exits_2(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "dask", None)  # import dask -> ImportError
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    code, _, err = _main(
+        capsys, "--scenarios", 4, "--seeds", 1, "--dask", "local", "--out", tmp_path
+    )
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "--dask needs Dask: pip install 'ffsat_drake[cluster]'" in err
+
+
+def test_other_campaign_file_is_not_overwritten(tmp_path, capsys):
+    (tmp_path / "campaign.csv").write_text("scenario,seed,whatever\n4,1,2\n")
+    code, _, err = _main(capsys, "--scenarios", 4, "--seeds", 1, "--out", tmp_path)
+    assert code == 2 and "has other columns than this version writes" in err
+    assert (tmp_path / "campaign.csv").read_text() == "scenario,seed,whatever\n4,1,2\n"
