@@ -94,9 +94,13 @@ class InputOutputDecouplingController(LeafSystem):
     ÿ = F + Ḡ u with F = J̇v - J M⁻¹ C v and Ḡ = J M⁻¹ B (eq. 36); the law is
     u = Ḡ⁻¹(ÿ_d - Kd ė - Kp e - F) (eqs. 37, 39).
 
-    Modes: ``"continuous"`` (the paper's ideal: outputs follow the current inputs) or
-    ``"sampled"`` (zero-order hold: [u, e, ė, cond] are discrete state, refreshed from the inputs
-    at initialization and every ``control_period`` seconds, offset 0).
+    Modes: ``"continuous"`` (the paper's ideal: outputs follow the current inputs, computed once
+    per change of either input, not when only time changes) or ``"sampled"`` (zero-order hold:
+    u, [e; ė] and cond are three discrete state groups, refreshed from the inputs at
+    initialization and every ``control_period`` seconds, offset 0, and output as they are).
+
+    cond₂(Ḡ) = σ_max/σ_min is computed in closed form (:func:`_solve_3x3`), to the accuracy of
+    an SVD except where two singular values of Ḡ nearly coincide (then ≲ 1e-8 relative).
 
     Raises SingularityError (from the output evaluation or the discrete update, hence from
     Simulator.AdvanceTo) when cond(Ḡ) exceeds ``max_condition_number`` or anything is not
@@ -158,9 +162,10 @@ class InputOutputDecouplingController(LeafSystem):
         self._frame_W = plant.world_frame()
         self._p_EoE = np.zeros((3, 1))
         self._q_r_indices = joint_position_indices(plant)
+        self._v = slice(plant.num_positions(), plant.num_multibody_states())
         nx = plant.num_multibody_states()
         nu = plant.num_actuators()
-        # Layout of the computed result (and of the discrete state in sampled mode).
+        # Layout of the computed result [u, e, ė, cond].
         self._u = slice(0, nu)
         self._err = slice(nu, nu + TRACKING_ERROR_SIZE)
         self._cond = slice(nu + TRACKING_ERROR_SIZE, nu + TRACKING_ERROR_SIZE + 1)
@@ -170,58 +175,53 @@ class InputOutputDecouplingController(LeafSystem):
         self._desired_trajectory_input = self.DeclareVectorInputPort(
             "desired_trajectory", DESIRED_TRAJECTORY_SIZE
         )
-        state_ticket = self._estimated_state_input.ticket()
-        desired_ticket = self._desired_trajectory_input.ticket()
 
-        # The controller's own plant context, one per root context (as Drake's C++
-        # InverseDynamics does), holding the estimated state.
-        plant_context = plant.CreateDefaultContext()
-        self._plant_context_cache = self.DeclareCacheEntry(
-            "plant context at the estimated state",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(plant_context.Clone()),
-                calc=self._calc_plant_context,
-            ),
-            prerequisites_of_calc={state_ticket},
-        )
-        # [u, e, ė, cond], computed once per change of either input.
+        # [u, e, ė, cond] and the controller's own plant context they are computed in, one
+        # pair per root context (as Drake's C++ InverseDynamics keeps its plant context),
+        # recomputed only when either input changes (not when only time does).
         self._result_cache = self.DeclareCacheEntry(
-            "u, e, edot, cond(Gbar)",
+            "u, e, edot, cond(Gbar) and the plant context at the estimated state",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(np.zeros(nresult)),
+                allocate=lambda: AbstractValue.Make(
+                    _Workspace(plant.CreateDefaultContext(), np.zeros(nresult))
+                ),
                 calc=self._calc_result,
             ),
-            prerequisites_of_calc={state_ticket, desired_ticket},
+            prerequisites_of_calc={
+                self._estimated_state_input.ticket(),
+                self._desired_trajectory_input.ticket(),
+            },
         )
 
         if mode == "continuous":
             source = {self._result_cache.ticket()}
-            calc_actuation, calc_error, calc_cond = (
-                self._calc_actuation_continuous,
-                self._calc_tracking_error_continuous,
-                self._calc_condition_number_continuous,
+            self._actuation_output = self.DeclareVectorOutputPort(
+                "actuation", nu, self._calc_actuation, prerequisites_of_calc=source
+            )
+            self._tracking_error_output = self.DeclareVectorOutputPort(
+                "tracking_error",
+                TRACKING_ERROR_SIZE,
+                self._calc_error,
+                prerequisites_of_calc=source,
+            )
+            self._condition_number_output = self.DeclareVectorOutputPort(
+                "condition_number", 1, self._calc_cond, prerequisites_of_calc=source
             )
         else:
-            self._held_state_index = self.DeclareDiscreteState(nresult)
+            # The hold: u, [e; ė] and cond are three discrete state groups, sampled by one
+            # update at initialization and every period; the outputs are the groups themselves
+            # (state output ports: no Python runs when the plant reads the torque).
+            self._held = [self.DeclareDiscreteState(size) for size in (nu, TRACKING_ERROR_SIZE, 1)]
             self.DeclareInitializationDiscreteUpdateEvent(self._calc_held_update)
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=self._control_period, offset_sec=0.0, update=self._calc_held_update
             )
-            source = {self.discrete_state_ticket(self._held_state_index)}
-            calc_actuation, calc_error, calc_cond = (
-                self._calc_actuation_sampled,
-                self._calc_tracking_error_sampled,
-                self._calc_condition_number_sampled,
+            self._actuation_output, self._tracking_error_output, self._condition_number_output = (
+                self.DeclareStateOutputPort(name, index)
+                for name, index in zip(
+                    ("actuation", "tracking_error", "condition_number"), self._held, strict=True
+                )
             )
-        self._actuation_output = self.DeclareVectorOutputPort(
-            "actuation", nu, calc_actuation, prerequisites_of_calc=source
-        )
-        self._tracking_error_output = self.DeclareVectorOutputPort(
-            "tracking_error", TRACKING_ERROR_SIZE, calc_error, prerequisites_of_calc=source
-        )
-        self._condition_number_output = self.DeclareVectorOutputPort(
-            "condition_number", 1, calc_cond, prerequisites_of_calc=source
-        )
 
     # Accessors.
     def get_estimated_state_input_port(self):
@@ -262,18 +262,17 @@ class InputOutputDecouplingController(LeafSystem):
         return self._max_condition_number
 
     # Calculations.
-    def _calc_plant_context(self, context: Context, value: AbstractValue) -> None:
-        """Writes the estimated state into the controller's plant context."""
-        x = self._estimated_state_input.Eval(context)
-        if not math.isfinite(x.sum()):  # Drake would abort on a non-finite state.
-            self._raise(context, x[self._q_r_indices], f"non-finite estimated state {x.tolist()}")
-        self._plant.SetPositionsAndVelocities(value.get_mutable_value(), x)
-
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
         """Computes [u, e, ė, cond(Ḡ)] (eqs. 28-39) from the two inputs."""
-        plant = self._plant
-        plant_context = self._plant_context_cache.Eval(context)
+        workspace = value.get_mutable_value()
+        x = self._estimated_state_input.Eval(context)
+        # Drake aborts on a non-finite state; a sum is non-finite iff an entry is (sum of a list:
+        # cheaper than numpy's reductions at this size).
+        if not math.isfinite(sum(x.tolist())):
+            self._raise(context, x[self._q_r_indices], f"non-finite estimated state {x.tolist()}")
         desired = self._desired_trajectory_input.Eval(context)
+        plant, plant_context = self._plant, workspace.plant_context
+        plant.SetPositionsAndVelocities(plant_context, x)
         frame_E, frame_W, p_EoE, kV = self._frame_E, self._frame_W, self._p_EoE, _KV
         p_WE = plant.CalcPointsPositions(plant_context, frame_E, p_EoE, frame_W)[:, 0]
         J = plant.CalcJacobianTranslationalVelocity(
@@ -284,37 +283,32 @@ class InputOutputDecouplingController(LeafSystem):
         )[:, 0]
         M = plant.CalcMassMatrix(plant_context)
         Cv = plant.CalcBiasTerm(plant_context)
-        v = plant.GetVelocities(plant_context)
         # One LU factorisation of M (Eigen's, through pydrake.math.inv: a third of the cost of
-        # numpy.linalg.solve's wrapper at this size) serves both B and C v.
-        JMinv = J @ inv(M)
-        G_bar = JMinv @ self._B
-        e = np.concatenate((p_WE, J @ v)) - desired[:6]
-        # u = Ḡ⁻¹(v_cmd - F), v_cmd = ÿ_d - Kd ė - Kp e, F = J̇v - J M⁻¹ C v.
-        w = desired[6:9] - self._K @ e - Jdot_v + JMinv @ Cv
-        try:
-            s = np.linalg.svd(G_bar, compute_uv=False)
-            cond = s[0] / s[2] if s[2] > 0.0 else math.inf
-        except np.linalg.LinAlgError:  # NaN in Ḡ
-            cond = math.nan
+        # numpy.linalg.solve's wrapper at this size) serves both B and C v. (ndarray.dot, not
+        # @: at these sizes the matmul ufunc's dispatch costs more than the product.)
+        JMinv = J.dot(inv(M))
+        e = np.concatenate((p_WE, J.dot(x[self._v])))
+        e -= desired[:6]
+        # u = Ḡ⁻¹ w, w = v_cmd - F, v_cmd = ÿ_d - Kd ė - Kp e, F = J̇v - J M⁻¹ C v.
+        w = desired[6:9] - self._K.dot(e) - Jdot_v + JMinv.dot(Cv)
+        u, cond = _solve_3x3(JMinv.dot(self._B), w)
         if not cond <= self._max_condition_number:
             self._raise(
                 context,
-                plant.GetPositions(plant_context)[self._q_r_indices],
+                x[self._q_r_indices],
                 f"dynamic singularity: cond(Gbar) = {cond:.6g} exceeds max_condition_number = "
                 f"{self._max_condition_number:.6g}"
                 if cond > self._max_condition_number
-                else f"non-finite Gbar = {G_bar.tolist()}",
+                else f"non-finite Gbar = {JMinv.dot(self._B).tolist()}",
             )
-        result = value.get_mutable_value()
-        result[self._u] = inv(G_bar) @ w
+        result = workspace.result
+        result[self._u] = u
         result[self._err] = e
         result[self._cond] = cond
-        # Any NaN or inf makes the sum non-finite (cheaper than np.isfinite(result).all()).
-        if not math.isfinite(result.sum()):
+        if not math.isfinite(sum(result.tolist())):
             self._raise(
                 context,
-                plant.GetPositions(plant_context)[self._q_r_indices],
+                x[self._q_r_indices],
                 f"non-finite result [u, e, edot, cond(Gbar)] = {result.tolist()} (desired "
                 f"trajectory {desired.tolist()})",
             )
@@ -326,27 +320,92 @@ class InputOutputDecouplingController(LeafSystem):
             f"estimated joint angles q_r = [{', '.join(f'{angle:.6f}' for angle in q_r)}] rad"
         )
 
-    def _calc_actuation_continuous(self, context, output) -> None:
-        output.SetFromVector(self._result_cache.Eval(context)[self._u])
+    def _result(self, context: Context) -> np.ndarray:
+        return self._result_cache.Eval(context).result
 
-    def _calc_tracking_error_continuous(self, context, output) -> None:
-        output.SetFromVector(self._result_cache.Eval(context)[self._err])
+    def _calc_actuation(self, context, output) -> None:
+        output.SetFromVector(self._result(context)[self._u])
 
-    def _calc_condition_number_continuous(self, context, output) -> None:
-        output.SetFromVector(self._result_cache.Eval(context)[self._cond])
+    def _calc_error(self, context, output) -> None:
+        output.SetFromVector(self._result(context)[self._err])
+
+    def _calc_cond(self, context, output) -> None:
+        output.SetFromVector(self._result(context)[self._cond])
 
     def _calc_held_update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        """The zero-order hold: samples [u, e, ė, cond] from the current inputs."""
-        discrete_state.set_value(self._held_state_index, self._result_cache.Eval(context))
+        """The zero-order hold: samples u, [e; ė] and cond from the current inputs."""
+        result = self._result(context)
+        u, err, cond = self._held
+        discrete_state.set_value(u, result[self._u])
+        discrete_state.set_value(err, result[self._err])
+        discrete_state.set_value(cond, result[self._cond])
 
-    def _held(self, context: Context) -> np.ndarray:
-        return context.get_discrete_state(self._held_state_index).value()
 
-    def _calc_actuation_sampled(self, context, output) -> None:
-        output.SetFromVector(self._held(context)[self._u])
+class _Workspace:
+    """A controller's per-context cache value: its plant context and the last result."""
 
-    def _calc_tracking_error_sampled(self, context, output) -> None:
-        output.SetFromVector(self._held(context)[self._err])
+    def __init__(self, plant_context: Context, result: np.ndarray):
+        self.plant_context = plant_context
+        self.result = result
 
-    def _calc_condition_number_sampled(self, context, output) -> None:
-        output.SetFromVector(self._held(context)[self._cond])
+    def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
+        return _Workspace(self.plant_context.Clone(), self.result.copy())
+
+
+def _lambda_max(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float) -> float:
+    """The largest eigenvalue of the symmetric 3x3 matrix [[s00, s01, s02], [., s11, s12],
+    [., ., s22]], in closed form (the trigonometric solution of its characteristic cubic, in
+    the well-scaled form B = (S - qI)/p)."""
+    q = (s00 + s11 + s22) / 3.0
+    a, b, c = s00 - q, s11 - q, s22 - q
+    p = math.sqrt((a * a + b * b + c * c + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12)) / 6.0)
+    if p == 0.0:  # S = qI
+        return q
+    a, b, c, s01, s02, s12 = a / p, b / p, c / p, s01 / p, s02 / p, s12 / p
+    r = 0.5 * (a * (b * c - s12 * s12) - s01 * (s01 * c - s12 * s02) + s02 * (s01 * s12 - b * s02))
+    return q + 2.0 * p * math.cos(math.acos(min(1.0, max(-1.0, r))) / 3.0)
+
+
+def _solve_3x3(G: np.ndarray, w: np.ndarray) -> tuple[list[float], float]:
+    """u = G⁻¹ w and the 2-norm condition number cond₂(G) = ‖G‖₂ ‖G⁻¹‖₂ of a 3x3 G, in
+    closed form on Python floats (at this size, cheaper than numpy.linalg's solve and svd,
+    whose wrappers alone cost ~5 us each).
+
+    G⁻¹ = Cᵀ/det(G) with C the cofactor matrix; ‖G‖₂² and ‖G⁻¹‖₂² are the largest eigenvalues
+    of GᵀG and of C Cᵀ / det² (:func:`_lambda_max`). The relative error of cond is that of an
+    SVD, O(ε cond), except when the two largest singular values of G or of G⁻¹ nearly coincide:
+    there the trigonometric formula loses up to half the digits (measured: at most 4.5e-9
+    relative, on matrices with two equal singular values). A singular G gives cond = inf; a
+    non-finite one, NaN.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = G.tolist()
+    # Cofactors: adj(G) = Cᵀ.
+    c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
+    c10, c11, c12 = c * h - b * i, a * i - c * g, b * g - a * h
+    c20, c21, c22 = b * f - c * e, c * d - a * f, a * e - b * d
+    det = a * c00 + b * c01 + c * c02
+    if det == 0.0:
+        return [math.nan] * 3, math.inf
+    w0, w1, w2 = w.tolist()
+    u = [
+        (c00 * w0 + c10 * w1 + c20 * w2) / det,
+        (c01 * w0 + c11 * w1 + c21 * w2) / det,
+        (c02 * w0 + c12 * w1 + c22 * w2) / det,
+    ]
+    norm2_G = _lambda_max(
+        a * a + d * d + g * g,
+        a * b + d * e + g * h,
+        a * c + d * f + g * i,
+        b * b + e * e + h * h,
+        b * c + e * f + h * i,
+        c * c + f * f + i * i,
+    )
+    norm2_adj = _lambda_max(
+        c00 * c00 + c01 * c01 + c02 * c02,
+        c00 * c10 + c01 * c11 + c02 * c12,
+        c00 * c20 + c01 * c21 + c02 * c22,
+        c10 * c10 + c11 * c11 + c12 * c12,
+        c10 * c20 + c11 * c21 + c12 * c22,
+        c20 * c20 + c21 * c21 + c22 * c22,
+    )
+    return u, math.sqrt(norm2_G * norm2_adj) / abs(det)

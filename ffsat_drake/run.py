@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ffsat_drake.compensation import COMPENSATIONS
 from ffsat_drake.metrics import METRICS, summarize
 from ffsat_drake.scenarios import (
     CONTROLLER_MODES,
@@ -317,6 +318,12 @@ def _parser() -> argparse.ArgumentParser:
         help=f"controller mode, one of {', '.join(CONTROLLER_MODES)} (sampled: 1 ms ZOH)",
     )
     parser.add_argument(
+        "--compensation",
+        metavar="NAME",
+        help=f"noise compensation between the sensors and the controller, one of "
+        f"{', '.join(COMPENSATIONS)} (default: each scenario's, none as in the paper)",
+    )
+    parser.add_argument(
         "--jobs",
         type=int,
         metavar="N",
@@ -353,6 +360,7 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
             ("duration", args.duration),
             ("seed", args.seed),
             ("controller", args.controller),
+            ("compensation", args.compensation),
         )
         if value is not None
     }

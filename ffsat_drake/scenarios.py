@@ -39,6 +39,12 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from ffsat_drake.compensation import (
+    COMPENSATIONS,
+    DEFAULT_KALMAN_ACCEL_STD,
+    DEFAULT_LOWPASS_CUTOFF,
+    lowpass_is_stable,
+)
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.plant import models_dir
 
@@ -71,10 +77,23 @@ class ConfigError(ValueError):
 
 def default_simulator_config() -> SimulatorConfig:
     """The integrator settings every scenario starts from (the one place they are set):
-    error-controlled RK3, accuracy 1e-8, steps of at most 1 ms, as fast as possible."""
+    error-controlled RK3, accuracy 1e-8, max_step_size 2 ms, as fast as possible.
+
+    The 1 ms ticks (control and noise) end every step, so steps are at most 1 ms. The cap sits
+    above the tick on purpose: at exactly 1 ms, a tick that lies one rounding error beyond
+    t + 1 ms gets a full 1 ms step and then a 2e-16 s "sliver" step (three more derivative
+    evaluations, no progress) — 17 % of all steps of a sampled run (benchmarks/RESULTS.md).
+    Accuracy against a reference run (accuracy 1e-12, steps <= 0.1 ms), sampled controller,
+    100 s: end-effector position within 1.7e-11 m (scenarios 0 and 6), momentum drift 3.5e-11
+    and COM drift 6.8e-11 (scenario 6) — the same as with the 1 ms cap (within 6e-13 m), at
+    15 % fewer steps; continuous controller, 10 s: 1.5e-11 m, as before. A fixed-step RK3 at
+    1 ms would do as well for the sampled controller (the torque is constant over each tick:
+    2.0e-11 m) and cost 5 % less, but loses more than two orders of magnitude on the continuous
+    law (2.6e-9 m, momentum drift 9e-9 in 10 s), so error control stays.
+    """
     return SimulatorConfig(
         integration_scheme="runge_kutta3",
-        max_step_size=1e-3,
+        max_step_size=2e-3,
         accuracy=1e-8,
         use_error_control=True,
         start_time=0.0,
@@ -171,6 +190,15 @@ class Scenario:
         steady_fraction: the steady window is t >= steady_fraction * duration; in [0, 1).
         max_condition_number: the largest cond(Ḡ) the controller accepts (> 1); beyond it the
             run stops as a (dynamic) singularity.
+        compensation: what sits between the noisy measurement and the controller
+            (``ffsat_drake.compensation``): "none" (the paper), "lowpass" (a first-order
+            low-pass filter on the measured state, joints and base alike) or "kalman" (a
+            Kalman filter of the joint states driven by the commanded torque through the
+            dynamics).
+        lowpass_cutoff: the low-pass filter's cut-off ω_c [rad/s], > 0 and keeping the
+            sampled loop stable with kp, kd (200 = 4 Kd: the fast closed-loop pair stays real).
+        kalman_accel_std: the Kalman filter's model error σ_m of the predicted joint
+            acceleration [rad/s²], > 0 (process noise added to the torque noise's share).
         model_file: SDFormat model file; "" = the paper's ``models/ffsat_3r.sdf``. A relative
             path in a YAML file is relative to that file's folder (stored resolved); one set in
             Python is relative to the working directory. validate() checks that it exists.
@@ -195,6 +223,9 @@ class Scenario:
     trajectory: CircleTrajectory = field(default_factory=CircleTrajectory)
     steady_fraction: float = 0.6
     max_condition_number: float = 1e4
+    compensation: str = "none"
+    lowpass_cutoff: float = DEFAULT_LOWPASS_CUTOFF
+    kalman_accel_std: float = DEFAULT_KALMAN_ACCEL_STD
     model_file: str = ""
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
 
@@ -451,6 +482,25 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
         "must be a finite number > 1",
         key="max_condition_number",
         value=s.max_condition_number,
+        **ctx,
+    )
+    _check(
+        s.compensation in COMPENSATIONS,
+        f"must be one of {', '.join(repr(c) for c in COMPENSATIONS)}",
+        key="compensation",
+        value=s.compensation,
+        **ctx,
+    )
+    positive("lowpass_cutoff", "rad/s")
+    positive("kalman_accel_std", "rad/s²")
+    _check(
+        s.compensation != "lowpass"
+        or lowpass_is_stable(cutoff=s.lowpass_cutoff, kp=s.kp, kd=s.kd, period=s.noise_period),
+        f"makes the sampled loop with kp = {s.kp.tolist()}, kd = {s.kd.tolist()} unstable; "
+        "raise it (the loop needs a cut-off well above Kp/Kd, see "
+        "compensation.lowpass_loop_analysis)",
+        key="lowpass_cutoff",
+        value=s.lowpass_cutoff,
         **ctx,
     )
     _check(

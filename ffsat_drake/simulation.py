@@ -21,11 +21,11 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, System
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from ffsat_drake.compensation import make_compensation
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
 from ffsat_drake.plant import (
@@ -52,7 +52,7 @@ class ScenarioDiagram:
     diagram: Diagram | None
     plant: MultibodyPlant
     scene_graph: SceneGraph
-    controller: InputOutputDecouplingController
+    controller: System  # an InputOutputDecouplingController unless build_diagram got another
     trajectory: CircleTrajectorySource
     loggers: dict[str, VectorLogSink]
 
@@ -64,28 +64,31 @@ def _model_file(scenario: Scenario):
 def build_diagram(
     scenario: Scenario,
     *,
+    controller: System | None = None,
     add_extras: Callable[[DiagramBuilder, ScenarioDiagram], None] | None = None,
 ) -> ScenarioDiagram:
     """Plant, controller, noise, trajectory and loggers for ``scenario``, wired as in DESIGN.md.
-    ``add_extras(builder, handles)`` is called before the build, to add more (a visualiser, a
-    logger) to the same diagram."""
+    ``controller`` replaces the scenario's InputOutputDecouplingController (another law, or a
+    stand-in as in ``benchmarks/bench_speed.py``): any system with the input ports
+    ``estimated_state``, ``desired_trajectory`` and the output ports ``actuation``,
+    ``tracking_error``, ``condition_number``. ``add_extras(builder, handles)`` is called before
+    the build, to add more (a visualiser, a logger) to the same diagram."""
     builder = DiagramBuilder()
     plant, scene_graph = add_satellite(builder, model_file=_model_file(scenario))
     # Initial joint angles as plant defaults, so that seeding (which resets the state to the
     # defaults) keeps them; the base starts at rest at the origin, identity orientation.
     for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
         plant.GetJointByName(name).set_default_angle(angle)
-    controller = builder.AddNamedSystem(
-        "controller",
-        InputOutputDecouplingController(
+    if controller is None:
+        controller = InputOutputDecouplingController(
             plant=make_satellite_plant(model_file=_model_file(scenario)),
             kp=scenario.kp,
             kd=scenario.kd,
             mode=scenario.controller,
             control_period=scenario.control_period,
             max_condition_number=scenario.max_condition_number,
-        ),
-    )
+        )
+    controller = builder.AddNamedSystem("controller", controller)
     measurement_noise = builder.AddSystem(
         make_measurement_noise(
             plant,
@@ -106,10 +109,17 @@ def build_diagram(
         ),
     )
     builder.Connect(plant.get_state_output_port(), measurement_noise.GetInputPort("signal"))
-    builder.Connect(
-        measurement_noise.GetOutputPort("noisy_signal"),
-        controller.GetInputPort("estimated_state"),
-    )
+    measured_state = measurement_noise.GetOutputPort("noisy_signal")
+    compensation = make_compensation(scenario)  # None for "none" (the paper)
+    if compensation is not None:  # a filter or estimator between the sensors and the controller
+        compensation = builder.AddNamedSystem("compensation", compensation)
+        builder.Connect(measured_state, compensation.GetInputPort("measured_state"))
+        if compensation.HasInputPort("actuation"):  # the Kalman filter: the commanded torque
+            builder.Connect(
+                controller.GetOutputPort("actuation"), compensation.GetInputPort("actuation")
+            )
+        measured_state = compensation.GetOutputPort("estimated_state")
+    builder.Connect(measured_state, controller.GetInputPort("estimated_state"))
     builder.Connect(
         trajectory.GetOutputPort("desired_trajectory"),
         controller.GetInputPort("desired_trajectory"),
@@ -186,20 +196,18 @@ def _post_process(built: ScenarioDiagram, logs) -> dict[str, np.ndarray]:
     x = logs["state"].data().T
     q, v = x[:, :nq], x[:, nq:]
     context = plant.CreateDefaultContext()
-    frame_E, frame_W = end_effector_frame(plant), plant.world_frame()
+    frame_E = end_effector_frame(plant)
     base = plant.GetBodyByName("base")
     K = len(t)
-    y, y_dot = np.empty((K, 3)), np.empty((K, 3))
-    euler, com, momentum = np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 6))
-    for k in range(K):
+    y, y_dot, R_WB = np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3, 3))
+    com, momentum = np.empty((K, 3)), np.empty((K, 6))
+    for k in range(K):  # the fewest pydrake calls per sample: this loop is most of the cost
         plant.SetPositionsAndVelocities(context, x[k])
         y[k] = frame_E.CalcPoseInWorld(context).translation()
-        J = plant.CalcJacobianTranslationalVelocity(
-            context, JacobianWrtVariable.kV, frame_E, np.zeros(3), frame_W, frame_W
-        )
-        y_dot[k] = J @ v[k]
-        euler[k] = euler_xyz(plant.EvalBodyPoseInWorld(context, base).rotation())
+        y_dot[k] = frame_E.CalcSpatialVelocityInWorld(context).translational()
+        R_WB[k] = plant.EvalBodyPoseInWorld(context, base).rotation().matrix()
         com[k], momentum[k] = com_and_momentum(plant, context)
+    euler = euler_xyz(np.moveaxis(R_WB, 0, -1)).T  # elementwise: all K samples at once
     desired = built.trajectory.evaluate(t)
     joints = joint_state_indices(plant)
     measurement_noise = logs["measurement_noise"].data().T[:, joints]

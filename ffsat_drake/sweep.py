@@ -137,6 +137,7 @@ CAMPAIGN_KEYS = {
     "kp": "a number or a list of numbers > 0 (the Kp grid)",
     "kd": "a number or a list of numbers > 0 (the Kd grid)",
     "duration": "the simulated time of every run [s] (a number > 0)",
+    "compensation": "the noise compensation of every run (none, lowpass or kalman)",
     "config": "a scenarios YAML file, relative to the campaign file (as --config)",
 }
 
@@ -192,6 +193,8 @@ class Campaign:
         scale_noise: the noise scales: each multiplies delta_q, delta_v and delta_u.
         kp, kd: the gain grids (None: each scenario's own gains).
         duration: simulated time of every run [s] (None: each scenario's own).
+        compensation: the noise compensation of every run (``Scenario.compensation``; None:
+            each scenario's own).
         config: a scenarios YAML file (``run.py``'s ``--config``).
     """
 
@@ -202,6 +205,7 @@ class Campaign:
     kp: list[float] | None = None
     kd: list[float] | None = None
     duration: float | None = None
+    compensation: str | None = None
     config: str | None = None
 
 
@@ -268,6 +272,10 @@ def load_campaign(path: Path) -> Campaign:
             if not _is_number(value):
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.duration = float(value)
+        elif key == "compensation":
+            if not isinstance(value, str):
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.compensation = value
         elif key == "config":
             if not isinstance(value, str) or not value:
                 raise bad("the path of a scenarios YAML file")
@@ -327,6 +335,8 @@ def plan(campaign: Campaign) -> list[Run]:
         for base in chosen:
             if campaign.duration is not None:
                 base = dataclasses.replace(base, duration=campaign.duration)
+            if campaign.compensation is not None:
+                base = dataclasses.replace(base, compensation=campaign.compensation)
             for scale in campaign.scale_noise:
                 for kp in campaign.kp or [None]:
                     for kd in campaign.kd or [None]:
@@ -1130,11 +1140,17 @@ def _parser() -> argparse.ArgumentParser:
         help="simulated time per run [s] (default: the scenario's, 100)",
     )
     parser.add_argument(
+        "--compensation",
+        metavar="NAME",
+        help="noise compensation of every run: none, lowpass or kalman (default: the "
+        "scenario's, none)",
+    )
+    parser.add_argument(
         "--campaign",
         type=Path,
         metavar="FILE.yaml",
         help="YAML file with the fields above (scenarios, seeds, seed, "
-        "scale_noise, kp, kd, duration, config); the command line overrides it",
+        "scale_noise, kp, kd, duration, compensation, config); the command line overrides it",
     )
     parser.add_argument(
         "--config",
@@ -1179,7 +1195,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _campaign_from_args(args: argparse.Namespace) -> Campaign:
     campaign = load_campaign(args.campaign) if args.campaign else Campaign()
-    for name in ("scenarios", "seeds", "seed", "scale_noise", "kp", "kd", "duration"):
+    names = ("scenarios", "seeds", "seed", "scale_noise", "kp", "kd", "duration", "compensation")
+    for name in names:
         value = getattr(args, name)
         if value is not None:
             setattr(campaign, name, value)

@@ -29,6 +29,7 @@ class CircleTrajectorySource(LeafSystem):
         self._radius = float(radius)
         self._omega = float(omega)
         self._center = np.asarray(center, dtype=float).reshape(3)
+        self._center_tuple = tuple(self._center.tolist())
         self._output = self.DeclareVectorOutputPort(
             "desired_trajectory",
             9,
@@ -51,23 +52,23 @@ class CircleTrajectorySource(LeafSystem):
         return out[0] if np.ndim(t) == 0 else out
 
     def _calc_desired_trajectory(self, context: Context, output: BasicVector) -> None:
-        # The scalar form of evaluate(): this runs at every control tick.
+        # The scalar form of evaluate() (same expressions, so the same bits): this runs at every
+        # control tick. Assigning a tuple into the output's own array is twice as fast as
+        # SetFromVector (no temporary vector).
         r, w = self._radius, self._omega
         phase = w * context.get_time()
         c, s = math.cos(phase), math.sin(phase)
-        cx, cy, cz = self._center
-        output.SetFromVector(
-            [
-                cx + r * c,
-                cy + r * s,
-                cz,
-                -r * w * s,
-                r * w * c,
-                0.0,
-                -r * w * w * c,
-                -r * w * w * s,
-                0.0,
-            ]
+        cx, cy, cz = self._center_tuple
+        output.get_mutable_value()[:] = (
+            cx + r * c,
+            cy + r * s,
+            cz,
+            -r * w * s,
+            r * w * c,
+            0.0,
+            -r * w * w * c,
+            -r * w * w * s,
+            0.0,
         )
 
 

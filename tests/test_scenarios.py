@@ -86,7 +86,7 @@ def test_defaults():
     assert s.trajectory == CircleTrajectory(radius=0.5, omega=0.03 * math.pi, center=[2.3, 0.1, 0])
     assert (s.steady_fraction, s.max_condition_number, s.model_file) == (0.6, 1e4, "")
     c = s.simulator_config
-    assert (c.integration_scheme, c.accuracy, c.max_step_size) == ("runge_kutta3", 1e-8, 1e-3)
+    assert (c.integration_scheme, c.accuracy, c.max_step_size) == ("runge_kutta3", 1e-8, 2e-3)
     assert c.use_error_control and not c.publish_every_time_step
     assert (c.target_realtime_rate, c.start_time) == (0.0, 0.0)
     # Mutable defaults are not shared.
@@ -133,7 +133,7 @@ def test_user_file_extends_and_overrides(tmp_path, paper):
     # defaults apply to every scenario, the paper's included, field by field.
     for s in loaded.values():
         assert s.simulator_config.accuracy == 1e-6
-        assert s.simulator_config.max_step_size == 1e-3
+        assert s.simulator_config.max_step_size == 2e-3
         assert s.duration == (30.0 if s.id == 3 else 20.0)
     assert (loaded[4].delta_q, loaded[4].delta_u) == (1e-2, 0.0)
     # A new id starts from the dataclass defaults, seed 1000 + id unless given.

@@ -1,0 +1,767 @@
+"""Speed of the simulation against what the same loop costs without Python (a script, not a test).
+
+    python benchmarks/bench_speed.py            # everything, ~8 min on 2 cores
+    python benchmarks/bench_speed.py --quick    # a subset, ~1 min: shorter runs, no full run
+    python benchmarks/bench_speed.py --out /tmp/RESULTS.md   # write the report elsewhere
+
+Measured in one run, on this machine, each number the minimum of ``--repeat`` repeats (the
+machine may be shared: the minimum is the least disturbed):
+
+1. one controller evaluation [us], continuous (the actuation output after an input change) and
+   sampled (the periodic update after an input change), on a standalone controller context;
+2. the loop (``Simulator.AdvanceTo``) of scenario 6 (every noise channel active, loggers on),
+   sampled 1 ms and continuous: cost per simulated second, real-time factor, integrator steps;
+3. the FLOOR, measured next to 2 (interleaved): the same diagram (``build_diagram(controller=)``:
+   the same plant, noise, trajectory, loggers and integrator) with the controller replaced by
+   C++ systems that replay the torques the project commanded at every tick, through a
+   ``ZeroOrderHold`` at the control period (plus a zero ``MatrixGain`` that reads the noisy
+   measurement at every tick, as the controller does). Same trajectory, same events, same
+   integrator steps: what the loop costs without Python;
+4. the baseline a user would otherwise write: the tests' numpy model of the paper's equations
+   (``tests/paper_reference.py``) closed with the decoupling law and integrated by
+   ``scipy.integrate.solve_ivp`` (continuous law, no noise; scipy is a benchmark-only
+   dependency: ``pip install -e ".[bench]"``);
+5. the runner, ``python -m ffsat_drake.run`` in a subprocess: its start-up (a tiny run with
+   ``--jobs 1`` and ``--jobs 2``), the 1 -> 2 process speed-up on an even workload (8 scenarios
+   x 25 s), and the full default run (9 scenarios x 100 s, figures) with 2 and 1 processes;
+6. cost and peak memory against simulated duration (25, 50, 100 s of scenario 6, each
+   ``simulate()`` in a fresh child process: ``ru_maxrss``).
+
+Prints the ratios and writes ``benchmarks/RESULTS.md`` (numbers, machine, load, versions, date);
+the hand-written change log below the marker line in that file is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import datetime
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = Path(__file__).with_name("RESULTS.md")
+MARKER = (
+    "<!-- bench_speed.py rewrites everything above this line; the change log below is kept. -->"
+)
+SCENARIO = 6  # every noise channel active (Table 1)
+TARGETS = {
+    "floor_ratio": 1.5,  # project / floor per simulated second, at most
+    "scipy_speedup": 20.0,  # scipy / project per simulated second, at least
+    "full_run": 30.0,  # s, at most
+    "linearity": 0.05,  # CPU times within 5 % of a straight line in the duration
+    "jobs_speedup": 1.8,  # --jobs 2 over --jobs 1, at least
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# The machine.
+
+
+def _version(name: str) -> str:
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "not installed"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _load() -> str:
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. One controller evaluation.
+
+
+def controller_evaluation_us(mode: str, *, n: int, repeat: int) -> float:
+    """The cost of one evaluation [us]: the input changes (two states alternate, so every call
+    recomputes), minus the cost of changing the input alone."""
+    from ffsat_drake.io_decoupling import InputOutputDecouplingController
+    from ffsat_drake.plant import make_satellite_plant
+    from ffsat_drake.trajectory import CircleTrajectorySource
+
+    controller = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode)
+    context = controller.CreateDefaultContext()
+    x = np.zeros(controller.get_estimated_state_input_port().size())
+    x[0] = 1.0  # unit quaternion, base at the origin
+    x[7:10] = [0.6, -1.0, -0.3]  # the default initial joint angles
+    states = [x.copy(), x.copy()]
+    states[0][10:], states[1][10:] = 0.01, 0.02
+    desired = CircleTrajectorySource(radius=0.5, omega=0.03 * np.pi, center=[2.3, 0.1, 0.0])
+    controller.get_desired_trajectory_input_port().FixValue(context, desired.evaluate(0.0))
+    fixed = controller.get_estimated_state_input_port().FixValue(context, states[0])
+    output = controller.get_actuation_output_port()
+
+    def change(k):  # GetMutableData() notifies the dependents (a plain write would not)
+        fixed.GetMutableData().get_mutable_value().SetFromVector(states[k & 1])
+
+    if mode == "continuous":
+
+        def evaluate(k):
+            change(k)
+            output.Eval(context)
+    else:
+
+        def evaluate(k):
+            change(k)
+            controller.EvalUniquePeriodicDiscreteUpdate(context)
+
+    def timed(f):
+        best = np.inf
+        for _ in range(repeat):
+            start = time.perf_counter()
+            for k in range(n):
+                f(k)
+            best = min(best, time.perf_counter() - start)
+        return best / n * 1e6
+
+    return timed(evaluate) - timed(change)
+
+
+# ---------------------------------------------------------------------------------------------
+# 2, 3. The loop and its floor.
+
+
+def _scenario(duration: float, controller: str = "sampled", scenario_id: int = SCENARIO):
+    from ffsat_drake.scenarios import load_scenarios
+
+    scenario = load_scenarios()[scenario_id]
+    return dataclasses.replace(scenario, duration=duration, controller=controller)
+
+
+def record_commands(scenario):
+    """Runs the project once and returns the controller's outputs at every tick: (times, values),
+    values = [u; e; ė; cond] (10 x K), for the floor's replay."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from ffsat_drake.simulation import build_diagram, make_simulator
+
+    names = ("actuation", "tracking_error", "condition_number")
+    loggers = {}
+
+    def add_loggers(builder, handles):
+        for name in names:
+            port = handles.controller.GetOutputPort(name)
+            loggers[name] = LogVectorOutput(port, builder, publish_period=scenario.control_period)
+
+    built = build_diagram(scenario, add_extras=add_loggers)
+    simulator = make_simulator(built, scenario)
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.duration)
+    logs = [loggers[name].FindLog(simulator.get_context()) for name in names]
+    # A periodic log at t_k (k >= 1) publishes before that tick's update: it holds the value
+    # used on [t_(k-1), t_k). Shift by one, so that the replay holds on [t_k, t_(k+1)) what the
+    # controller held there (the last column only pads: a zero-order hold of K breaks has K - 1
+    # segments).
+    values = np.vstack([log.data() for log in logs])
+    return logs[0].sample_times(), np.hstack([values[:, 1:], values[:, -1:]])
+
+
+def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: float):
+    """A Diagram with the controller's ports, all C++: replayed [u; e; ė; cond] (+ 0 · the
+    estimated state, so that the noisy measurement is evaluated at every tick) through a
+    ZeroOrderHold at ``period``, split into the three outputs. The desired trajectory is
+    accepted and not read (the project's trajectory source is Python)."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import (
+        Adder,
+        Demultiplexer,
+        MatrixGain,
+        PassThrough,
+        TrajectorySource,
+        ZeroOrderHold,
+    )
+    from pydrake.trajectories import PiecewisePolynomial
+
+    n = values.shape[0]
+    builder = DiagramBuilder()
+    replay = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
+    reads_state = builder.AddSystem(MatrixGain(np.zeros((n, nx))))
+    adder = builder.AddSystem(Adder(2, n))
+    hold = builder.AddSystem(ZeroOrderHold(period, n))
+    split = builder.AddSystem(Demultiplexer([3, 6, 1]))
+    unread = builder.AddSystem(PassThrough(9))
+    builder.Connect(replay.get_output_port(), adder.get_input_port(0))
+    builder.Connect(reads_state.get_output_port(), adder.get_input_port(1))
+    builder.Connect(adder.get_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), split.get_input_port())
+    builder.ExportInput(reads_state.get_input_port(), "estimated_state")
+    builder.ExportInput(unread.get_input_port(), "desired_trajectory")
+    for i, name in enumerate(("actuation", "tracking_error", "condition_number")):
+        builder.ExportOutput(split.get_output_port(i), name)
+    return builder.Build()
+
+
+def time_loop(scenario, controller=None) -> dict:
+    """Builds the scenario's diagram (with ``controller`` instead of the project's, if given)
+    and times AdvanceTo alone."""
+    from ffsat_drake.simulation import build_diagram, make_simulator
+
+    built = build_diagram(scenario, controller=controller)
+    simulator = make_simulator(built, scenario)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - start
+    plant_context = built.plant.GetMyContextFromRoot(simulator.get_context())
+    return {
+        "wall": wall,
+        "steps": simulator.get_num_steps_taken(),
+        "x_final": built.plant.GetPositionsAndVelocities(plant_context),
+    }
+
+
+def loop_and_floor(*, duration: float, repeat: int) -> dict:
+    """The project's loop (sampled and continuous) and the floor, interleaved in each repeat."""
+    from ffsat_drake.plant import make_satellite_plant
+
+    sampled, continuous = _scenario(duration, "sampled"), _scenario(duration, "continuous")
+    times, values = record_commands(sampled)
+    nx = make_satellite_plant().num_multibody_states()
+    runs = {"sampled": [], "floor": [], "continuous": []}
+    for _ in range(repeat):
+        runs["floor"].append(
+            time_loop(
+                sampled,
+                cpp_stand_in(nx=nx, times=times, values=values, period=sampled.control_period),
+            )
+        )
+        runs["sampled"].append(time_loop(sampled))
+        runs["continuous"].append(time_loop(continuous))
+    out = {}
+    for key, measured in runs.items():
+        wall = min(m["wall"] for m in measured)
+        out[key] = {
+            "per_sim_s": wall / duration,
+            "rtf": duration / wall,
+            "steps_per_s": measured[0]["steps"] / duration,
+            "walls": [m["wall"] for m in measured],
+        }
+    drift = np.abs(runs["floor"][0]["x_final"] - runs["sampled"][0]["x_final"]).max()
+    out["floor"]["state_difference"] = float(drift)
+    ticks = duration / sampled.control_period
+    out["python_per_tick_us"] = (
+        (out["sampled"]["per_sim_s"] - out["floor"]["per_sim_s"]) * duration / ticks * 1e6
+    )
+    out["floor_per_tick_us"] = out["floor"]["per_sim_s"] * duration / ticks * 1e6
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. The scipy baseline.
+
+
+def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
+    """The closed loop a user would write with the tests' numpy model of the paper
+    (tests/paper_reference.py, the paper's coordinates) and scipy's solve_ivp (RK45, rtol 1e-9,
+    atol 1e-12), for scenario 0 (no noise):
+
+    - "continuous": the law inside the right-hand side, one solve_ivp over the run;
+    - "sampled": the digital loop: at every 1 ms tick, read the state (plus the scenario's
+      uniform noise, drawn with numpy), compute u (eqs. 36-37), add the torque noise, and
+      integrate the tick at constant u with one solve_ivp per tick.
+
+    Returns the cost per simulated second and the agreement of the end-effector path with the
+    project's run of the same scenario and mode."""
+    from scipy.integrate import solve_ivp
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    import paper_reference as pr
+
+    from ffsat_drake.simulation import simulate
+
+    scenario = _scenario(duration, mode, scenario_id=0)
+    kp, kd = float(scenario.kp), float(scenario.kd)
+    r, w = scenario.trajectory.radius, scenario.trajectory.omega
+    center = np.asarray(scenario.trajectory.center)
+    h = scenario.control_period
+    rng = np.random.default_rng(scenario.seed)
+
+    def v_cmd(t, q, qdot):  # eq. 39
+        c, s = np.cos(w * t), np.sin(w * t)
+        e = pr.end_effector_position(q) - (center + r * np.array([c, s, 0.0]))
+        edot = pr.end_effector_jacobian(q) @ qdot - r * w * np.array([-s, c, 0.0])
+        return -r * w * w * np.array([c, s, 0.0]) - kd * edot - kp * e
+
+    def closed_loop(t, z):  # continuous: M, C, J computed once per evaluation
+        q, qdot = z[:9], z[9:]
+        M = pr.mass_matrix(q)
+        Cqdot = pr.coriolis_matrix(q, qdot) @ qdot
+        JMinv = np.linalg.solve(M, pr.end_effector_jacobian(q).T).T
+        F = pr.end_effector_bias_acceleration(q, qdot) - JMinv @ Cqdot
+        u = np.linalg.solve(JMinv[:, 6:], v_cmd(t, q, qdot) - F)
+        return np.concatenate([qdot, np.linalg.solve(M, np.concatenate([np.zeros(6), u]) - Cqdot)])
+
+    def sampled_loop(z0, ticks):
+        z, nfev, path = z0, 0, []
+        for k in range(ticks):
+            t = k * h
+            q, qdot = z[:9].copy(), z[9:].copy()
+            if k % round(scenario.log_period / h) == 0:
+                path.append(pr.end_effector_position(q))
+            q[6:] += rng.uniform(-scenario.delta_q, scenario.delta_q, 3)
+            qdot[6:] += rng.uniform(-scenario.delta_v, scenario.delta_v, 3)
+            u, _ = pr.decoupling_torque(q, qdot, v_cmd(t, q, qdot))
+            u = u + rng.uniform(-scenario.delta_u, scenario.delta_u, 3)
+            tick = solve_ivp(
+                lambda t, z, u=u: np.concatenate([z[9:], pr.forward_dynamics(z[:9], z[9:], u)]),
+                (t, t + h),
+                z,
+                method="RK45",
+                rtol=1e-9,
+                atol=1e-12,
+            )
+            z, nfev = tick.y[:, -1], nfev + tick.nfev
+        return np.array(path), nfev
+
+    z0 = np.zeros(18)
+    z0[6:9] = scenario.initial_joint_positions
+    t_log = np.arange(0.0, duration - 1e-12, scenario.log_period)
+    walls = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        if mode == "continuous":
+            solution = solve_ivp(
+                closed_loop, (0.0, duration), z0, method="RK45", rtol=1e-9, atol=1e-12, t_eval=t_log
+            )
+            path, nfev = (
+                np.array([pr.end_effector_position(q) for q in solution.y[:9].T]),
+                (solution.nfev),
+            )
+        else:
+            path, nfev = sampled_loop(z0, round(duration / h))
+        walls.append(time.perf_counter() - start)
+    reference = simulate(scenario)["y"][: len(path)]
+    return {
+        "per_sim_s": min(walls) / duration,
+        "rhs_evaluations": int(nfev),
+        "agreement_m": float(np.abs(path - reference).max()),
+        "duration": duration,
+    }
+
+
+def simulate_per_sim_s(*, duration: float, repeat: int, controller: str, scenario_id: int):
+    """simulate() (build, loop, post-processing) per simulated second [s/s]."""
+    from ffsat_drake.simulation import simulate
+
+    scenario = _scenario(duration, controller, scenario_id=scenario_id)
+    walls = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        simulate(scenario)
+        walls.append(time.perf_counter() - start)
+    return min(walls) / duration
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. The runner. 6. Duration and memory.
+
+
+def _machine_cpu() -> tuple[float, float]:
+    """(busy, total) CPU time of the whole machine so far [s], from /proc/stat (Linux)."""
+    try:
+        fields = [float(x) for x in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    except (OSError, ValueError):
+        return float("nan"), float("nan")
+    idle = fields[3] + fields[4]  # idle, iowait
+    ticks = os.sysconf("SC_CLK_TCK")
+    return (sum(fields) - idle) / ticks, sum(fields) / ticks
+
+
+def run_cli(args: list[str]) -> dict:
+    """``python -m ffsat_drake.run ARGS --out TMP``: wall time; the simulation time of its
+    scenarios (summary.csv's wall_time, summed); and how many cores the whole machine kept busy
+    meanwhile (this run and everyone else's work)."""
+    with tempfile.TemporaryDirectory(prefix="bench_speed_") as out:
+        busy, total = _machine_cpu()
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "ffsat_drake.run", *args, "--out", out],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
+        wall = time.perf_counter() - start
+        busy_after, total_after = _machine_cpu()
+        with open(Path(out) / "summary.csv") as f:
+            scenarios = sum(float(row["wall_time"]) for row in csv.DictReader(f))
+    machine = (busy_after - busy) / (total_after - total) * os.cpu_count()
+    return {"wall": wall, "scenarios": scenarios, "machine_busy": machine}
+
+
+def _vm_kib(field: str) -> float:
+    """A field of /proc/self/status (VmRSS, VmHWM) in KiB; NaN where there is none."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return float(line.split()[1])
+    except OSError:
+        pass
+    return float("nan")
+
+
+def child_simulate(duration: float) -> None:
+    """In a fresh process: simulate scenario 6 for ``duration`` s; print wall, CPU and memory:
+    ru_maxrss (the process's peak, pydrake's import included) and the peak while simulate()
+    ran (VmHWM after resetting it through /proc/self/clear_refs, Linux)."""
+    from ffsat_drake.simulation import simulate
+
+    scenario = _scenario(duration)
+    rss_before = _vm_kib("VmRSS")
+    try:
+        Path("/proc/self/clear_refs").write_text("5")  # resets VmHWM to the current RSS
+    except OSError:
+        pass
+    cpu, start = time.process_time(), time.perf_counter()
+    results = simulate(scenario)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    arrays = sum(v.nbytes for v in results.values() if isinstance(v, np.ndarray))
+    print(
+        json.dumps(
+            {
+                "wall": wall,
+                "cpu": cpu,
+                "maxrss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                "rss_before_mib": rss_before / 1024,
+                "peak_during_mib": _vm_kib("VmHWM") / 1024,
+                "results_mib": arrays / 2**20,
+            }
+        )
+    )
+
+
+def duration_scaling(durations, *, repeat: int) -> dict:
+    """child_simulate() per duration (``repeat`` times, the fastest kept), and the least-squares
+    line CPU = a + b T through them (CPU time: less disturbed by other users than wall time)."""
+    out = {}
+    for duration in durations:
+        runs = []
+        for _ in range(repeat):
+            child = subprocess.run(
+                [sys.executable, __file__, "--child-simulate", str(duration)],
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            runs.append(json.loads(child.stdout.strip().splitlines()[-1]))
+        out[duration] = min(runs, key=lambda r: r["wall"])
+    T = np.array(list(out))
+    cpu = np.array([r["cpu"] for r in out.values()])
+    slope, intercept = np.polyfit(T, cpu, 1)
+    fit = {
+        "slope": float(slope),
+        "intercept": float(intercept),
+        "max_residual": float(np.max(np.abs(cpu - (intercept + slope * T)) / cpu)),
+    }
+    return {"runs": out, "fit": fit}
+
+
+# ---------------------------------------------------------------------------------------------
+# Report.
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}g}"
+
+
+def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple[str, list[str]]:
+    header, lines, verdicts = [], [], []
+
+    def verdict(name, ok, text):
+        verdicts.append(f"| {name} | {text} | {'met' if ok else 'NOT met'} |")
+
+    header += [
+        "# Speed benchmark: the project against its C++ floor, scipy and itself",
+        "",
+        f"Measured {m['date']} by `{command}` (each number the minimum of {m['repeat']} repeats).",
+        "",
+        f"- machine: {platform.node()}, {_cpu_model()}, {os.cpu_count()} logical CPU(s), "
+        f"{platform.system()} {platform.release()}",
+        f"- load average (1, 5, 15 min) before: {load_before}; after: {load_after} (the "
+        "machine is shared: other work raises it and slows every number here)",
+        f"- versions: Python {platform.python_version()}, drake {_version('drake')}, numpy "
+        f"{_version('numpy')}, scipy {_version('scipy')}, ffsat_drake {_version('ffsat_drake')}",
+        f"- scenario {SCENARIO} (δ0 = 1e-2, δ1 = 1e-3, δu = 1e-2: every noise channel drawn at "
+        "1 ms), 7 loggers at 10 ms, the default integrator (scenarios.default_simulator_config)",
+        "",
+    ]
+    c = m["controller_us"]
+    lines += [
+        "## One controller evaluation",
+        "",
+        "| mode | us per evaluation |",
+        "|---|---|",
+        f"| continuous (actuation output after an input change) | {_fmt(c['continuous'])} |",
+        f"| sampled (periodic update after an input change) | {_fmt(c['sampled'])} |",
+        "",
+    ]
+    lp = m["loop"]
+    ratio = lp["sampled"]["per_sim_s"] / lp["floor"]["per_sim_s"]
+    lines += [
+        f"## The loop ({m['loop_duration']:g} s simulated, AdvanceTo only)",
+        "",
+        "| diagram | ms per simulated s | real-time factor | integrator steps per s | ratio to "
+        "the floor |",
+        "|---|---|---|---|---|",
+    ]
+    for key, label in (
+        ("floor", "FLOOR: C++ stand-in replaying the torques, ZOH 1 ms"),
+        ("sampled", "project, sampled 1 ms (default)"),
+        ("continuous", "project, continuous"),
+    ):
+        r = lp[key]
+        lines.append(
+            f"| {label} | {_fmt(r['per_sim_s'] * 1e3)} | {_fmt(r['rtf'])} | "
+            f"{r['steps_per_s']:.0f} | {r['per_sim_s'] / lp['floor']['per_sim_s']:.2f} |"
+        )
+    lines += [
+        "",
+        f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the project's Python "
+        f"(controller, trajectory, their callbacks) adds {_fmt(lp['python_per_tick_us'])} us in "
+        f"the loop. The 1.5x target leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for "
+        "all of the Python. The floor's plant state after the run differs from the project's "
+        f"by {lp['floor']['state_difference']:.1e} (the replay reproduces the trajectory).",
+        "",
+    ]
+    verdict(
+        "project / floor per simulated s (sampled 1 ms, noise, logging)",
+        ratio <= TARGETS["floor_ratio"],
+        f"{ratio:.2f}x (target <= {TARGETS['floor_ratio']}x)",
+    )
+    sc, ss = m["scipy"]["continuous"], m["scipy"]["sampled"]
+    speedup = ss["per_sim_s"] / m["simulate"]["sampled"]
+    speedup_c = sc["per_sim_s"] / m["simulate"]["continuous"]
+    lines += [
+        "## Against the scipy baseline",
+        "",
+        "The loop a user would otherwise write: `tests/paper_reference.py` (numpy, the paper's "
+        "equations and coordinates) closed with the decoupling law and integrated by scipy's "
+        "`solve_ivp` (RK45, rtol 1e-9, atol 1e-12), scenario 0. Continuous: the law inside the "
+        f"right-hand side, {sc['duration']:g} s, {sc['rhs_evaluations']} right-hand-side "
+        f"evaluations, path within {sc['agreement_m']:.1e} m of the project's continuous run. "
+        "Sampled: at every 1 ms tick read the state, add the (numpy) noise, compute u, integrate "
+        f"the tick with one solve_ivp, {ss['duration']:g} s, {ss['rhs_evaluations']} "
+        f"evaluations, path within {ss['agreement_m']:.1e} m of the project's sampled run. "
+        "Against `simulate()` (build, loop, post-processing).",
+        "",
+        "| run | s per simulated s | scipy / project |",
+        "|---|---|---|",
+        f"| scipy, continuous law | {_fmt(sc['per_sim_s'])} | |",
+        f"| project, continuous law (scenario 0) | {_fmt(m['simulate']['continuous'])} | "
+        f"{speedup_c:.1f}x |",
+        f"| scipy, sampled 1 ms with noise draws | {_fmt(ss['per_sim_s'])} | |",
+        f"| project, sampled 1 ms, noise, logging (scenario {SCENARIO}, the default) | "
+        f"{_fmt(m['simulate']['sampled'])} | {speedup:.1f}x |",
+        "",
+    ]
+    verdict(
+        "faster than the scipy reference",
+        speedup >= TARGETS["scipy_speedup"],
+        f"{speedup:.1f}x sampled vs sampled (the default run); continuous vs continuous "
+        f"{speedup_c:.1f}x (target >= {TARGETS['scipy_speedup']:g}x)",
+    )
+    r = m["runner"]
+    lines += [
+        "## The runner: start-up, 1 -> 2 processes, the full run",
+        "",
+        "`python -m ffsat_drake.run ... --out TMP` as a subprocess. 'scenarios' = the "
+        "scenarios' own simulation time summed (summary.csv's wall_time); 'machine busy' = "
+        f"cores the whole machine kept busy meanwhile (of {os.cpu_count()}; this run and anyone "
+        "else's work).",
+        "",
+        "| command | wall [s] | scenarios [s] | machine busy [cores] |",
+        "|---|---|---|---|",
+    ]
+    for label, key in (
+        ("start-up: `--scenarios 0 1 --duration 0.01 --jobs 1`", "startup_jobs1"),
+        ("start-up: `--scenarios 0 1 --duration 0.01 --jobs 2` (pool)", "startup_jobs2"),
+        (f"`{r['even_args']} --jobs 1`", "even_jobs1"),
+        (f"`{r['even_args']} --jobs 2`", "even_jobs2"),
+        ("full default run (9 x 100 s, figures, --jobs 2)", "full_jobs2"),
+        ("full run with `--jobs 1`", "full_jobs1"),
+    ):
+        if key in r:
+            x = r[key]
+            lines.append(
+                f"| {label} | {x['wall']:.2f} | {x['scenarios']:.2f} | {x['machine_busy']:.2f} |"
+            )
+    even = r["even_jobs1"]["wall"] / r["even_jobs2"]["wall"]
+    lines += [
+        "",
+        f"The pool's start-up costs {r['startup_jobs2']['wall'] - r['startup_jobs1']['wall']:.2f} "
+        f"s over a serial run. The even workload gives {even:.2f}x from 1 to 2 processes"
+        + (
+            f"; the full run {r['full_jobs1']['wall'] / r['full_jobs2']['wall']:.2f}x, which "
+            "cannot exceed 9/5 = 1.8x: 9 equal scenarios on 2 workers take 5 rounds against 9"
+            if "full_jobs2" in r
+            else ""
+        )
+        + ". The parent process also draws the figures while the workers run.",
+        "",
+    ]
+    if "full_jobs2" in r:
+        verdict(
+            "full default nine-scenario run",
+            r["full_jobs2"]["wall"] <= TARGETS["full_run"],
+            f"{r['full_jobs2']['wall']:.1f} s (target <= {TARGETS['full_run']:g} s)",
+        )
+    verdict(
+        "--jobs 2 over --jobs 1",
+        even >= TARGETS["jobs_speedup"],
+        f"{even:.2f}x on {r['even_args']} (machine busy {r['even_jobs2']['machine_busy']:.2f} "
+        "cores"
+        + (
+            f"; full run {r['full_jobs1']['wall'] / r['full_jobs2']['wall']:.2f}x, bound 1.8x"
+            if "full_jobs2" in r
+            else ""
+        )
+        + f"; target >= {TARGETS['jobs_speedup']}x)",
+    )
+    d, fit = m["durations"]["runs"], m["durations"]["fit"]
+    first, last = min(d), max(d)
+    rss_growth = d[last]["peak_during_mib"] - d[first]["peak_during_mib"]
+    results_growth = d[last]["results_mib"] - d[first]["results_mib"]
+    lines += [
+        "## Duration and memory",
+        "",
+        f"`simulate()` of scenario {SCENARIO} (build, loop, post-processing) in a fresh child "
+        "process per duration: `ru_maxrss` is the child's peak RSS, pydrake's import included; "
+        "'peak in simulate' is the peak while simulate() ran (VmHWM, reset before it).",
+        "",
+        "| simulated [s] | wall [s] | CPU [s] | ms per simulated s | ru_maxrss [MiB] | RSS "
+        "before [MiB] | peak in simulate [MiB] | result arrays [MiB] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for k, v in d.items():
+        lines.append(
+            f"| {k:g} | {v['wall']:.2f} | {v['cpu']:.2f} | {v['wall'] / k * 1e3:.1f} | "
+            f"{v['maxrss_mib']:.0f} | {v['rss_before_mib']:.0f} | {v['peak_during_mib']:.0f} | "
+            f"{v['results_mib']:.1f} |"
+        )
+    lines += [
+        "",
+        f"Least squares: CPU = {fit['intercept']:.2f} s + {fit['slope'] * 1e3:.1f} ms x "
+        f"(simulated s), largest residual {fit['max_residual'] * 100:.1f} % of the CPU time.",
+        "",
+    ]
+    verdict(
+        "cost linear in duration",
+        fit["max_residual"] <= TARGETS["linearity"],
+        f"CPU = {fit['intercept']:.2f} s + {fit['slope'] * 1e3:.1f} ms/s x T, largest residual "
+        f"{fit['max_residual'] * 100:.1f} % over {', '.join(f'{k:g}' for k in d)} s (target: "
+        f"within {TARGETS['linearity'] * 100:.0f} % of a line)",
+    )
+    verdict(
+        "memory does not grow beyond the logs",
+        rss_growth <= 3 * results_growth + 2.0,
+        f"peak in simulate +{rss_growth:.1f} MiB from {first:g} to {last:g} s, the result "
+        f"arrays +{results_growth:.1f} MiB (target: within 3x the arrays + 2 MiB: the logs and "
+        "their copies only)",
+    )
+    targets = ["## Targets", "", "| target | measured | verdict |", "|---|---|---|", *verdicts]
+    return "\n".join(header + targets + [""] + lines) + "\n", verdicts
+
+
+def write_results(path: Path, text: str) -> None:
+    """Writes ``text`` above the marker line of ``path``, keeping what is below it."""
+    kept = "\n"
+    if path.exists() and MARKER in path.read_text():
+        kept = path.read_text().split(MARKER, 1)[1]
+    path.write_text(text + "\n" + MARKER + kept)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short runs, no full run (~1 min)")
+    parser.add_argument("--repeat", type=int, help="repeats per measurement (3; --quick: 2)")
+    parser.add_argument(
+        "--out", type=Path, default=RESULTS, help=f"the report to write ({RESULTS.name})"
+    )
+    parser.add_argument("--child-simulate", type=float, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child_simulate is not None:
+        child_simulate(args.child_simulate)
+        return 0
+    repeat = args.repeat or (2 if args.quick else 3)
+    load_before = _load()
+    m = {
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "repeat": repeat,
+        "loop_duration": 2.0 if args.quick else 10.0,
+    }
+    step = lambda text: print(f"[{time.strftime('%H:%M:%S')}] {text}", flush=True)  # noqa: E731
+    step("controller evaluations")
+    n = 2000 if args.quick else 5000
+    m["controller_us"] = {
+        mode: controller_evaluation_us(mode, n=n, repeat=repeat + 2)
+        for mode in ("continuous", "sampled")
+    }
+    step("the loop and its floor")
+    m["loop"] = loop_and_floor(duration=m["loop_duration"], repeat=repeat)
+    step("simulate() per simulated second")
+    m["simulate"] = {
+        "sampled": simulate_per_sim_s(
+            duration=m["loop_duration"], repeat=repeat, controller="sampled", scenario_id=SCENARIO
+        ),
+        "continuous": simulate_per_sim_s(
+            duration=m["loop_duration"], repeat=repeat, controller="continuous", scenario_id=0
+        ),
+    }
+    step("scipy baselines")
+    m["scipy"] = {
+        "continuous": scipy_baseline(
+            mode="continuous", duration=0.5 if args.quick else 2.0, repeat=max(1, repeat - 1)
+        ),
+        "sampled": scipy_baseline(mode="sampled", duration=0.1 if args.quick else 0.5, repeat=1),
+    }
+    durations = (5.0, 10.0, 20.0) if args.quick else (25.0, 50.0, 100.0)
+    step(f"durations {durations}")
+    m["durations"] = duration_scaling(durations, repeat=1 if args.quick else 2)
+    step("the runner")
+    even = ["--scenarios", *map(str, range(4 if args.quick else 8))]
+    even += ["--duration", "10" if args.quick else "25"]
+    runner = {"even_args": " ".join(["--scenarios", even[1] + "-" + even[-3], *even[-2:]])}
+    startup = ["--scenarios", "0", "1", "--duration", "0.01"]
+    for jobs in ("1", "2"):
+        runner[f"startup_jobs{jobs}"] = min(
+            (run_cli([*startup, "--jobs", jobs]) for _ in range(repeat)), key=lambda x: x["wall"]
+        )
+        runner[f"even_jobs{jobs}"] = run_cli([*even, "--jobs", jobs])
+    if not args.quick:
+        step("the full default run, then with --jobs 1")
+        runner["full_jobs2"] = run_cli([])
+        runner["full_jobs1"] = run_cli(["--jobs", "1"])
+    m["runner"] = runner
+    command = "python benchmarks/bench_speed.py" + "".join(
+        f" {a}" for a in (argv if argv is not None else sys.argv[1:])
+    )
+    text, verdicts = report(m, command=command, load_before=load_before, load_after=_load())
+    print()
+    print("\n".join(["| target | measured | verdict |", "|---|---|---|", *verdicts]))
+    write_results(args.out, text)
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
