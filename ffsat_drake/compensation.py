@@ -23,14 +23,20 @@ most, and evaluates no compensation. Two are here, selected per scenario by
 The Kalman filter passes the base state (measured without noise in the paper's model, eq. 40)
 through; the low-pass filter cannot (:class:`StateLowPassFilter`).
 
-What they do, in one paragraph (the numbers are in the README section proposed by issue 9 and in
-``docs/images/compensation.png``): with the paper's gains the tracking loop crosses over at
-≈ 50 rad/s, but its position loop (Kp/Kd = 0.2 rad/s) passes the low-frequency part of the
-position noise straight into e. A filter that uses the sensors alone cannot remove noise below
-0.2 rad/s without removing the signal too: the low-pass filter leaves the noise-induced error
-unchanged (to first order, for any cut-off) and adds a tracking lag ∝ 1/cut-off, while it
-smooths the commanded torque. The Kalman filter adds information the sensors lack — the torque
-is known, so is the acceleration — and averages the measurements over a long window without lag.
+What they do (20 seeds per scenario, 30 s runs, ``docs/images/compensation.png``): with the
+paper's gains the tracking loop crosses over at ≈ 50 rad/s, but its position loop
+(Kp/Kd = 0.2 rad/s) passes the low-frequency part of the position noise into e, averaged over
+its ~5 s memory. A filter of the sensors alone cannot remove noise below 0.2 rad/s without
+delaying the signal too: the low-pass filter leaves the noise-induced error unchanged (to first
+order, for any cut-off; measured x0.92-0.94 in scenarios 4-6) and adds a tracking lag ∝ 1/ω_c
+(2.1e-4 m at 200 rad/s, which dominates every scenario: x1.5 in 4-6, x11-139 elsewhere), while it
+smooths the commanded torque (x0.31). The Kalman filter adds what the sensors lack — the torque
+is known, hence the acceleration — and has no lag; but with the motion known up to the initial
+angles and rates, its error is that of a line fit through the samples so far, which beats the
+loop's own averaging only slowly (steady state, scenario 4: 4.2e-5 rad against the loop's
+~6.5e-5 rad; measured x0.86 in the tracking deviation of scenario 4, 95 % interval 0.69-1.07,
+x0.92-1.12 elsewhere, worse in scenario 2; over the paper's 100 s, 6 seeds of scenario 4:
+x0.375, 0.31-0.46). What it removes at once is the torque jitter: x4e-4 in scenario 4.
 """
 
 from __future__ import annotations
@@ -81,10 +87,14 @@ Measured: in the noiseless closed loop the filter's one-step prediction from the
 (RMS, as an acceleration over the 1 ms step) during the first second (the start-up transient,
 when the filter's gains are still large anyway), 3.5e-11 over 1-5 s and 4.8e-12 after 5 s; the
 larger model error of a noisy run is that of the acceleration evaluated at the estimate instead
-of the true state: 1.1e-6-5.2e-6 rad/s² per 1e-4 rad of error in the angles. On scenario 4
-(30 s, seed 1004, RMS deviation from the noiseless run over t >= 18 s) σ_m = 1e-4 gives
-1.06e-4 m, 1e-5 gives 5.33e-5 m, 1e-6 gives 5.29e-5 m (no compensation: 1.77e-4 m): 1e-5 is
-the largest value with the full benefit, 2-10 times the model error it has to cover."""
+of the true state: 1.1e-6-5.2e-6 rad/s² per 1e-4 rad of error in the angles (to first order
+in the covariance through the linearisation, :meth:`JointKalmanFilter.jacobian`). On scenario 4
+(30 s, seeds 1004-6004, RMS deviation from the noiseless run over t >= 18 s, geometric mean of
+the reduction against no compensation) σ_m = 1e-4 gives x1.12, 1e-5 x1.19, 1e-6 x1.27 (the
+smallest single-seed values 0.66, 0.42, 0.44): a smaller σ_m lengthens the filter's memory
+(the steady state of the Riccati equation for scenario 4 at σ_m = 1e-5: angle errors of
+4.2e-5 rad, a memory of ~19 s), which few 30 s runs use, at the price of trusting the model
+more. 1e-5 stays 2-10 times above the model errors measured above."""
 
 JACOBIAN_TICKS = 10
 """:class:`JointKalmanFilter` refreshes its linearisation every this many ticks (10 ms): it
@@ -298,7 +308,9 @@ class JointKalmanFilter(LeafSystem):
     follows the linearisation: P⁻ = Φ P Φᵀ + Q, Φ = I + A h + A² h²/2, A = [[0, I], [F]],
     F = [∂a/∂q_r, ∂a/∂q̇_r] by finite differences every :data:`JACOBIAN_TICKS` ticks
     (:meth:`jacobian`; along the paper's path the error dynamics have modes of −0.1 to +0.1 1/s
-    that a double-integrator covariance would ignore); K = P⁻ (P⁻ + R)⁻¹, P = (I − K) P⁻, from
+    that a double-integrator covariance would ignore: with that covariance the 100 s runs of
+    scenario 4 kept x0.53 of the uncompensated error instead of x0.375, 6 seeds, while the 30 s
+    campaign could not tell the two apart); K = P⁻ (P⁻ + R)⁻¹, P = (I − K) P⁻, from
     P_0 = R: the first gains average the first samples (K = 1/(k + 1) on the angles while Q is
     negligible) and, with Φ and Q frozen, the gains converge to the steady state of the
     discrete algebraic Riccati equation (:func:`steady_state_gain`).
@@ -308,7 +320,8 @@ class JointKalmanFilter(LeafSystem):
     standard error of a line fit, ≈ 2 σ_q / √N after N samples (1e-4 rad after 10 s at
     δ0 = 1e-2), while the uncompensated loop averages the position noise over its ~5 s memory
     (Kp/Kd = 0.2 rad/s). The gain in tracking error is therefore modest and grows slowly with
-    the run (:mod:`ffsat_drake.compensation` module docstring); the commanded torque, which the
+    the run: scenario 4, x0.86 at 30 s (not significant over 20 seeds), x0.375 at 100 s
+    (:mod:`ffsat_drake.compensation` module docstring); the commanded torque, which the
     raw noise makes jitter by 0.3 N·m at δ0 = 1e-2, becomes smooth. Torque noise (δu) makes the
     acceleration uncertain and the filter lean on the sensors again.
 
@@ -354,7 +367,9 @@ class JointKalmanFilter(LeafSystem):
         torque: how the torque varies between two ticks: "held" (a sampled controller whose
             period is a multiple of ``period``: the value read at a tick acted since the last
             one) or "linear" (a continuous controller: interpolated between the values read at
-            the last tick and this one).
+            the last tick and this one; an approximation — without noise the loop then leaves
+            the closed-form error dynamics by up to 1.3e-4 m from the paper's start and
+            9.7e-4 m from a 1.7 m offset, against 2.2e-5 and 1.4e-4 m with a sampled controller).
 
         Raises:
             ValueError: an argument is out of range (the message names it and its value).
@@ -624,18 +639,22 @@ class JointKalmanFilter(LeafSystem):
 
 
 def steady_state_gain(
-    *, R: npt.ArrayLike, Q: npt.ArrayLike, period: float
+    *, R: npt.ArrayLike, Q: npt.ArrayLike, period: float, transition: npt.ArrayLike | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """(K, P⁻): the steady-state Kalman gain and prior covariance of the joint model
-    x(k+1) = Φ x(k) + w, z = x + n (Φ = [[I, hI], [0, I]], cov w = Q, cov n = R), from the
-    discrete algebraic Riccati equation (``pydrake.math.DiscreteAlgebraicRiccatiEquation`` on
-    the dual problem: A = Φᵀ, B = Cᵀ = I). R must be positive definite."""
+    x(k+1) = Φ x(k) + w, z = x + n (cov w = Q, cov n = R; Φ = ``transition``, by default the
+    double integrator [[I, hI], [0, I]] with h = ``period``), from the discrete algebraic
+    Riccati equation (``pydrake.math.DiscreteAlgebraicRiccatiEquation`` on the dual problem:
+    A = Φᵀ, B = Cᵀ = I). R must be positive definite."""
     from pydrake.math import DiscreteAlgebraicRiccatiEquation
 
     R, Q = np.asarray(R, dtype=float), np.asarray(Q, dtype=float)
     m = R.shape[0]
     n = m // 2
-    phi = np.block([[np.eye(n), period * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+    if transition is None:
+        phi = np.block([[np.eye(n), period * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+    else:
+        phi = np.asarray(transition, dtype=float)
     P_minus = DiscreteAlgebraicRiccatiEquation(A=phi.T, B=np.eye(m), Q=Q, R=R)
     return np.linalg.solve(P_minus + R, P_minus).T, P_minus
 
@@ -858,8 +877,8 @@ def comparison_markdown(rows: Iterable[dict]) -> str:
         if row["compensation"] == "none" or not math.isfinite(r):
             return "–"
         low, high = row[f"{metric}_ratio_low"], row[f"{metric}_ratio_high"]
-        interval = f" ({low:.2f}–{high:.2f})" if math.isfinite(low) else ""
-        return f"{r:.2f}{interval}"
+        interval = f" ({low:.3g}–{high:.3g})" if math.isfinite(low) else ""
+        return f"{r:.3g}{interval}"
 
     lines = [
         "| scenario | δ0, δ1, δu | compensation | seeds | deviation [m] | × none | noise part [m] "
