@@ -213,6 +213,51 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     return builder.Build()
 
 
+def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float):
+    """A Python LeafSystem with the controller's ports that makes, at every tick, the pydrake
+    calls the decoupling law cannot do without (both inputs, SetPositionsAndVelocities into its
+    own plant context, the five plant queries, three discrete groups written) and no
+    arithmetic; it holds the replayed torques. What any Python controller of this law costs."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+    from pydrake.systems.framework import LeafSystem
+
+    from ffsat_drake.plant import end_effector_frame, make_satellite_plant
+
+    class PythonMinimum(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._plant = make_satellite_plant()
+            self._plant_context = self._plant.CreateDefaultContext()  # a benchmark: one context
+            self._E, self._W = end_effector_frame(self._plant), self._plant.world_frame()
+            self._x = self.DeclareVectorInputPort("estimated_state", 19)
+            self._d = self.DeclareVectorInputPort("desired_trajectory", 9)
+            self._held = [self.DeclareDiscreteState(n) for n in (3, 6, 1)]
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            names = ("actuation", "tracking_error", "condition_number")
+            for name, index in zip(names, self._held, strict=True):
+                self.DeclareStateOutputPort(name, index)
+
+        def _update(self, context, discrete_state):
+            plant, pc, E, W, p = self._plant, self._plant_context, self._E, self._W, _P_EoE
+            x = self._x.Eval(context)
+            self._d.Eval(context)
+            plant.SetPositionsAndVelocities(pc, x)
+            plant.CalcPointsPositions(pc, E, p, W)
+            plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, E, p, W, W)
+            plant.CalcBiasTranslationalAcceleration(pc, JacobianWrtVariable.kV, E, p, W, W)
+            plant.CalcMassMatrix(pc)
+            plant.CalcBiasTerm(pc)
+            k = min(round(context.get_time() / period), values.shape[1] - 1)
+            held = values[:, k]
+            for index, part in zip(self._held, (held[:3], held[3:9], held[9:]), strict=True):
+                discrete_state.set_value(index, part)
+
+    return PythonMinimum()
+
+
+_P_EoE = np.zeros((3, 1))
+
+
 def time_loop(scenario, controller=None) -> dict:
     """Builds the scenario's diagram (with ``controller`` instead of the project's, if given)
     and times AdvanceTo alone."""
@@ -239,13 +284,14 @@ def loop_and_floor(*, duration: float, repeat: int) -> dict:
     sampled, continuous = _scenario(duration, "sampled"), _scenario(duration, "continuous")
     times, values = record_commands(sampled)
     nx = make_satellite_plant().num_multibody_states()
-    runs = {"sampled": [], "floor": [], "continuous": []}
+    runs = {"sampled": [], "floor": [], "python_minimum": [], "continuous": []}
+    period = sampled.control_period
     for _ in range(repeat):
         runs["floor"].append(
-            time_loop(
-                sampled,
-                cpp_stand_in(nx=nx, times=times, values=values, period=sampled.control_period),
-            )
+            time_loop(sampled, cpp_stand_in(nx=nx, times=times, values=values, period=period))
+        )
+        runs["python_minimum"].append(
+            time_loop(sampled, python_minimum(times=times, values=values, period=period))
         )
         runs["sampled"].append(time_loop(sampled))
         runs["continuous"].append(time_loop(continuous))
@@ -260,11 +306,10 @@ def loop_and_floor(*, duration: float, repeat: int) -> dict:
         }
     drift = np.abs(runs["floor"][0]["x_final"] - runs["sampled"][0]["x_final"]).max()
     out["floor"]["state_difference"] = float(drift)
-    ticks = duration / sampled.control_period
-    out["python_per_tick_us"] = (
-        (out["sampled"]["per_sim_s"] - out["floor"]["per_sim_s"]) * duration / ticks * 1e6
-    )
-    out["floor_per_tick_us"] = out["floor"]["per_sim_s"] * duration / ticks * 1e6
+    per_tick = {key: out[key]["per_sim_s"] * period * 1e6 for key in runs}  # us per tick
+    out["floor_per_tick_us"] = per_tick["floor"]
+    out["python_per_tick_us"] = per_tick["sampled"] - per_tick["floor"]
+    out["python_minimum_per_tick_us"] = per_tick["python_minimum"] - per_tick["floor"]
     return out
 
 
@@ -451,20 +496,20 @@ def child_simulate(duration: float) -> None:
 
 
 def duration_scaling(durations, *, repeat: int) -> dict:
-    """child_simulate() per duration (``repeat`` times, the fastest kept), and the least-squares
-    line CPU = a + b T through them (CPU time: less disturbed by other users than wall time)."""
-    out = {}
-    for duration in durations:
-        runs = []
-        for _ in range(repeat):
+    """child_simulate() per duration, the durations interleaved ``repeat`` times (the least
+    CPU kept), and the least-squares line CPU = a + b T through them (CPU time: less disturbed
+    by other users than wall time)."""
+    runs = {duration: [] for duration in durations}
+    for _ in range(repeat):
+        for duration in durations:
             child = subprocess.run(
                 [sys.executable, __file__, "--child-simulate", str(duration)],
                 check=True,
                 capture_output=True,
                 text=True,
             )
-            runs.append(json.loads(child.stdout.strip().splitlines()[-1]))
-        out[duration] = min(runs, key=lambda r: r["wall"])
+            runs[duration].append(json.loads(child.stdout.strip().splitlines()[-1]))
+    out = {duration: min(r, key=lambda x: x["cpu"]) for duration, r in runs.items()}
     T = np.array(list(out))
     cpu = np.array([r["cpu"] for r in out.values()])
     slope, intercept = np.polyfit(T, cpu, 1)
@@ -526,6 +571,7 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
     ]
     for key, label in (
         ("floor", "FLOOR: C++ stand-in replaying the torques, ZOH 1 ms"),
+        ("python_minimum", "Python stand-in: the law's pydrake calls only, no arithmetic"),
         ("sampled", "project, sampled 1 ms (default)"),
         ("continuous", "project, continuous"),
     ):
@@ -536,11 +582,15 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         )
     lines += [
         "",
-        f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the project's Python "
-        f"(controller, trajectory, their callbacks) adds {_fmt(lp['python_per_tick_us'])} us in "
-        f"the loop. The 1.5x target leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for "
-        "all of the Python. The floor's plant state after the run differs from the project's "
-        f"by {lp['floor']['state_difference']:.1e} (the replay reproduces the trajectory).",
+        f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the 1.5x target "
+        f"leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for all of the Python. The "
+        "project's Python (controller, trajectory, their callbacks) adds "
+        f"{_fmt(lp['python_per_tick_us'])} us; the Python stand-in, which only makes the "
+        "pydrake calls the law needs (both inputs, the Python trajectory among them, "
+        "SetPositionsAndVelocities, five plant queries, the hold), already adds "
+        f"{_fmt(lp['python_minimum_per_tick_us'])} us. The floor's plant state after the run "
+        f"differs from the project's by {lp['floor']['state_difference']:.1e} (the replay "
+        "reproduces the trajectory: same steps, same events).",
         "",
     ]
     verdict(
@@ -736,17 +786,18 @@ def main(argv=None) -> int:
     }
     durations = (5.0, 10.0, 20.0) if args.quick else (25.0, 50.0, 100.0)
     step(f"durations {durations}")
-    m["durations"] = duration_scaling(durations, repeat=1 if args.quick else 2)
+    m["durations"] = duration_scaling(durations, repeat=1 if args.quick else 3)
     step("the runner")
     even = ["--scenarios", *map(str, range(4 if args.quick else 8))]
     even += ["--duration", "10" if args.quick else "25"]
     runner = {"even_args": " ".join(["--scenarios", even[1] + "-" + even[-3], *even[-2:]])}
     startup = ["--scenarios", "0", "1", "--duration", "0.01"]
-    for jobs in ("1", "2"):
-        runner[f"startup_jobs{jobs}"] = min(
-            (run_cli([*startup, "--jobs", jobs]) for _ in range(repeat)), key=lambda x: x["wall"]
-        )
-        runner[f"even_jobs{jobs}"] = run_cli([*even, "--jobs", jobs])
+    measured = {}
+    for _ in range(repeat if args.quick else 2):  # alternated, the fastest kept
+        for jobs in ("1", "2"):
+            for key, cli in (("startup", startup), ("even", even)):
+                measured.setdefault(f"{key}_jobs{jobs}", []).append(run_cli([*cli, "--jobs", jobs]))
+    runner.update({key: min(x, key=lambda r: r["wall"]) for key, x in measured.items()})
     if not args.quick:
         step("the full default run, then with --jobs 1")
         runner["full_jobs2"] = run_cli([])
