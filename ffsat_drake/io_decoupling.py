@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import numpy.typing as npt
 from pydrake.common.value import AbstractValue
-from pydrake.math import inv
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
@@ -99,7 +99,7 @@ class InputOutputDecouplingController(LeafSystem):
     u, [e; ė] and cond are three discrete state groups, refreshed from the inputs at
     initialization and every ``control_period`` seconds, offset 0, and output as they are).
 
-    cond₂(Ḡ) = σ_max/σ_min is computed in closed form (:func:`_solve_3x3`), to the accuracy of
+    cond₂(Ḡ) = σ_max/σ_min is computed in closed form (:func:`_decoupling_law`), to the accuracy of
     an SVD except where two singular values of Ḡ nearly coincide (then ≲ 1e-8 relative).
 
     Raises SingularityError (from the output evaluation or the discrete update, hence from
@@ -162,39 +162,35 @@ class InputOutputDecouplingController(LeafSystem):
         self._frame_W = plant.world_frame()
         self._p_EoE = np.zeros((3, 1))
         self._q_r_indices = joint_position_indices(plant)
-        self._v = slice(plant.num_positions(), plant.num_multibody_states())
         nx = plant.num_multibody_states()
         nu = plant.num_actuators()
-        # Layout of the computed result [u, e, ė, cond].
-        self._u = slice(0, nu)
-        self._err = slice(nu, nu + TRACKING_ERROR_SIZE)
-        self._cond = slice(nu + TRACKING_ERROR_SIZE, nu + TRACKING_ERROR_SIZE + 1)
-        nresult = nu + TRACKING_ERROR_SIZE + 1
 
         self._estimated_state_input = self.DeclareVectorInputPort("estimated_state", nx)
         self._desired_trajectory_input = self.DeclareVectorInputPort(
             "desired_trajectory", DESIRED_TRAJECTORY_SIZE
         )
 
-        # [u, e, ė, cond] and the controller's own plant context they are computed in, one
-        # pair per root context (as Drake's C++ InverseDynamics keeps its plant context),
-        # recomputed only when either input changes (not when only time does).
-        self._result_cache = self.DeclareCacheEntry(
-            "u, e, edot, cond(Gbar) and the plant context at the estimated state",
+        # The controller's own plant context and its [u, e, ė, cond] result, one pair per root
+        # context (as Drake's C++ InverseDynamics keeps its plant context). Continuous mode
+        # computes it here, once per change of either input (not when only time changes);
+        # sampled mode computes into it from the update event, so it is scratch there.
+        self._workspace_cache = self.DeclareCacheEntry(
+            "the plant context at the estimated state and u, e, edot, cond(Gbar)",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(
-                    _Workspace(plant.CreateDefaultContext(), np.zeros(nresult))
+                    _Workspace(plant.CreateDefaultContext(), nu + TRACKING_ERROR_SIZE + 1)
                 ),
-                calc=self._calc_result,
+                calc=self._calc_result if mode == "continuous" else lambda context, value: None,
             ),
-            prerequisites_of_calc={
-                self._estimated_state_input.ticket(),
-                self._desired_trajectory_input.ticket(),
-            },
+            prerequisites_of_calc=(
+                {self._estimated_state_input.ticket(), self._desired_trajectory_input.ticket()}
+                if mode == "continuous"
+                else {self.nothing_ticket()}
+            ),
         )
 
         if mode == "continuous":
-            source = {self._result_cache.ticket()}
+            source = {self._workspace_cache.ticket()}
             self._actuation_output = self.DeclareVectorOutputPort(
                 "actuation", nu, self._calc_actuation, prerequisites_of_calc=source
             )
@@ -263,95 +259,102 @@ class InputOutputDecouplingController(LeafSystem):
 
     # Calculations.
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
-        """Computes [u, e, ė, cond(Ḡ)] (eqs. 28-39) from the two inputs."""
-        workspace = value.get_mutable_value()
+        """The continuous mode's cache entry calculation."""
+        self._compute(context, value.get_mutable_value())
+
+    def _compute(self, context: Context, workspace: _Workspace) -> None:
+        """Computes [u, e, ė, cond(Ḡ)] (eqs. 28-39) from the two inputs into ``workspace``."""
         x = self._estimated_state_input.Eval(context)
         # Drake aborts on a non-finite state; a sum is non-finite iff an entry is (sum of a list:
         # cheaper than numpy's reductions at this size).
         if not math.isfinite(sum(x.tolist())):
-            self._raise(context, x[self._q_r_indices], f"non-finite estimated state {x.tolist()}")
+            self._raise(context, x, f"non-finite estimated state {x.tolist()}")
         desired = self._desired_trajectory_input.Eval(context)
         plant, plant_context = self._plant, workspace.plant_context
-        plant.SetPositionsAndVelocities(plant_context, x)
         frame_E, frame_W, p_EoE, kV = self._frame_E, self._frame_W, self._p_EoE, _KV
-        p_WE = plant.CalcPointsPositions(plant_context, frame_E, p_EoE, frame_W)[:, 0]
-        J = plant.CalcJacobianTranslationalVelocity(
-            plant_context, kV, frame_E, p_EoE, frame_W, frame_W
+        plant.SetPositionsAndVelocities(plant_context, x)
+        checked = _decoupling_law(
+            x,
+            desired,
+            plant.CalcPointsPositions(plant_context, frame_E, p_EoE, frame_W),
+            plant.CalcJacobianTranslationalVelocity(
+                plant_context, kV, frame_E, p_EoE, frame_W, frame_W
+            ),
+            plant.CalcBiasTranslationalAcceleration(
+                plant_context, kV, frame_E, p_EoE, frame_W, frame_W
+            ),
+            plant.CalcMassMatrix(plant_context),
+            plant.CalcBiasTerm(plant_context),
+            self._K,
+            self._B,
+            workspace.result,
+            workspace.G,
         )
-        Jdot_v = plant.CalcBiasTranslationalAcceleration(
-            plant_context, kV, frame_E, p_EoE, frame_W, frame_W
-        )[:, 0]
-        M = plant.CalcMassMatrix(plant_context)
-        Cv = plant.CalcBiasTerm(plant_context)
-        # One LU factorisation of M (Eigen's, through pydrake.math.inv: a third of the cost of
-        # numpy.linalg.solve's wrapper at this size) serves both B and C v. (ndarray.dot, not
-        # @: at these sizes the matmul ufunc's dispatch costs more than the product.)
-        JMinv = J.dot(inv(M))
-        e = np.concatenate((p_WE, J.dot(x[self._v])))
-        e -= desired[:6]
-        # u = Ḡ⁻¹ w, w = v_cmd - F, v_cmd = ÿ_d - Kd ė - Kp e, F = J̇v - J M⁻¹ C v.
-        w = desired[6:9] - self._K.dot(e) - Jdot_v + JMinv.dot(Cv)
-        u, cond = _solve_3x3(JMinv.dot(self._B), w)
-        if not cond <= self._max_condition_number:
-            self._raise(
-                context,
-                x[self._q_r_indices],
-                f"dynamic singularity: cond(Gbar) = {cond:.6g} exceeds max_condition_number = "
-                f"{self._max_condition_number:.6g}"
-                if cond > self._max_condition_number
-                else f"non-finite Gbar = {JMinv.dot(self._B).tolist()}",
-            )
-        result = workspace.result
-        result[self._u] = u
-        result[self._err] = e
-        result[self._cond] = cond
-        if not math.isfinite(sum(result.tolist())):
-            self._raise(
-                context,
-                x[self._q_r_indices],
-                f"non-finite result [u, e, edot, cond(Gbar)] = {result.tolist()} (desired "
-                f"trajectory {desired.tolist()})",
-            )
+        if not checked <= self._max_condition_number:  # too large, or something is NaN
+            cond = workspace.cond[0]
+            if cond > self._max_condition_number:
+                what = (
+                    f"dynamic singularity: cond(Gbar) = {cond:.6g} exceeds "
+                    f"max_condition_number = {self._max_condition_number:.6g}"
+                )
+            elif not np.isfinite(workspace.G).all():
+                what = f"non-finite Gbar = {workspace.G.tolist()}"
+            else:
+                what = (
+                    f"non-finite result [u, e, edot, cond(Gbar)] = {workspace.result.tolist()} "
+                    f"(desired trajectory {desired.tolist()})"
+                )
+            self._raise(context, x, what)
 
-    @staticmethod
-    def _raise(context: Context, q_r: np.ndarray, what: str) -> None:
+    def _raise(self, context: Context, x: np.ndarray, what: str) -> None:
+        q_r = x[self._q_r_indices]
         raise SingularityError(
             f"InputOutputDecouplingController at t = {context.get_time():.9g} s: {what}; "
             f"estimated joint angles q_r = [{', '.join(f'{angle:.6f}' for angle in q_r)}] rad"
         )
 
-    def _result(self, context: Context) -> np.ndarray:
-        return self._result_cache.Eval(context).result
-
     def _calc_actuation(self, context, output) -> None:
-        output.SetFromVector(self._result(context)[self._u])
+        output.SetFromVector(self._workspace_cache.Eval(context).u)
 
     def _calc_error(self, context, output) -> None:
-        output.SetFromVector(self._result(context)[self._err])
+        output.SetFromVector(self._workspace_cache.Eval(context).error)
 
     def _calc_cond(self, context, output) -> None:
-        output.SetFromVector(self._result(context)[self._cond])
+        output.SetFromVector(self._workspace_cache.Eval(context).cond)
 
     def _calc_held_update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """The zero-order hold: samples u, [e; ė] and cond from the current inputs."""
-        result = self._result(context)
+        workspace = self._workspace_cache.Eval(context)  # scratch: no prerequisites
+        self._compute(context, workspace)
         u, err, cond = self._held
-        discrete_state.set_value(u, result[self._u])
-        discrete_state.set_value(err, result[self._err])
-        discrete_state.set_value(cond, result[self._cond])
+        discrete_state.set_value(u, workspace.u)
+        discrete_state.set_value(err, workspace.error)
+        discrete_state.set_value(cond, workspace.cond)
 
 
 class _Workspace:
-    """A controller's per-context cache value: its plant context and the last result."""
+    """A controller's per-context cache value: its plant context, the result [u, e, ė, cond]
+    with a view of each part, and Ḡ (for the error message)."""
 
-    def __init__(self, plant_context: Context, result: np.ndarray):
+    def __init__(self, plant_context: Context, size: int):
         self.plant_context = plant_context
-        self.result = result
+        self.result = np.zeros(size)
+        self.u, self.error, self.cond = np.split(self.result, [_NY, _NY + TRACKING_ERROR_SIZE])
+        self.G = np.zeros((_NY, _NY))
 
     def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
-        return _Workspace(self.plant_context.Clone(), self.result.copy())
+        clone = _Workspace(self.plant_context.Clone(), self.result.size)
+        clone.result[:] = self.result
+        clone.G[:] = self.G
+        return clone
 
 
+# The law's arithmetic, compiled by numba: in Python (numpy calls on 3- and 9-vectors, or
+# Python floats) it cost ~15 us per evaluation, more than the Drake calls it follows; compiled
+# it is ~1.5 us, call included (benchmarks/RESULTS.md). Compiled on first use and cached on disk.
+
+
+@numba.njit(cache=True)
 def _lambda_max(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float) -> float:
     """The largest eigenvalue of the symmetric 3x3 matrix [[s00, s01, s02], [., s11, s12],
     [., ., s22]], in closed form (the trigonometric solution of its characteristic cubic, in
@@ -366,38 +369,93 @@ def _lambda_max(s00: float, s01: float, s02: float, s11: float, s12: float, s22:
     return q + 2.0 * p * math.cos(math.acos(min(1.0, max(-1.0, r))) / 3.0)
 
 
-def _solve_3x3(G: np.ndarray, w: np.ndarray) -> tuple[list[float], float]:
-    """u = G⁻¹ w and the 2-norm condition number cond₂(G) = ‖G‖₂ ‖G⁻¹‖₂ of a 3x3 G, in
-    closed form on Python floats (at this size, cheaper than numpy.linalg's solve and svd,
-    whose wrappers alone cost ~5 us each).
+@numba.njit(cache=True)
+def _decoupling_law(x, desired, p_WE, J, Jdot_v, M, Cv, K, B, result, G) -> float:
+    """Writes result = [u, e, ė, cond₂(Ḡ)] and G = Ḡ, from the estimated state x = [q; v], the
+    desired [y_d; ẏ_d; ÿ_d], the plant's p_WE (3x1), J (3 x nv), J̇v (3x1), M, C v and B at x,
+    and K = [Kp, Kd]:
 
-    G⁻¹ = Cᵀ/det(G) with C the cofactor matrix; ‖G‖₂² and ‖G⁻¹‖₂² are the largest eigenvalues
-    of GᵀG and of C Cᵀ / det² (:func:`_lambda_max`). The relative error of cond is that of an
-    SVD, O(ε cond), except when the two largest singular values of G or of G⁻¹ nearly coincide:
-    there the trigonometric formula loses up to half the digits (measured: at most 4.5e-9
-    relative, on matrices with two equal singular values). A singular G gives cond = inf; a
-    non-finite one, NaN.
+        e = [p_WE - y_d; J v - ẏ_d],   w = ÿ_d - K e - J̇v + J M⁻¹ C v,
+        Ḡ = J M⁻¹ B,   u = Ḡ⁻¹ w.
+
+    J M⁻¹ by Cholesky of M (symmetric positive definite); u = adj(Ḡ) w / det(Ḡ) with the
+    cofactors; cond₂(Ḡ) = ‖Ḡ‖₂ ‖Ḡ⁻¹‖₂ from the largest eigenvalues of ḠᵀḠ and of adj adjᵀ
+    (:func:`_lambda_max`): the accuracy of an SVD, O(ε cond), except where the two largest
+    singular values of Ḡ or of Ḡ⁻¹ nearly coincide, where the trigonometric formula loses up
+    to half the digits (measured: at most 4.5e-9 relative). A singular Ḡ gives u = NaN and
+    cond = inf; an M that is not positive definite, NaN everywhere. Returns cond₂(Ḡ), or NaN if
+    any entry of the result is not finite: one comparison checks everything.
     """
-    (a, b, c), (d, e, f), (g, h, i) = G.tolist()
-    # Cofactors: adj(G) = Cᵀ.
-    c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
+    n = M.shape[0]
+    nq = x.shape[0] - n
+    L = np.empty((n, n))  # M = L Lᵀ
+    for j in range(n):
+        s = M[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            result[:] = np.nan
+            G[:] = np.nan
+            return np.nan
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    X = np.empty((3, n))  # J M⁻¹, row r by solving L Lᵀ xᵣ = Jᵣᵀ
+    z = np.empty(n)
+    for r in range(3):
+        for i in range(n):
+            s = J[r, i]
+            for k in range(i):
+                s -= L[i, k] * z[k]
+            z[i] = s / L[i, i]
+        for i in range(n - 1, -1, -1):
+            s = z[i]
+            for k in range(i + 1, n):
+                s -= L[k, i] * X[r, k]
+            X[r, i] = s / L[i, i]
+    e = result[3:9]
+    w = np.empty(3)
+    for r in range(3):
+        y_dot = 0.0
+        X_Cv = 0.0
+        for i in range(n):
+            y_dot += J[r, i] * x[nq + i]
+            X_Cv += X[r, i] * Cv[i]
+        e[r] = p_WE[r, 0] - desired[r]
+        e[3 + r] = y_dot - desired[3 + r]
+        w[r] = desired[6 + r] - Jdot_v[r, 0] + X_Cv
+        for c in range(3):
+            s = 0.0
+            for i in range(n):
+                s += X[r, i] * B[i, c]
+            G[r, c] = s
+    for r in range(3):
+        for c in range(6):
+            w[r] -= K[r, c] * e[c]
+    a, b, c = G[0, 0], G[0, 1], G[0, 2]
+    d, e_, f = G[1, 0], G[1, 1], G[1, 2]
+    g, h, i = G[2, 0], G[2, 1], G[2, 2]
+    # Cofactors: adj(Ḡ) = Cᵀ.
+    c00, c01, c02 = e_ * i - f * h, f * g - d * i, d * h - e_ * g
     c10, c11, c12 = c * h - b * i, a * i - c * g, b * g - a * h
-    c20, c21, c22 = b * f - c * e, c * d - a * f, a * e - b * d
+    c20, c21, c22 = b * f - c * e_, c * d - a * f, a * e_ - b * d
     det = a * c00 + b * c01 + c * c02
     if det == 0.0:
-        return [math.nan] * 3, math.inf
-    w0, w1, w2 = w.tolist()
-    u = [
-        (c00 * w0 + c10 * w1 + c20 * w2) / det,
-        (c01 * w0 + c11 * w1 + c21 * w2) / det,
-        (c02 * w0 + c12 * w1 + c22 * w2) / det,
-    ]
+        result[0:3] = np.nan
+        result[9] = np.inf
+        return np.nan
+    result[0] = (c00 * w[0] + c10 * w[1] + c20 * w[2]) / det
+    result[1] = (c01 * w[0] + c11 * w[1] + c21 * w[2]) / det
+    result[2] = (c02 * w[0] + c12 * w[1] + c22 * w[2]) / det
     norm2_G = _lambda_max(
         a * a + d * d + g * g,
-        a * b + d * e + g * h,
+        a * b + d * e_ + g * h,
         a * c + d * f + g * i,
-        b * b + e * e + h * h,
-        b * c + e * f + h * i,
+        b * b + e_ * e_ + h * h,
+        b * c + e_ * f + h * i,
         c * c + f * f + i * i,
     )
     norm2_adj = _lambda_max(
@@ -408,4 +466,8 @@ def _solve_3x3(G: np.ndarray, w: np.ndarray) -> tuple[list[float], float]:
         c10 * c20 + c11 * c21 + c12 * c22,
         c20 * c20 + c21 * c21 + c22 * c22,
     )
-    return u, math.sqrt(norm2_G * norm2_adj) / abs(det)
+    result[9] = math.sqrt(norm2_G * norm2_adj) / abs(det)
+    for value in result:
+        if not math.isfinite(value):
+            return np.nan
+    return result[9]

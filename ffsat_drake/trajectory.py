@@ -6,12 +6,13 @@ import math
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer, Sine
 
 from ffsat_drake.plant import JOINT_NAMES, end_effector_frame
 
 
-class CircleTrajectorySource(LeafSystem):
+class CircleTrajectorySource(Diagram):
     """The circle y_d(t) = c + r (cos ωt, sin ωt, 0) with its first and second derivatives,
     analytically (section 7: r = 0.5 m, ω = 0.03π rad/s, c = (2.3, 0.1, 0) m).
 
@@ -22,20 +23,32 @@ class CircleTrajectorySource(LeafSystem):
         - desired_trajectory
 
     ``desired_trajectory`` is (y_d, ẏ_d, ÿ_d), 9 values in world [m, m/s, m/s²].
+
+    Built from Drake's C++ primitives (Sine, whose three outputs are the wave and its two
+    derivatives, plus the constant center), so that no Python runs when the controller reads
+    it at every tick: each component is A sin(ωt + φ), with (A, φ) = (r, π/2), (r, 0), (0, 0).
     """
 
     def __init__(self, *, radius: float, omega: float, center):
         super().__init__()
-        self._radius = float(radius)
         self._omega = float(omega)
         self._center = np.asarray(center, dtype=float).reshape(3)
-        self._center_tuple = tuple(self._center.tolist())
-        self._output = self.DeclareVectorOutputPort(
-            "desired_trajectory",
-            9,
-            self._calc_desired_trajectory,
-            prerequisites_of_calc={self.time_ticket()},
+        self._amplitudes = np.array([radius, radius, 0.0], dtype=float)
+        self._phases = np.array([math.pi / 2, 0.0, 0.0])
+        builder = DiagramBuilder()
+        sine = builder.AddNamedSystem(
+            "sine", Sine(self._amplitudes, np.full(3, self._omega), self._phases)
         )
+        stack = builder.AddNamedSystem("stack", Multiplexer([3, 3, 3]))
+        center_9 = np.concatenate([self._center, np.zeros(6)])
+        center = builder.AddNamedSystem("center", ConstantVectorSource(center_9))
+        adder = builder.AddNamedSystem("add_center", Adder(2, 9))
+        for i in range(3):  # y0, y1, y2: the wave, its first and second time derivatives
+            builder.Connect(sine.get_output_port(i), stack.get_input_port(i))
+        builder.Connect(stack.get_output_port(), adder.get_input_port(0))
+        builder.Connect(center.get_output_port(), adder.get_input_port(1))
+        builder.ExportOutput(adder.get_output_port(), "desired_trajectory")
+        builder.BuildInto(self)
 
     @property
     def period(self) -> float:
@@ -43,33 +56,13 @@ class CircleTrajectorySource(LeafSystem):
         return 2 * np.pi / abs(self._omega) if self._omega else np.inf
 
     def evaluate(self, t: float | np.ndarray) -> np.ndarray:
-        """(y_d, ẏ_d, ÿ_d) at time(s) ``t``: shape (9,), or (len(t), 9) for an array."""
-        r, w = self._radius, self._omega
-        phase = w * np.atleast_1d(np.asarray(t, dtype=float))
-        cos_sin_0 = np.column_stack([np.cos(phase), np.sin(phase), np.zeros_like(phase)])
-        sin_cos_0 = np.column_stack([-np.sin(phase), np.cos(phase), np.zeros_like(phase)])
-        out = np.hstack([self._center + r * cos_sin_0, r * w * sin_cos_0, -r * w * w * cos_sin_0])
+        """(y_d, ẏ_d, ÿ_d) at time(s) ``t``: shape (9,), or (len(t), 9) for an array; the
+        output port's expressions in numpy (equal to it up to the last bit of a sine)."""
+        A, w = self._amplitudes, self._omega
+        angle = w * np.atleast_1d(np.asarray(t, dtype=float))[:, np.newaxis] + self._phases
+        sin, cos = np.sin(angle), np.cos(angle)
+        out = np.hstack([self._center + A * sin, A * w * cos, -A * (w * w) * sin])
         return out[0] if np.ndim(t) == 0 else out
-
-    def _calc_desired_trajectory(self, context: Context, output: BasicVector) -> None:
-        # The scalar form of evaluate() (same expressions, so the same bits): this runs at every
-        # control tick. Assigning a tuple into the output's own array is twice as fast as
-        # SetFromVector (no temporary vector).
-        r, w = self._radius, self._omega
-        phase = w * context.get_time()
-        c, s = math.cos(phase), math.sin(phase)
-        cx, cy, cz = self._center_tuple
-        output.get_mutable_value()[:] = (
-            cx + r * c,
-            cy + r * s,
-            cz,
-            -r * w * s,
-            r * w * c,
-            0.0,
-            -r * w * w * c,
-            -r * w * w * s,
-            0.0,
-        )
 
 
 class UnreachableTrajectoryError(ValueError):

@@ -140,7 +140,7 @@ def test_linearisation_exact(gains):
 
     Tolerance 1e-9 m/s²: |v_cmd| <= 17 m/s² here; the two sides differ only by rounding in
     M⁻¹ and Ḡ⁻¹, amplified by cond(Ḡ) (6 to 480 here, redrawn above 1e3): ~1e3 · 1e-16 · 17.
-    Measured 6.5e-13 (paper gains), 4.1e-13 (anisotropic).
+    Measured 6.3e-13 (paper gains), 8.0e-13 (anisotropic).
     """
     Kp, Kd = (np.eye(3) * g if np.isscalar(g) else g for g in gains)
     rng = np.random.default_rng(1)
@@ -169,7 +169,7 @@ def test_torque_matches_paper_reference():
 
     Tolerance 1e-8 relative: both are exact up to rounding; the Euler-angle coordinates add the
     conditioning of the Euler-rate matrix (states near gimbal lock, |cos β| < 0.1, would be
-    skipped; none are with this seed). Measured 3.2e-14 (u) and 2.9e-14 (cond).
+    skipped; none are with this seed). Measured 2.1e-14 (u) and 2.0e-14 (cond).
     """
     rng = np.random.default_rng(2)
     model = _Model()

@@ -32,12 +32,17 @@ def test_circle_and_its_derivatives():
     np.testing.assert_allclose(out[:, 6:9], yddot, atol=1e-9)
 
 
-def test_port_equals_evaluate_bit_for_bit():
+def test_port_equals_evaluate():
+    """The C++ port (Drake's Sine) and the numpy evaluate() compute the same expressions; their
+    sines may differ in the last bit, so they agree to a few ulps of the largest entry (the
+    2.8 m position: ulp 4.4e-16)."""
     source = CircleTrajectorySource(**PAPER)
     context = source.CreateDefaultContext()
     for t in np.linspace(0, 250, 97):
         context.SetTime(t)
-        np.testing.assert_array_equal(source.get_output_port().Eval(context), source.evaluate(t))
+        np.testing.assert_allclose(
+            source.get_output_port().Eval(context), source.evaluate(t), rtol=0, atol=2e-15
+        )
     assert source.period == pytest.approx(2 / 0.03)
 
 
