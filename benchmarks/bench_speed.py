@@ -8,22 +8,24 @@ Measured in one run, on this machine, each number the minimum of ``--repeat`` re
 machine may be shared: the minimum is the least disturbed):
 
 1. one controller evaluation [us], continuous (the actuation output after an input change) and
-   sampled (the periodic update after an input change), on a standalone controller context;
+   sampled (the periodic update after an input change), on a standalone controller context,
+   next to what its Drake calls cost alone: the same pydrake calls from plain Python, and the
+   Python stand-in of 3 (a system that makes them and nothing else) in the sampled harness;
 2. the loop (``Simulator.AdvanceTo``) of scenario 6 (every noise channel active, loggers on),
    sampled 1 ms and continuous: cost per simulated second, real-time factor, integrator steps;
 3. the FLOOR, measured next to 2 (interleaved): the same diagram (``build_diagram(controller=)``:
    the same plant, noise, trajectory, loggers and integrator) with the controller replaced by
    C++ systems that replay the torques the project commanded at every tick, through a
-   ``ZeroOrderHold`` at the control period (plus a zero ``MatrixGain`` that reads the noisy
-   measurement at every tick, as the controller does). Same trajectory, same events, same
-   integrator steps: what the loop costs without Python;
+   ``ZeroOrderHold`` at the control period (plus zero ``MatrixGain``s that read the noisy
+   measurement and the desired trajectory at every tick, as the controller does). Same
+   trajectory, same events, same integrator steps: what the loop costs without Python;
 4. the baseline a user would otherwise write: the tests' numpy model of the paper's equations
    (``tests/paper_reference.py``) closed with the decoupling law and integrated by
-   ``scipy.integrate.solve_ivp`` (continuous law, no noise; scipy is a benchmark-only
-   dependency: ``pip install -e ".[bench]"``);
+   ``scipy.integrate.solve_ivp`` (the continuous law without noise, and the sampled law with
+   noise draws; scipy comes with the test extra: ``pip install -e ".[test]"``);
 5. the runner, ``python -m ffsat_drake.run`` in a subprocess: its start-up (a tiny run with
    ``--jobs 1`` and ``--jobs 2``), the 1 -> 2 process speed-up on an even workload (8 scenarios
-   x 25 s), and the full default run (9 scenarios x 100 s, figures) with 2 and 1 processes;
+   x 100 s), and the full default run (9 scenarios x 100 s, figures) with 2 and 1 processes;
 6. cost and peak memory against simulated duration (25, 50, 100 s of scenario 6, each
    ``simulate()`` in a fresh child process: ``ru_maxrss``).
 
@@ -94,24 +96,44 @@ def _load() -> str:
 # 1. One controller evaluation.
 
 
-def controller_evaluation_us(mode: str, *, n: int, repeat: int) -> float:
+def _evaluation_states() -> list[np.ndarray]:
+    """Two nearby states of the default pose (unit quaternion, base at the origin, the default
+    joint angles), differing in the joint rates, so that alternating them recomputes."""
+    x = np.zeros(19)
+    x[0] = 1.0
+    x[7:10] = [0.6, -1.0, -0.3]
+    states = [x.copy(), x.copy()]
+    states[0][10:], states[1][10:] = 0.01, 0.02
+    return states
+
+
+def _timed_us(f, *, n: int, repeat: int) -> float:
+    """The least time per call of f(k), k = 0..n-1, over ``repeat`` loops [us]."""
+    best = np.inf
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for k in range(n):
+            f(k)
+        best = min(best, time.perf_counter() - start)
+    return best / n * 1e6
+
+
+def controller_evaluation_us(mode: str, *, n: int, repeat: int, controller=None) -> float:
     """The cost of one evaluation [us]: the input changes (two states alternate, so every call
-    recomputes), minus the cost of changing the input alone."""
+    recomputes), minus the cost of changing the input alone. ``controller`` (sampled harness
+    only) replaces the project's, e.g. by the Python stand-in."""
     from ffsat_drake.io_decoupling import InputOutputDecouplingController
     from ffsat_drake.plant import make_satellite_plant
     from ffsat_drake.trajectory import CircleTrajectorySource
 
-    controller = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode)
+    if controller is None:
+        controller = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode)
     context = controller.CreateDefaultContext()
-    x = np.zeros(controller.get_estimated_state_input_port().size())
-    x[0] = 1.0  # unit quaternion, base at the origin
-    x[7:10] = [0.6, -1.0, -0.3]  # the default initial joint angles
-    states = [x.copy(), x.copy()]
-    states[0][10:], states[1][10:] = 0.01, 0.02
+    states = _evaluation_states()
     desired = CircleTrajectorySource(radius=0.5, omega=0.03 * np.pi, center=[2.3, 0.1, 0.0])
-    controller.get_desired_trajectory_input_port().FixValue(context, desired.evaluate(0.0))
-    fixed = controller.get_estimated_state_input_port().FixValue(context, states[0])
-    output = controller.get_actuation_output_port()
+    controller.GetInputPort("desired_trajectory").FixValue(context, desired.evaluate(0.0))
+    fixed = controller.GetInputPort("estimated_state").FixValue(context, states[0])
+    output = controller.GetOutputPort("actuation")
 
     def change(k):  # GetMutableData() notifies the dependents (a plain write would not)
         fixed.GetMutableData().get_mutable_value().SetFromVector(states[k & 1])
@@ -127,16 +149,31 @@ def controller_evaluation_us(mode: str, *, n: int, repeat: int) -> float:
             change(k)
             controller.EvalUniquePeriodicDiscreteUpdate(context)
 
-    def timed(f):
-        best = np.inf
-        for _ in range(repeat):
-            start = time.perf_counter()
-            for k in range(n):
-                f(k)
-            best = min(best, time.perf_counter() - start)
-        return best / n * 1e6
-
+    timed = lambda f: _timed_us(f, n=n, repeat=repeat)  # noqa: E731
     return timed(evaluate) - timed(change)
+
+
+def drake_calls_us(*, n: int, repeat: int) -> float:
+    """The pydrake calls of one evaluation from plain Python, on one plant context [us]:
+    SetPositionsAndVelocities and the five plant queries (the state alternates)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from ffsat_drake.plant import end_effector_frame, make_satellite_plant
+
+    plant = make_satellite_plant()
+    pc = plant.CreateDefaultContext()
+    E, W, p, kV = end_effector_frame(plant), plant.world_frame(), _P_EoE, JacobianWrtVariable.kV
+    states = _evaluation_states()
+
+    def calls(k):
+        plant.SetPositionsAndVelocities(pc, states[k & 1])
+        plant.CalcPointsPositions(pc, E, p, W)
+        plant.CalcJacobianTranslationalVelocity(pc, kV, E, p, W, W)
+        plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
+        plant.CalcMassMatrix(pc)
+        plant.CalcBiasTerm(pc)
+
+    return _timed_us(calls, n=n, repeat=repeat)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -180,15 +217,14 @@ def record_commands(scenario):
 
 def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: float):
     """A Diagram with the controller's ports, all C++: replayed [u; e; ė; cond] (+ 0 · the
-    estimated state, so that the noisy measurement is evaluated at every tick) through a
-    ZeroOrderHold at ``period``, split into the three outputs. The desired trajectory is
-    accepted and not read (the project's trajectory source is Python)."""
+    estimated state + 0 · the desired trajectory, so that both inputs are evaluated at every
+    tick, as the controller does) through a ZeroOrderHold at ``period``, split into the three
+    outputs."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (
         Adder,
         Demultiplexer,
         MatrixGain,
-        PassThrough,
         TrajectorySource,
         ZeroOrderHold,
     )
@@ -198,22 +234,23 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     builder = DiagramBuilder()
     replay = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
     reads_state = builder.AddSystem(MatrixGain(np.zeros((n, nx))))
-    adder = builder.AddSystem(Adder(2, n))
+    reads_desired = builder.AddSystem(MatrixGain(np.zeros((n, 9))))
+    adder = builder.AddSystem(Adder(3, n))
     hold = builder.AddSystem(ZeroOrderHold(period, n))
     split = builder.AddSystem(Demultiplexer([3, 6, 1]))
-    unread = builder.AddSystem(PassThrough(9))
     builder.Connect(replay.get_output_port(), adder.get_input_port(0))
     builder.Connect(reads_state.get_output_port(), adder.get_input_port(1))
+    builder.Connect(reads_desired.get_output_port(), adder.get_input_port(2))
     builder.Connect(adder.get_output_port(), hold.get_input_port())
     builder.Connect(hold.get_output_port(), split.get_input_port())
     builder.ExportInput(reads_state.get_input_port(), "estimated_state")
-    builder.ExportInput(unread.get_input_port(), "desired_trajectory")
+    builder.ExportInput(reads_desired.get_input_port(), "desired_trajectory")
     for i, name in enumerate(("actuation", "tracking_error", "condition_number")):
         builder.ExportOutput(split.get_output_port(i), name)
     return builder.Build()
 
 
-def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float):
+def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-3):
     """A Python LeafSystem with the controller's ports that makes, at every tick, the pydrake
     calls the decoupling law cannot do without (both inputs, SetPositionsAndVelocities into its
     own plant context, the five plant queries, three discrete groups written) and no
@@ -554,16 +591,28 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
     lines += [
         "## One controller evaluation",
         "",
-        "| mode | us per evaluation |",
+        "| what | us per evaluation |",
         "|---|---|",
-        f"| continuous (actuation output after an input change) | {_fmt(c['continuous'])} |",
-        f"| sampled (periodic update after an input change) | {_fmt(c['sampled'])} |",
+        f"| project, continuous (actuation output after an input change) | "
+        f"{_fmt(c['continuous'])} |",
+        f"| project, sampled (periodic update after an input change) | {_fmt(c['sampled'])} |",
+        f"| the Python stand-in (the law's pydrake calls, no arithmetic), sampled harness | "
+        f"{_fmt(c['python_minimum'])} |",
+        "| the pydrake calls alone from plain Python (SetPositionsAndVelocities, 5 plant "
+        f"queries) | {_fmt(c['drake_calls'])} |",
+        "",
+        f"The sampled evaluation costs {c['sampled'] / c['python_minimum']:.2f}x the stand-in "
+        "that makes the same pydrake calls (both inputs read, the workspace, the hold's three "
+        f"writes) and {c['sampled'] / c['drake_calls']:.2f}x the plant calls alone; the "
+        "harness's EvalUniquePeriodicDiscreteUpdate also allocates the discrete values, which a "
+        "Simulator does not.",
         "",
     ]
     lp = m["loop"]
     ratio = lp["sampled"]["per_sim_s"] / lp["floor"]["per_sim_s"]
     lines += [
-        f"## The loop ({m['loop_duration']:g} s simulated, AdvanceTo only)",
+        f"## The loop ({m['loop_duration']:g} s simulated, AdvanceTo only, the minimum of "
+        f"{len(lp['floor']['walls'])} interleaved repeats)",
         "",
         "| diagram | ms per simulated s | real-time factor | integrator steps per s | ratio to "
         "the floor |",
@@ -584,10 +633,10 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         "",
         f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the 1.5x target "
         f"leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for all of the Python. The "
-        "project's Python (controller, trajectory, their callbacks) adds "
+        "project's Python (the controller and its callbacks) adds "
         f"{_fmt(lp['python_per_tick_us'])} us; the Python stand-in, which only makes the "
-        "pydrake calls the law needs (both inputs, the Python trajectory among them, "
-        "SetPositionsAndVelocities, five plant queries, the hold), already adds "
+        "pydrake calls the law needs (both inputs, SetPositionsAndVelocities, five plant "
+        "queries, the hold), already adds "
         f"{_fmt(lp['python_minimum_per_tick_us'])} us. The floor's plant state after the run "
         f"differs from the project's by {lp['floor']['state_difference']:.1e} (the replay "
         "reproduces the trajectory: same steps, same events).",
@@ -670,10 +719,20 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         "",
     ]
     if "full_jobs2" in r:
+        # Even at the floor's cost, 9 x 100 s on 2 workers is 5 rounds of one scenario's loop.
+        floor_bound = 5 * 100.0 * lp["floor"]["per_sim_s"]
+        lines += [
+            f"Even a controller as cheap as the floor's could not finish the full run in less "
+            f"than 5 rounds x 100 s x {_fmt(lp['floor']['per_sim_s'] * 1e3)} ms = "
+            f"{floor_bound:.1f} s of loop alone on 2 perfectly parallel cores "
+            f"({5 * 100.0 * lp['sampled']['per_sim_s']:.1f} s at the project's cost).",
+            "",
+        ]
         verdict(
             "full default nine-scenario run",
             r["full_jobs2"]["wall"] <= TARGETS["full_run"],
-            f"{r['full_jobs2']['wall']:.1f} s (target <= {TARGETS['full_run']:g} s)",
+            f"{r['full_jobs2']['wall']:.1f} s (target <= {TARGETS['full_run']:g} s; the floor "
+            f"alone needs >= {floor_bound:.1f} s)",
         )
     verdict(
         "--jobs 2 over --jobs 1",
@@ -766,8 +825,14 @@ def main(argv=None) -> int:
         mode: controller_evaluation_us(mode, n=n, repeat=repeat + 2)
         for mode in ("continuous", "sampled")
     }
+    m["controller_us"]["drake_calls"] = drake_calls_us(n=n, repeat=repeat + 2)
+    stand_in = python_minimum(times=np.zeros(1), values=np.zeros((10, 1)))
+    m["controller_us"]["python_minimum"] = controller_evaluation_us(
+        "sampled", n=n, repeat=repeat + 2, controller=stand_in
+    )
     step("the loop and its floor")
-    m["loop"] = loop_and_floor(duration=m["loop_duration"], repeat=repeat)
+    # The headline ratio: twice the repeats (the loop is short, the machine noisy).
+    m["loop"] = loop_and_floor(duration=m["loop_duration"], repeat=2 * repeat)
     step("simulate() per simulated second")
     m["simulate"] = {
         "sampled": simulate_per_sim_s(
@@ -788,8 +853,9 @@ def main(argv=None) -> int:
     step(f"durations {durations}")
     m["durations"] = duration_scaling(durations, repeat=1 if args.quick else 3)
     step("the runner")
+    # An even workload (8 scenarios on 2 workers: 4 rounds each), at the default 100 s.
     even = ["--scenarios", *map(str, range(4 if args.quick else 8))]
-    even += ["--duration", "10" if args.quick else "25"]
+    even += ["--duration", "10" if args.quick else "100"]
     runner = {"even_args": " ".join(["--scenarios", even[1] + "-" + even[-3], *even[-2:]])}
     startup = ["--scenarios", "0", "1", "--duration", "0.01"]
     measured = {}
