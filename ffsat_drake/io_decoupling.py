@@ -34,31 +34,39 @@ class SingularityError(RuntimeError):
     singularity), or the law produced a non-finite value: the torque would be meaningless."""
 
 
-def _gain_matrix(name: str, value: npt.ArrayLike) -> np.ndarray:
-    """A gain as a 3x3 symmetric positive-definite matrix, from a positive scalar, three positive
-    diagonal entries, or a 3x3 SPD matrix; ValueError otherwise."""
-    allowed = "a positive scalar, 3 positive diagonal entries, or a 3x3 symmetric positive-definite"
+def gain_matrix(value: npt.ArrayLike, *, name: str = "gain") -> np.ndarray:
+    """A gain as its 3x3 symmetric positive-definite matrix, from a positive number, 3 positive
+    numbers (the diagonal) or a 3x3 SPD matrix; ValueError naming ``name`` and the value
+    otherwise. The one check of gains: the controller's arguments and the scenario files."""
+    allowed = (
+        "expected a positive number, a list of 3 positive numbers (the diagonal), or a 3x3 "
+        "symmetric positive-definite matrix"
+    )
+    shown = value.tolist() if isinstance(value, np.ndarray) else value
+
+    def fail(why: str) -> ValueError:
+        return ValueError(f"{name} = {shown!r} {why}; {allowed}")
+
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise fail("is not numeric")
     try:
         K = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} is not numeric; expected {allowed} matrix") from None
+        raise fail("is not numeric") from None
+    if K.shape not in ((), (_NY,), (_NY, _NY)):
+        raise fail(f"has shape {K.shape}")
     if not np.all(np.isfinite(K)):
-        raise ValueError(f"{name} = {value!r} is not finite; expected {allowed} matrix")
-    if K.shape == ():
-        K = K * np.eye(_NY)
-    elif K.shape == (_NY,):
-        K = np.diag(K)
-    elif K.shape != (_NY, _NY):
-        raise ValueError(f"{name} has shape {K.shape} ({value!r}); expected {allowed} matrix")
-    if not np.allclose(K, K.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(K).max())):
-        raise ValueError(f"{name} = {K.tolist()} is not symmetric; expected {allowed} matrix")
+        raise fail("is not finite")
+    if K.ndim < 2:
+        if np.any(K <= 0):
+            raise fail("is not positive")
+        return np.diag(np.broadcast_to(K, (_NY,))).astype(float)
+    if not np.allclose(K, K.T, rtol=0.0, atol=1e-12 * np.abs(K).max()):
+        raise fail("is not symmetric")
     K = 0.5 * (K + K.T)
     eigenvalues = np.linalg.eigvalsh(K)
-    if eigenvalues.min() <= 0.0:
-        raise ValueError(
-            f"{name} = {K.tolist()} is not positive definite (eigenvalues {eigenvalues.tolist()}); "
-            f"expected {allowed} matrix"
-        )
+    if eigenvalues.min() <= 0:
+        raise fail(f"is not positive definite (eigenvalues {eigenvalues.tolist()})")
     return K
 
 
@@ -150,8 +158,8 @@ class InputOutputDecouplingController(LeafSystem):
         _check_finite_above("control_period", control_period, 0.0, " s")
         _check_finite_above("max_condition_number", max_condition_number, 1.0, "")
         self._plant = plant
-        self._Kp = _gain_matrix("kp", kp)
-        self._Kd = _gain_matrix("kd", kd)
+        self._Kp = gain_matrix(kp, name="kp")
+        self._Kd = gain_matrix(kd, name="kd")
         self._K = np.hstack([self._Kp, self._Kd])  # v_cmd = ÿ_d - K [e; ė].
         self._mode = mode
         self._control_period = float(control_period)

@@ -10,24 +10,29 @@ scenario or an interrupted run (Ctrl-C) loses nothing that had finished.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import dataclasses
-import io
 import json
-import multiprocessing
 import os
-import signal
 import sys
-import tempfile
-import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
 
+from ffsat_drake.cli import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    Parser,
+    UsageError,
+    check_out,
+    interrupt_deferred,
+    map_unordered,
+    write_atomically,
+)
 from ffsat_drake.compensation import COMPENSATIONS
 from ffsat_drake.metrics import METRICS, summarize
 from ffsat_drake.scenarios import (
@@ -39,13 +44,6 @@ from ffsat_drake.scenarios import (
     select,
     validate,
 )
-
-#: Exit codes: success, a scenario failed, bad input, interrupted (128 + SIGINT).
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-
-class UsageError(ValueError):
-    """A command-line mistake: reported as one line on stderr with exit code 2."""
 
 
 def run_one(scenario: Scenario) -> dict:
@@ -71,20 +69,9 @@ def run_one(scenario: Scenario) -> dict:
     }
 
 
-def _write_atomically(path: Path, write: Callable[[io.IOBase], None], mode: str = "wb") -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_results(path: Path, results: dict[str, np.ndarray]) -> None:
     """Writes one scenario's arrays as ``.npz``, atomically (temporary file, then rename)."""
-    _write_atomically(path, lambda f: np.savez(f, **results))
+    write_atomically(path, lambda f: np.savez(f, **results))
 
 
 def load_results(path: Path) -> dict[str, np.ndarray]:
@@ -135,61 +122,13 @@ def write_summary(out: Path, rows: Sequence[dict]) -> str:
     lines += ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
     legend = [f"- `{k}`: {desc} [{unit}]" for k, (desc, unit) in METRICS.items()]
     markdown = "\n".join(lines) + "\n"
-    _write_atomically(out / "summary.csv", write_csv, mode="w")
-    _write_atomically(
+    write_atomically(out / "summary.csv", write_csv, mode="w")
+    write_atomically(
         out / "summary.md",
         lambda f: f.write("# Summary\n\n" + markdown + "\n" + "\n".join(legend) + "\n"),
         mode="w",
     )
     return markdown
-
-
-@contextlib.contextmanager
-def _interrupt_deferred():
-    """Holds back Ctrl-C while a finished scenario's files and summary row are written, so the
-    two always agree; the interrupt is raised right after."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received = []
-    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if received:
-        raise KeyboardInterrupt
-
-
-def _ignore_sigint() -> None:
-    # Workers leave Ctrl-C to the parent, which shuts the pool down and keeps what finished.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _outcomes(scenarios: Sequence[Scenario], jobs: int):
-    """Yields each scenario's outcome as it finishes."""
-    if jobs == 1:
-        for scenario in scenarios:
-            yield run_one(scenario)
-        return
-    # forkserver: workers fork from a clean single-threaded server that has imported pydrake once
-    # (fork itself is unsafe from a process with threads, e.g. a Jupyter kernel).
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["ffsat_drake.simulation"])
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
-    processes = []
-    try:
-        pending = {pool.submit(run_one, scenario) for scenario in scenarios}
-        processes = list((pool._processes or {}).values())  # to stop them on Ctrl-C
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                yield future.result()
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
 
 
 def run(
@@ -214,7 +153,7 @@ def run(
     results: dict[int, dict] = {}
 
     def finish(scenario: Scenario, outcome: dict) -> None:
-        with _interrupt_deferred():
+        with interrupt_deferred():
             record(scenario, outcome)
 
     def record(scenario: Scenario, outcome: dict) -> None:
@@ -251,8 +190,14 @@ def run(
             wall = json.loads(str(saved["meta"])).get("wall_time", float("nan"))
             finish(scenario, {"status": "resumed", "results": saved, "wall_time": wall})
     try:
-        for outcome in _outcomes(todo, min(jobs, max(len(todo), 1))):
-            finish(by_id[outcome["id"]], outcome)
+        calls = [(scenario,) for scenario in todo]
+        for i, outcome, lost in map_unordered(run_one, calls, jobs=min(jobs, max(len(todo), 1))):
+            if lost is not None:  # the worker died: this scenario is failed, the others go on
+                outcome = {
+                    "status": "failed",
+                    "error": f"worker lost: {type(lost).__name__}: {lost}",
+                }
+            finish(todo[i], outcome)
     except KeyboardInterrupt:
         for scenario in scenarios:
             if scenario.id not in rows:
@@ -274,13 +219,8 @@ def run(
     return [rows[i] for i in sorted(rows)], ok
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line on stderr, exit code 2 (no usage dump)
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = Parser(
         prog="python -m ffsat_drake.run",
         description=(
             "Simulate the paper's noise scenarios (Table 1) with the input-output decoupling "
@@ -370,15 +310,6 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
     return chosen
 
 
-def _check_out(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out):
-            pass
-    except OSError as e:
-        raise UsageError(f"--out {str(out)!r} is not a writable folder: {e.strerror}") from None
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -394,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for scenario in scenarios:
             check_scenario(scenario)
         if args.animation is None:
-            _check_out(args.out)
+            check_out(args.out)
         else:
             check_html_path(args.animation)
     except (

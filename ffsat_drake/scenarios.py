@@ -39,6 +39,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
+from ffsat_drake import io_decoupling
 from ffsat_drake.compensation import (
     COMPENSATIONS,
     DEFAULT_KALMAN_ACCEL_STD,
@@ -55,8 +56,6 @@ PAPER_SCENARIOS_FILE_NAME = "paper_scenarios.yaml"
 CONTROLLER_MODES = ("sampled", "continuous")
 SEED_BASE = 1000
 """A scenario without an explicit seed gets ``SEED_BASE + id`` (the paper's use the same rule)."""
-NUM_OUTPUTS = 3
-"""m: the end-effector position (3), the size of the gains."""
 
 _KEY_PATTERN = re.compile(r"^scenario_([0-9]+)$")
 _DEFAULTS_KEY = "defaults"
@@ -316,38 +315,13 @@ def dump_scenarios(scenarios: Mapping[int, Scenario] | Iterable[Scenario]) -> st
 
 def gain_matrix(value, *, key: str = "gain", file=None, entry=None) -> np.ndarray:
     """A gain (scalar, 3 diagonal entries, or 3x3 matrix) as its 3x3 symmetric positive-definite
-    matrix; ConfigError (naming ``key``) if it is anything else."""
-    allowed = (
-        "allowed: a positive number, a list of 3 positive numbers (diagonal), or a 3x3 list of "
-        "lists (symmetric positive definite)"
-    )
-    shown = value.tolist() if isinstance(value, np.ndarray) else value
-
-    def fail(why):
-        return ConfigError(
-            f"{key} = {shown!r} {why}; {allowed}", file=file, entry=entry, key=key, value=shown
-        )
-
-    if isinstance(value, (str, bytes, bool, np.bool_)):
-        raise fail("is not numeric")
+    matrix; ConfigError (naming ``key``, ``file`` and ``entry``) if it is anything else. The
+    check is the controller's own (:func:`ffsat_drake.io_decoupling.gain_matrix`)."""
     try:
-        K = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise fail("is not numeric") from None
-    if K.shape not in ((), (NUM_OUTPUTS,), (NUM_OUTPUTS, NUM_OUTPUTS)):
-        raise fail(f"has shape {K.shape}")
-    if not np.all(np.isfinite(K)):
-        raise fail("is not finite")
-    if K.ndim < 2:
-        if np.any(K <= 0):
-            raise fail("is not positive")
-        return np.diag(np.broadcast_to(K, (NUM_OUTPUTS,))).astype(float)
-    if not np.allclose(K, K.T, rtol=0.0, atol=1e-12 * np.abs(K).max()):
-        raise fail("is not symmetric")
-    eigenvalues = np.linalg.eigvalsh(0.5 * (K + K.T))
-    if eigenvalues.min() <= 0:
-        raise fail(f"is not positive definite (eigenvalues {eigenvalues.tolist()})")
-    return K
+        return io_decoupling.gain_matrix(value, name=key)
+    except ValueError as e:
+        shown = value.tolist() if isinstance(value, np.ndarray) else value
+        raise ConfigError(str(e), file=file, entry=entry, key=key, value=shown) from None
 
 
 def _check(ok, message, *, key, value, file, entry):
@@ -599,13 +573,18 @@ def _describe_yaml_error(e: yaml.YAMLError) -> str:
     return "; ".join(parts) or " ".join(str(e).split())
 
 
-def _read_yaml(path: Path) -> dict:
+def read_yaml(path: Path, *, kind: str = "scenarios", keys: str | None = None) -> dict:
+    """The mapping in a ``kind`` YAML file (scenarios, or a sweep's campaign), without its
+    ``_``-prefixed keys (YAML anchors); ConfigError naming the file if it is missing, unreadable,
+    not YAML or not a mapping (of ``keys``, as described to the user)."""
+    if keys is None:
+        keys = f"'{_DEFAULTS_KEY}' and/or scenario_<id> keys to scenario fields"
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError("no such file (expected a scenarios YAML file)", file=path) from None
+        raise ConfigError(f"no such file (expected a {kind} YAML file)", file=path) from None
     except IsADirectoryError:
-        raise ConfigError("is a folder (expected a scenarios YAML file)", file=path) from None
+        raise ConfigError(f"is a folder (expected a {kind} YAML file)", file=path) from None
     except (OSError, UnicodeDecodeError) as e:
         raise ConfigError(f"cannot read it: {e}", file=path) from None
     try:
@@ -617,7 +596,7 @@ def _read_yaml(path: Path) -> dict:
     if not isinstance(document, dict):
         raise ConfigError(
             f"the top level is {type(document).__name__} {document!r}; expected a mapping of "
-            f"'{_DEFAULTS_KEY}' and/or scenario_<id> keys to scenario fields",
+            f"{keys}",
             file=path,
         )
     return {k: v for k, v in document.items() if not (isinstance(k, str) and k.startswith("_"))}
@@ -726,7 +705,7 @@ def _new_scenario(scenario_id: int) -> Scenario:
 
 def _apply_file(path: Path, scenarios: dict[int, Scenario]) -> dict[int, Scenario]:
     """The scenarios of the YAML file at ``path`` applied over ``scenarios``."""
-    document = _read_yaml(path)
+    document = read_yaml(path)
     defaults = document.pop(_DEFAULTS_KEY, None)
     base_dir = path.parent
     if defaults is not None:

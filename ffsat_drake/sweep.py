@@ -37,39 +37,36 @@ import io
 import json
 import logging
 import math
-import multiprocessing
 import os
 import platform
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from ffsat_drake import statistics
-from ffsat_drake.metrics import METRICS, summarize
-from ffsat_drake.run import (
+from ffsat_drake.cli import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_USAGE,
+    Parser,
     UsageError,
-    _check_out,
-    _ignore_sigint,
-    _interrupt_deferred,
-    _Parser,
-    _write_atomically,
-    run_one,
-    save_results,
+    check_out,
+    interrupt_deferred,
+    map_unordered,
+    write_atomically,
 )
+from ffsat_drake.metrics import METRICS, summarize
+from ffsat_drake.run import run_one, save_results
 from ffsat_drake.scenarios import (
     ConfigError,
     Scenario,
-    _read_yaml,
     load_scenarios,
+    read_yaml,
     scenario_to_dict,
     select,
     validate,
@@ -238,7 +235,7 @@ def load_campaign(path: Path) -> Campaign:
     """A :class:`Campaign` from a YAML file; ConfigError (naming the file, key and value) on a
     mistake."""
     path = Path(path).expanduser().absolute()
-    document = _read_yaml(path)
+    document = read_yaml(path, kind="campaign", keys=f"the keys {', '.join(CAMPAIGN_KEYS)}")
     campaign = Campaign()
     for key, value in document.items():
         if key not in CAMPAIGN_KEYS:
@@ -415,36 +412,11 @@ def _lost(error: BaseException) -> dict:
 
 
 def local_outcomes(runs: Sequence[Run], *, jobs: int, keep_results: bool) -> Iterator:
-    """Runs in this process (jobs = 1) or in a forkserver pool of ``jobs`` processes (as
-    ``python -m ffsat_drake.run``: workers fork from a clean server that has imported pydrake,
-    Ctrl-C is left to this process)."""
-    if jobs == 1:
-        for run in runs:
-            yield run, evaluate(run.scenario, run.scenario.seed, keep_results)
-        return
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["ffsat_drake.simulation"])
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
-    processes = []
-    try:
-        pending = {
-            pool.submit(evaluate, run.scenario, run.scenario.seed, keep_results): run
-            for run in runs
-        }
-        processes = list((pool._processes or {}).values())  # to stop them on Ctrl-C
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                run = pending.pop(future)
-                try:
-                    yield run, future.result()
-                except Exception as e:  # noqa: BLE001 - a dead worker loses its run, not ours
-                    yield run, _lost(e)
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
+    """Runs in this process (jobs = 1) or in a pool of ``jobs`` worker processes, as
+    ``python -m ffsat_drake.run`` does (:func:`ffsat_drake.cli.map_unordered`)."""
+    calls = [(run.scenario, run.scenario.seed, keep_results) for run in runs]
+    for i, report, lost in map_unordered(evaluate, calls, jobs=jobs):
+        yield runs[i], (report if lost is None else _lost(lost))
 
 
 def _worker_versions() -> dict:
@@ -708,7 +680,7 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None
         for row in rows:
             writer.writerow({key: _format(row[key]) for key in columns})
 
-    _write_atomically(path, write, mode="w")
+    write_atomically(path, write, mode="w")
 
 
 def _ids(ids: Sequence[int]) -> str:
@@ -866,7 +838,7 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
             for c in found
         ]
         text.append("")
-    _write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
+    write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
     return "\n".join(lines)
 
 
@@ -968,7 +940,7 @@ def _save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=120)
-    _write_atomically(path, lambda f: f.write(buffer.getvalue()))
+    write_atomically(path, lambda f: f.write(buffer.getvalue()))
     return path
 
 
@@ -1038,7 +1010,7 @@ def sweep(
     try:
         for run, report in outcomes(todo):
             row = _row(run, report)
-            with _interrupt_deferred():
+            with interrupt_deferred():
                 writer.write(row)
                 rows.append(row)
                 if save_runs and "results" in report:
@@ -1064,7 +1036,7 @@ def sweep(
         writer.close()
         written = write_outputs(out, runs, rows, figures=figures)
         if campaign is not None:
-            _write_atomically(
+            write_atomically(
                 out / "campaign.yaml", lambda f: f.write(_campaign_yaml(campaign)), mode="w"
             )
     latest = _latest_rows(runs, rows)
@@ -1091,7 +1063,7 @@ def _campaign_yaml(campaign: Campaign) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = Parser(
         prog=PROG,
         description=(
             "Monte Carlo campaign: each scenario for N noise seeds, optionally over a grid of "
@@ -1230,7 +1202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if run.scenario.id not in checked:
                 check_scenario(run.scenario)
                 checked.add(run.scenario.id)
-        _check_out(args.out)
+        check_out(args.out)
         read_campaign(args.out / CAMPAIGN_FILE)  # its columns, before any work
     except (ConfigError, UsageError, ModelError, UnreachableTrajectoryError) as e:
         return fail(e)

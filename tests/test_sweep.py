@@ -341,7 +341,7 @@ def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys):
         (["--seeds", "2", "--jobs", "0"], "--jobs must be a positive integer, got 0"),
         (["--seeds", "2", "--seed", "-3"], "--seed must be an integer >= 0, got -3"),
         (["--seeds", "2", "--seed", str(2**32 - 1)], "seed = 4294968295"),
-        (["--campaign", "/nonexistent/c.yaml"], "/nonexistent/c.yaml"),
+        (["--campaign", "/nonexistent/c.yaml"], "no such file (expected a campaign YAML file)"),
         (["--seeds", "1", "--config", "/nonexistent/s.yaml"], "/nonexistent/s.yaml"),
         (["--seeds", "1", "--dask-timeout", "0"], "--dask-timeout must be a number > 0"),
     ],
@@ -352,6 +352,14 @@ def test_bad_input_exits_2_with_one_line(args, message, tmp_path, capsys):
     assert message in err and len(err.strip().splitlines()) == 1, err
     assert "Traceback" not in err
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_campaign_file_that_is_not_a_mapping(tmp_path, capsys):
+    campaign = tmp_path / "c.yaml"
+    campaign.write_text("- 4\n- 7\n")
+    code, _, err = _main(capsys, "--campaign", campaign, "--out", tmp_path / "out")
+    assert code == 2 and "Traceback" not in err
+    assert "the top level is list [4, 7]; expected a mapping of the keys scenarios, seeds" in err
 
 
 def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
