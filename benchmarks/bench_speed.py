@@ -269,6 +269,13 @@ def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-
             self._x = self.DeclareVectorInputPort("estimated_state", 19)
             self._d = self.DeclareVectorInputPort("desired_trajectory", 9)
             self._held = [self.DeclareDiscreteState(n) for n in (3, 6, 1)]
+            # The replayed (u, [e; ė], cond) of every tick, split once here, so that the
+            # update's own Python is one index (the stand-in should cost only its calls).
+            self._replay = [
+                (values[:3, k].copy(), values[3:9, k].copy(), values[9:, k].copy())
+                for k in range(values.shape[1])
+            ]
+            self._last = values.shape[1] - 1
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
             names = ("actuation", "tracking_error", "condition_number")
             for name, index in zip(names, self._held, strict=True):
@@ -284,10 +291,11 @@ def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-
             plant.CalcBiasTranslationalAcceleration(pc, JacobianWrtVariable.kV, E, p, W, W)
             plant.CalcMassMatrix(pc)
             plant.CalcBiasTerm(pc)
-            k = min(round(context.get_time() / period), values.shape[1] - 1)
-            held = values[:, k]
-            for index, part in zip(self._held, (held[:3], held[3:9], held[9:]), strict=True):
-                discrete_state.set_value(index, part)
+            u, err, cond = self._replay[min(round(context.get_time() / period), self._last)]
+            held_u, held_err, held_cond = self._held
+            discrete_state.set_value(held_u, u)
+            discrete_state.set_value(held_err, err)
+            discrete_state.set_value(held_cond, cond)
 
     return PythonMinimum()
 

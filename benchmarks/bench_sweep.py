@@ -1,7 +1,7 @@
 """Monte Carlo campaign throughput: runs per hour with 1 and 2 workers, on local processes and
 on a Dask LocalCluster, for one fixed small campaign (a script, not a test).
 
-    python benchmarks/bench_sweep.py                 # scenarios 4, 7 x 6 seeds x 10 s = 12 runs
+    python benchmarks/bench_sweep.py                 # scenarios 4, 7 x 6 seeds x 30 s = 12 runs
     python benchmarks/bench_sweep.py --seeds 3 --duration 2 --repeat 2
 
 Each configuration runs the same campaign into a fresh folder through ``ffsat_drake.sweep``;
@@ -102,7 +102,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", type=int, nargs="+", default=[4, 7])
     parser.add_argument("--seeds", type=int, default=6)
-    parser.add_argument("--duration", type=float, default=10.0)
+    # 30 s a run (~2.5 s of compute): each configuration then lasts ~15-30 s, so the executor's
+    # start-up and a few seconds of someone else's load do not decide the ratio (at 10 s a run,
+    # ~0.9 s of compute, a configuration lasted 6-11 s and the ratio ranged 1.5x-1.95x).
+    parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--no-dask", action="store_true", help="local processes only")
     parser.add_argument("--no-write", action="store_true", help=f"do not write {RESULTS.name}")
