@@ -515,6 +515,31 @@ def test_each_context_has_its_own_plant_context():
     np.testing.assert_array_equal(controller.GetOutputPort("actuation").Eval(context1), u1)
 
 
+def test_sampled_contexts_do_not_share_the_workspace():
+    """Sampled mode computes into a per-context scratch workspace (its own plant context): two
+    contexts updated in turn from different states each hold their own state's torque, and
+    each workspace's plant context still holds its own state after the other's update."""
+    plant = make_satellite_plant()
+    controller = InputOutputDecouplingController(plant=plant, mode="sampled")
+    reference = InputOutputDecouplingController(plant=make_satellite_plant())
+    states = _random_states(np.random.default_rng(5), 2)
+    desired = _Circle().evaluate(0.0)
+    expected = [
+        _evaluate(reference, reference.CreateDefaultContext(), x, desired)[0] for x in states
+    ]
+    contexts = [controller.CreateDefaultContext(), controller.CreateDefaultContext()]
+    for context, x in zip(contexts, states, strict=True):
+        controller.GetInputPort("estimated_state").FixValue(context, x)
+        controller.GetInputPort("desired_trajectory").FixValue(context, desired)
+    updates = [controller.EvalUniquePeriodicDiscreteUpdate(c) for c in contexts]
+    for update, u in zip(updates, expected, strict=True):
+        np.testing.assert_allclose(update.get_vector(0).value(), u, rtol=1e-12, atol=1e-9)
+    # The workspace is internal; reading it is the only way to see that it is not shared.
+    for context, x in zip(contexts, states, strict=True):
+        workspace = controller._workspace_cache.Eval(context)
+        np.testing.assert_array_equal(plant.GetPositionsAndVelocities(workspace.plant_context), x)
+
+
 # ---------------------------------------------------------------------------------------------
 # Dynamic singularities
 # ---------------------------------------------------------------------------------------------
