@@ -21,18 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ffsat_drake.cli import (
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_USAGE,
-    Parser,
-    UsageError,
-    check_out,
-    interrupt_deferred,
-    map_unordered,
-    write_atomically,
-)
+from ffsat_drake import cli
 from ffsat_drake.compensation import COMPENSATIONS
 from ffsat_drake.metrics import METRICS, summarize
 from ffsat_drake.scenarios import (
@@ -71,7 +60,7 @@ def run_one(scenario: Scenario) -> dict:
 
 def save_results(path: Path, results: dict[str, np.ndarray]) -> None:
     """Writes one scenario's arrays as ``.npz``, atomically (temporary file, then rename)."""
-    write_atomically(path, lambda f: np.savez(f, **results))
+    cli.write_atomically(path, lambda f: np.savez(f, **results))
 
 
 def load_results(path: Path) -> dict[str, np.ndarray]:
@@ -122,8 +111,8 @@ def write_summary(out: Path, rows: Sequence[dict]) -> str:
     lines += ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
     legend = [f"- `{k}`: {desc} [{unit}]" for k, (desc, unit) in METRICS.items()]
     markdown = "\n".join(lines) + "\n"
-    write_atomically(out / "summary.csv", write_csv, mode="w")
-    write_atomically(
+    cli.write_atomically(out / "summary.csv", write_csv, mode="w")
+    cli.write_atomically(
         out / "summary.md",
         lambda f: f.write("# Summary\n\n" + markdown + "\n" + "\n".join(legend) + "\n"),
         mode="w",
@@ -153,7 +142,7 @@ def run(
     results: dict[int, dict] = {}
 
     def finish(scenario: Scenario, outcome: dict) -> None:
-        with interrupt_deferred():
+        with cli.interrupt_deferred():
             record(scenario, outcome)
 
     def record(scenario: Scenario, outcome: dict) -> None:
@@ -191,7 +180,9 @@ def run(
             finish(scenario, {"status": "resumed", "results": saved, "wall_time": wall})
     try:
         calls = [(scenario,) for scenario in todo]
-        for i, outcome, lost in map_unordered(run_one, calls, jobs=min(jobs, max(len(todo), 1))):
+        for i, outcome, lost in cli.map_unordered(
+            run_one, calls, jobs=min(jobs, max(len(todo), 1))
+        ):
             if lost is not None:  # the worker died: this scenario is failed, the others go on
                 outcome = {
                     "status": "failed",
@@ -220,7 +211,7 @@ def run(
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = Parser(
+    parser = cli.Parser(
         prog="python -m ffsat_drake.run",
         description=(
             "Simulate the paper's noise scenarios (Table 1) with the input-output decoupling "
@@ -291,7 +282,7 @@ def _parser() -> argparse.ArgumentParser:
 def _configure(args: argparse.Namespace) -> list[Scenario]:
     """The scenarios the command line asks for, validated; raises ConfigError/UsageError."""
     if args.jobs < 1:
-        raise UsageError(f"--jobs must be a positive integer, got {args.jobs}")
+        raise cli.UsageError(f"--jobs must be a positive integer, got {args.jobs}")
     scenarios = load_scenarios(args.config)
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
     overrides = {
@@ -325,18 +316,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         for scenario in scenarios:
             check_scenario(scenario)
         if args.animation is None:
-            check_out(args.out)
+            cli.check_out(args.out)
         else:
             check_html_path(args.animation)
     except (
         ConfigError,
-        UsageError,
+        cli.UsageError,
         ModelError,
         UnreachableTrajectoryError,
         AnimationPathError,
     ) as e:
         print(f"python -m ffsat_drake.run: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return cli.EXIT_USAGE
     if args.animation is not None:  # one scenario, in this process, with Meshcat
         scenario = scenarios[0]
         print(f"recording scenario {scenario.id} ({scenario.duration:g} s) into {args.animation}")
@@ -348,9 +339,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{type(e).__name__}: {e}",
                 file=sys.stderr,
             )
-            return EXIT_FAILED
+            return cli.EXIT_FAILED
         print(f"wrote {args.animation}")
-        return EXIT_OK
+        return cli.EXIT_OK
     print(
         f"running {len(scenarios)} scenario(s) on {min(args.jobs, len(scenarios))} process(es) "
         f"into {args.out}/",
@@ -369,10 +360,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"interrupted: finished scenarios are kept in {args.out}/ (summary.md lists them)",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return cli.EXIT_INTERRUPTED
     print()
     print((args.out / "summary.md").read_text().split("\n\n", 1)[1].split("\n\n")[0])
-    return EXIT_OK if ok else EXIT_FAILED
+    return cli.EXIT_OK if ok else cli.EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -47,19 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ffsat_drake import statistics
-from ffsat_drake.cli import (
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_OK,
-    EXIT_USAGE,
-    Parser,
-    UsageError,
-    check_out,
-    interrupt_deferred,
-    map_unordered,
-    write_atomically,
-)
+from ffsat_drake import cli, statistics
 from ffsat_drake.metrics import METRICS, summarize
 from ffsat_drake.run import run_one, save_results
 from ffsat_drake.scenarios import (
@@ -301,14 +289,14 @@ def _gain_label(gain: np.ndarray) -> str:
 
 def _check_grid(name: str, values: Sequence[float], *, positive: bool) -> None:
     if not values:
-        raise UsageError(f"{name} needs at least one value")
+        raise cli.UsageError(f"{name} needs at least one value")
     for value in values:
         if not math.isfinite(value) or value < 0 or (positive and value == 0):
             allowed = "finite numbers > 0" if positive else "finite numbers >= 0"
-            raise UsageError(f"{name} {value!r}: the values must be {allowed}")
+            raise cli.UsageError(f"{name} {value!r}: the values must be {allowed}")
     repeated = sorted({v for v in values if list(values).count(v) > 1})
     if repeated:
-        raise UsageError(f"{name} lists {repeated[0]!r} more than once")
+        raise cli.UsageError(f"{name} lists {repeated[0]!r} more than once")
 
 
 def plan(campaign: Campaign) -> list[Run]:
@@ -316,11 +304,11 @@ def plan(campaign: Campaign) -> list[Run]:
     then k = 1, …: an interrupted campaign has every group partly done). Raises ConfigError or
     UsageError."""
     if campaign.seeds is None:
-        raise UsageError("--seeds is required: the number of seeds per scenario (>= 1)")
+        raise cli.UsageError("--seeds is required: the number of seeds per scenario (>= 1)")
     if not _is_int(campaign.seeds) or campaign.seeds < 1:
-        raise UsageError(f"--seeds must be a positive integer, got {campaign.seeds!r}")
+        raise cli.UsageError(f"--seeds must be a positive integer, got {campaign.seeds!r}")
     if campaign.seed is not None and campaign.seed < 0:
-        raise UsageError(f"--seed must be an integer >= 0, got {campaign.seed!r}")
+        raise cli.UsageError(f"--seed must be an integer >= 0, got {campaign.seed!r}")
     _check_grid("--scale-noise", campaign.scale_noise, positive=False)
     for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
         if values is not None:
@@ -415,7 +403,7 @@ def local_outcomes(runs: Sequence[Run], *, jobs: int, keep_results: bool) -> Ite
     """Runs in this process (jobs = 1) or in a pool of ``jobs`` worker processes, as
     ``python -m ffsat_drake.run`` does (:func:`ffsat_drake.cli.map_unordered`)."""
     calls = [(run.scenario, run.scenario.seed, keep_results) for run in runs]
-    for i, report, lost in map_unordered(evaluate, calls, jobs=jobs):
+    for i, report, lost in cli.map_unordered(evaluate, calls, jobs=jobs):
         yield runs[i], (report if lost is None else _lost(lost))
 
 
@@ -437,7 +425,7 @@ def dask_client(address: str, *, jobs: int, timeout: float, progress=print):
         import dask
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        raise UsageError(
+        raise cli.UsageError(
             "--dask needs Dask: pip install 'ffsat_drake[cluster]' (or 'dask[distributed]')"
         ) from None
     cluster = None
@@ -461,7 +449,7 @@ def dask_client(address: str, *, jobs: int, timeout: float, progress=print):
                 client = Client(address, timeout=timeout)
             except Exception as e:  # noqa: BLE001 - OSError, TimeoutError, ValueError, ...
                 detail = " ".join(str(e).split())
-                raise UsageError(
+                raise cli.UsageError(
                     f"--dask {address}: no Dask scheduler reachable there within {timeout:g} s "
                     f"({type(e).__name__}: {detail})"
                 ) from None
@@ -469,14 +457,14 @@ def dask_client(address: str, *, jobs: int, timeout: float, progress=print):
         try:
             client.wait_for_workers(1, timeout=timeout)
         except (TimeoutError, OSError):
-            raise UsageError(
+            raise cli.UsageError(
                 f"--dask {address}: the scheduler has no worker after {timeout:g} s; start "
                 f"some with `dask worker {client.scheduler.address}`"
             ) from None
         try:
             versions = client.run(_worker_versions)
         except Exception as e:  # noqa: BLE001 - ModuleNotFoundError on the workers, mostly
-            raise UsageError(
+            raise cli.UsageError(
                 f"--dask {address}: the workers cannot run ffsat_drake ({type(e).__name__}: "
                 f"{' '.join(str(e).split())}); install it on every worker"
             ) from None
@@ -580,7 +568,7 @@ def read_campaign(path: Path) -> list[dict]:
         if reader.fieldnames is None:
             return []
         if list(reader.fieldnames) != RUN_COLUMNS:
-            raise UsageError(
+            raise cli.UsageError(
                 f"{path} has other columns than this version writes ({', '.join(RUN_COLUMNS)}); "
                 "choose another --out or move the file away"
             )
@@ -680,7 +668,7 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None
         for row in rows:
             writer.writerow({key: _format(row[key]) for key in columns})
 
-    write_atomically(path, write, mode="w")
+    cli.write_atomically(path, write, mode="w")
 
 
 def _ids(ids: Sequence[int]) -> str:
@@ -838,7 +826,7 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
             for c in found
         ]
         text.append("")
-    write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
+    cli.write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
     return "\n".join(lines)
 
 
@@ -940,7 +928,7 @@ def _save_figure(fig, path: Path) -> Path:
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=120)
-    write_atomically(path, lambda f: f.write(buffer.getvalue()))
+    cli.write_atomically(path, lambda f: f.write(buffer.getvalue()))
     return path
 
 
@@ -1010,7 +998,7 @@ def sweep(
     try:
         for run, report in outcomes(todo):
             row = _row(run, report)
-            with interrupt_deferred():
+            with cli.interrupt_deferred():
                 writer.write(row)
                 rows.append(row)
                 if save_runs and "results" in report:
@@ -1036,7 +1024,7 @@ def sweep(
         writer.close()
         written = write_outputs(out, runs, rows, figures=figures)
         if campaign is not None:
-            write_atomically(
+            cli.write_atomically(
                 out / "campaign.yaml", lambda f: f.write(_campaign_yaml(campaign)), mode="w"
             )
     latest = _latest_rows(runs, rows)
@@ -1063,7 +1051,7 @@ def _campaign_yaml(campaign: Campaign) -> str:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = Parser(
+    parser = cli.Parser(
         prog=PROG,
         description=(
             "Monte Carlo campaign: each scenario for N noise seeds, optionally over a grid of "
@@ -1188,13 +1176,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def fail(e) -> int:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        return EXIT_USAGE
+        return cli.EXIT_USAGE
 
     try:
         if args.jobs < 1:
-            raise UsageError(f"--jobs must be a positive integer, got {args.jobs}")
+            raise cli.UsageError(f"--jobs must be a positive integer, got {args.jobs}")
         if not args.dask_timeout > 0:
-            raise UsageError(f"--dask-timeout must be a number > 0, got {args.dask_timeout}")
+            raise cli.UsageError(f"--dask-timeout must be a number > 0, got {args.dask_timeout}")
         campaign = _campaign_from_args(args)
         runs = plan(campaign)
         checked = set()
@@ -1202,9 +1190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if run.scenario.id not in checked:
                 check_scenario(run.scenario)
                 checked.add(run.scenario.id)
-        check_out(args.out)
+        cli.check_out(args.out)
         read_campaign(args.out / CAMPAIGN_FILE)  # its columns, before any work
-    except (ConfigError, UsageError, ModelError, UnreachableTrajectoryError) as e:
+    except (ConfigError, cli.UsageError, ModelError, UnreachableTrajectoryError) as e:
         return fail(e)
 
     with contextlib.ExitStack() as stack:
@@ -1219,7 +1207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                             progress=lambda line: print(line, file=sys.stderr),
                         )
                     )
-                except UsageError as e:
+                except cli.UsageError as e:
                     return fail(e)
                 workers = len(client.scheduler_info()["workers"])
                 where = f"the Dask cluster at {client.scheduler.address} ({workers} worker(s))"
@@ -1251,7 +1239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "same command again to resume",
                 file=sys.stderr,
             )
-            return EXIT_INTERRUPTED
+            return cli.EXIT_INTERRUPTED
     rate = result["ran"] / result["wall_time"] * 3600 if result["ran"] else math.nan
     print()
     print(_statistics_table(result["statistics"]))
@@ -1260,7 +1248,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print("Conclusion (also in " + str(args.out / CONCLUSION_FILE) + "):")
     print(result["conclusion"])
-    return EXIT_OK if result["ok"] else EXIT_FAILED
+    return cli.EXIT_OK if result["ok"] else cli.EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ffsat_drake import animation
+from ffsat_drake import animation, cli
 from ffsat_drake import run as R
 from ffsat_drake.scenarios import load_scenarios
 
@@ -93,7 +93,7 @@ def test_bad_paths_are_refused(tmp_path):
 def test_cli_animation(tmp_path, capsys):
     page = tmp_path / "cli.html"
     args = ["--scenarios", "7", "0", "--duration", "0.5", "--animation", page, "--out", tmp_path]
-    assert R.main([str(a) for a in args]) == R.EXIT_OK
+    assert R.main([str(a) for a in args]) == cli.EXIT_OK
     out, _ = capsys.readouterr()
     assert "recording scenario 7" in out and page.is_file()
     assert not list(tmp_path.glob("scenario_*.npz"))  # instead of the normal run
@@ -102,7 +102,7 @@ def test_cli_animation(tmp_path, capsys):
     for bad in (tmp_path / "missing" / "a.html", tmp_path / "a.png"):
         code = R.main(["--scenarios", "0", "--animation", str(bad)])
         _, err = capsys.readouterr()
-        assert code == R.EXIT_USAGE
+        assert code == cli.EXIT_USAGE
         assert err.count("\n") == 1 and "animation file" in err, err
 
 
