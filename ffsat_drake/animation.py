@@ -116,11 +116,16 @@ def start_meshcat(*, port: int | None = None) -> Meshcat:
 def framing_points(scenario: Scenario) -> np.ndarray:
     """Points (N, 3) [m] the view must hold: one lap of the desired circle, and the base, joint
     and end-effector origins at the scenario's initial pose."""
-    from ffsat_drake.plant import BASE_BODY, JOINT_NAMES, end_effector_frame, make_satellite_plant
+    from ffsat_drake.plant import (
+        BASE_BODY,
+        JOINT_NAMES,
+        end_effector_frame,
+        make_satellite_plant,
+        set_default_joint_angles,
+    )
 
     plant = make_satellite_plant(model_file=scenario.model_file or None)
-    for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
-        plant.GetJointByName(name).set_default_angle(angle)
+    set_default_joint_angles(plant, scenario.initial_joint_positions)
     context = plant.CreateDefaultContext()
     frames = [plant.GetBodyByName(BASE_BODY).body_frame()]
     frames += [plant.GetJointByName(name).frame_on_child() for name in JOINT_NAMES]
@@ -156,15 +161,9 @@ def camera_pose(
 
 def desired_path_points(scenario: Scenario, *, num_points: int = 361) -> np.ndarray:
     """One lap of the desired circle (3, num_points) [m], closed (first point = last point)."""
-    from ffsat_drake.trajectory import CircleTrajectorySource
+    from ffsat_drake.simulation import trajectory_source
 
-    source = CircleTrajectorySource(
-        radius=scenario.trajectory.radius,
-        omega=scenario.trajectory.omega,
-        center=scenario.trajectory.center,
-    )
-    lap = source.period if np.isfinite(source.period) else 1.0
-    return source.evaluate(np.linspace(0.0, lap, num_points))[:, :3].T
+    return trajectory_source(scenario).lap_positions(num_points).T
 
 
 def draw_scene_extras(meshcat: Meshcat, scenario: Scenario) -> None:

@@ -95,6 +95,13 @@ def make_satellite_plant(
     return plant
 
 
+def set_default_joint_angles(plant: MultibodyPlant, angles) -> None:
+    """Makes ``angles`` (q1, q2, q3) [rad] the plant's default joint angles: every new context
+    starts from them, and so does seeding, which resets the state to the defaults."""
+    for name, angle in zip(JOINT_NAMES, angles, strict=True):
+        plant.GetJointByName(name).set_default_angle(angle)
+
+
 def end_effector_frame(plant: MultibodyPlant) -> Frame:
     """The frame E at the tip of link 3 (eq. 5)."""
     return plant.GetFrameByName(END_EFFECTOR_FRAME)

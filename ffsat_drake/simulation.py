@@ -29,13 +29,13 @@ from ffsat_drake.compensation import make_compensation
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
 from ffsat_drake.plant import (
-    JOINT_NAMES,
     add_satellite,
     com_and_momentum,
     end_effector_frame,
     euler_xyz,
     joint_state_indices,
     make_satellite_plant,
+    set_default_joint_angles,
 )
 from ffsat_drake.scenarios import Scenario, scenario_to_dict
 from ffsat_drake.trajectory import CircleTrajectorySource, check_reachable
@@ -61,6 +61,12 @@ def _model_file(scenario: Scenario):
     return scenario.model_file or None
 
 
+def trajectory_source(scenario: Scenario) -> CircleTrajectorySource:
+    """The scenario's desired path as a system."""
+    t = scenario.trajectory
+    return CircleTrajectorySource(radius=t.radius, omega=t.omega, center=t.center)
+
+
 def build_diagram(
     scenario: Scenario,
     *,
@@ -75,10 +81,8 @@ def build_diagram(
     the build, to add more (a visualiser, a logger) to the same diagram."""
     builder = DiagramBuilder()
     plant, scene_graph = add_satellite(builder, model_file=_model_file(scenario))
-    # Initial joint angles as plant defaults, so that seeding (which resets the state to the
-    # defaults) keeps them; the base starts at rest at the origin, identity orientation.
-    for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
-        plant.GetJointByName(name).set_default_angle(angle)
+    # The base starts at rest at the origin, identity orientation.
+    set_default_joint_angles(plant, scenario.initial_joint_positions)
     if controller is None:
         controller = InputOutputDecouplingController(
             plant=make_satellite_plant(model_file=_model_file(scenario)),
@@ -100,14 +104,7 @@ def build_diagram(
     torque_noise = builder.AddSystem(
         make_torque_noise(plant, delta_u=scenario.delta_u, sample_period=scenario.noise_period)
     )
-    trajectory = builder.AddNamedSystem(
-        "trajectory",
-        CircleTrajectorySource(
-            radius=scenario.trajectory.radius,
-            omega=scenario.trajectory.omega,
-            center=scenario.trajectory.center,
-        ),
-    )
+    trajectory = builder.AddNamedSystem("trajectory", trajectory_source(scenario))
     builder.Connect(plant.get_state_output_port(), measurement_noise.GetInputPort("signal"))
     measured_state = measurement_noise.GetOutputPort("noisy_signal")
     compensation = make_compensation(scenario)  # None for "none" (the paper)
@@ -161,14 +158,10 @@ def check_scenario(scenario: Scenario) -> None:
     """The checks done before any simulation: the model loads and the path is reachable from
     the initial pose. Raises ModelError or UnreachableTrajectoryError."""
     plant = make_satellite_plant(model_file=_model_file(scenario))
-    for name, angle in zip(JOINT_NAMES, scenario.initial_joint_positions, strict=True):
-        plant.GetJointByName(name).set_default_angle(angle)
-    source = CircleTrajectorySource(
-        radius=scenario.trajectory.radius,
-        omega=scenario.trajectory.omega,
-        center=scenario.trajectory.center,
+    set_default_joint_angles(plant, scenario.initial_joint_positions)
+    check_reachable(
+        plant, plant.CreateDefaultContext(), trajectory_source(scenario), margin=REACH_MARGIN
     )
-    check_reachable(plant, plant.CreateDefaultContext(), source, margin=REACH_MARGIN)
 
 
 def simulate(scenario: Scenario) -> dict[str, np.ndarray]:
@@ -239,15 +232,16 @@ def _meta(scenario: Scenario, wall_time: float) -> dict:
         "scenario": scenario_to_dict(scenario),
         "wall_time": wall_time,
         "versions": {
-            "ffsat_drake": _package_version("ffsat_drake"),
-            "drake": _package_version("drake"),
+            "ffsat_drake": package_version("ffsat_drake"),
+            "drake": package_version("drake"),
             "numpy": np.__version__,
             "python": platform.python_version(),
         },
     }
 
 
-def _package_version(name: str) -> str:
+def package_version(name: str) -> str:
+    """The installed version of distribution ``name``, or "unknown"."""
     try:
         return version(name)
     except PackageNotFoundError:

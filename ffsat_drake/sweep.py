@@ -410,9 +410,9 @@ def local_outcomes(runs: Sequence[Run], *, jobs: int, keep_results: bool) -> Ite
 def _worker_versions() -> dict:
     """Runs on every Dask worker before the campaign: can it import the project?"""
     import ffsat_drake.simulation  # noqa: F401 - the import is the check (and warms pydrake)
-    from ffsat_drake.simulation import _package_version
+    from ffsat_drake.simulation import package_version
 
-    return {"ffsat_drake": _package_version("ffsat_drake"), "drake": _package_version("drake")}
+    return {"ffsat_drake": package_version("ffsat_drake"), "drake": package_version("drake")}
 
 
 @contextlib.contextmanager

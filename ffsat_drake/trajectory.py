@@ -55,6 +55,12 @@ class CircleTrajectorySource(Diagram):
         """The time of one lap, 2π/|ω| (infinite for ω = 0)."""
         return 2 * np.pi / abs(self._omega) if self._omega else np.inf
 
+    def lap_positions(self, num_points: int) -> np.ndarray:
+        """y_d at ``num_points`` times evenly over one lap, both ends included (num_points, 3)
+        [m]; over 1 s for ω = 0 (a fixed point)."""
+        lap = self.period if np.isfinite(self.period) else 1.0
+        return self.evaluate(np.linspace(0.0, lap, num_points))[:, :3]
+
     def evaluate(self, t: float | np.ndarray) -> np.ndarray:
         """(y_d, ẏ_d, ÿ_d) at time(s) ``t``: shape (9,), or (len(t), 9) for an array; the
         output port's expressions in numpy (equal to it up to the last bit of a sine)."""
@@ -96,8 +102,7 @@ def check_reachable(
     need a singular configuration; the controller's singularity guard covers the rest.
     """
     p_WJ1, reach = arm_reach(plant, context)
-    lap = source.period if np.isfinite(source.period) else 1.0
-    y_d = source.evaluate(np.linspace(0.0, lap, num_points))[:, :3]
+    y_d = source.lap_positions(num_points)
     distance = np.linalg.norm(y_d - p_WJ1, axis=1)
     worst = int(np.argmax(distance))
     if distance[worst] > reach - margin:
