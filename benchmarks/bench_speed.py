@@ -41,16 +41,15 @@ import dataclasses
 import datetime
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
 import tempfile
 import time
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
+from machine import load, machine_lines
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = Path(__file__).with_name("RESULTS.md")
@@ -69,27 +68,6 @@ TARGETS = {
 
 # ---------------------------------------------------------------------------------------------
 # The machine.
-
-
-def _version(name: str) -> str:
-    try:
-        return version(name)
-    except PackageNotFoundError:
-        return "not installed"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load() -> str:
-    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -585,12 +563,7 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         "",
         f"Measured {m['date']} by `{command}` (each number the minimum of {m['repeat']} repeats).",
         "",
-        f"- machine: {platform.node()}, {_cpu_model()}, {os.cpu_count()} logical CPU(s), "
-        f"{platform.system()} {platform.release()}",
-        f"- load average (1, 5, 15 min) before: {load_before}; after: {load_after} (the "
-        "machine is shared: other work raises it and slows every number here)",
-        f"- versions: Python {platform.python_version()}, drake {_version('drake')}, numpy "
-        f"{_version('numpy')}, scipy {_version('scipy')}, ffsat_drake {_version('ffsat_drake')}",
+        *machine_lines(load_before=load_before, load_after=load_after, packages=["scipy"]),
         f"- scenario {SCENARIO} (δ0 = 1e-2, δ1 = 1e-3, δu = 1e-2: every noise channel drawn at "
         "1 ms), 7 loggers at 10 ms, the default integrator (scenarios.default_simulator_config)",
         "",
@@ -820,7 +793,7 @@ def main(argv=None) -> int:
         child_simulate(args.child_simulate)
         return 0
     repeat = args.repeat or (2 if args.quick else 3)
-    load_before = _load()
+    load_before = load()
     m = {
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
         "repeat": repeat,
@@ -880,7 +853,7 @@ def main(argv=None) -> int:
     command = "python benchmarks/bench_speed.py" + "".join(
         f" {a}" for a in (argv if argv is not None else sys.argv[1:])
     )
-    text, verdicts = report(m, command=command, load_before=load_before, load_after=_load())
+    text, verdicts = report(m, command=command, load_before=load_before, load_after=load())
     print()
     print("\n".join(["| target | measured | verdict |", "|---|---|---|", *verdicts]))
     write_results(args.out, text)

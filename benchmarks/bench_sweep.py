@@ -16,44 +16,21 @@ writes it, with the machine and versions, to ``benchmarks/RESULTS_sweep.md``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
-import os
-import platform
+import functools
 import statistics
 import sys
 import tempfile
 import time
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+
+from machine import load, machine_lines
 
 from ffsat_drake import sweep as W
 from ffsat_drake.metrics import METRICS
 
 RESULTS = Path(__file__).with_name("RESULTS_sweep.md")
-
-
-def _version(name: str) -> str:
-    try:
-        return version(name)
-    except PackageNotFoundError:
-        return "not installed"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _load() -> str:
-    try:
-        return ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        return "unknown"
 
 
 def measure(runs, executor: str, workers: int) -> dict:
@@ -62,24 +39,18 @@ def measure(runs, executor: str, workers: int) -> dict:
         out = Path(tmp)
         start = time.perf_counter()
         startup = 0.0
-        if executor == "local":
-            result = W.sweep(
-                runs=runs,
-                out=out,
-                outcomes=lambda todo: W.local_outcomes(todo, jobs=workers, keep_results=False),
-                figures=False,
-                progress=lambda line: None,
-            )
-        else:
-            with W.dask_client("local", jobs=workers, timeout=120, progress=print) as client:
-                startup = time.perf_counter() - start
-                result = W.sweep(
-                    runs=runs,
-                    out=out,
-                    outcomes=lambda todo: W.dask_outcomes(todo, client=client, keep_results=False),
-                    figures=False,
-                    progress=lambda line: None,
+        with contextlib.ExitStack() as stack:
+            if executor == "local":
+                outcomes = functools.partial(W.local_outcomes, jobs=workers, keep_results=False)
+            else:
+                client = stack.enter_context(
+                    W.dask_client("local", jobs=workers, timeout=120, progress=print)
                 )
+                startup = time.perf_counter() - start
+                outcomes = functools.partial(W.dask_outcomes, client=client, keep_results=False)
+            result = W.sweep(
+                runs=runs, out=out, outcomes=outcomes, figures=False, progress=lambda line: None
+            )
         wall = time.perf_counter() - start
         rows = W.read_campaign(out / W.CAMPAIGN_FILE)
     if not result["ok"] or len(rows) != len(runs):
@@ -113,7 +84,7 @@ def main(argv=None) -> int:
 
     runs = W.plan(W.Campaign(scenarios=args.scenarios, seeds=args.seeds, duration=args.duration))
     configs = [("local", 1), ("local", 2)] + ([] if args.no_dask else [("dask", 1), ("dask", 2)])
-    load_before = _load()
+    load_before = load()
     print(
         f"campaign: scenarios {args.scenarios} x {args.seeds} seeds x {args.duration:g} s = "
         f"{len(runs)} runs; load average {load_before}",
@@ -133,7 +104,7 @@ def main(argv=None) -> int:
             )
     reference = measurements[0]["metrics"]
     identical = all(m["metrics"] == reference for m in measurements)
-    load_after = _load()
+    load_after = load()
 
     lines = [
         "# Sweep benchmark: Monte Carlo runs per hour",
@@ -143,13 +114,9 @@ def main(argv=None) -> int:
         + (" " + " ".join(argv if argv is not None else sys.argv[1:])).rstrip()
         + "`.",
         "",
-        f"- machine: {platform.node()}, {_cpu_model()}, {os.cpu_count()} logical CPU(s), "
-        f"{platform.system()} {platform.release()}",
-        f"- load average (1, 5, 15 min) before: {load_before}; after: {load_after} "
-        "(the machine is shared: other work raises it)",
-        f"- versions: Python {platform.python_version()}, drake {_version('drake')}, "
-        f"numpy {_version('numpy')}, dask {_version('dask')}, distributed "
-        f"{_version('distributed')}, ffsat_drake {_version('ffsat_drake')}",
+        *machine_lines(
+            load_before=load_before, load_after=load_after, packages=["dask", "distributed"]
+        ),
         f"- campaign: scenarios {args.scenarios} x {args.seeds} seeds x {args.duration:g} s "
         f"simulated = {len(runs)} runs (default integrator, sampled controller at 1 ms)",
         f"- per-run metrics identical across all configurations: {'yes' if identical else 'NO'}",
