@@ -159,10 +159,11 @@ def drake_calls_us(*, n: int, repeat: int) -> float:
 
 
 def _scenario(duration: float, controller: str = "sampled", scenario_id: int = SCENARIO):
-    from ffsat_drake.scenarios import load_scenarios
+    from ffsat_drake.config import load_scenarios
 
     scenario = load_scenarios()[scenario_id]
-    return dataclasses.replace(scenario, duration=duration, controller=controller)
+    mode = dataclasses.replace(scenario.controller, mode=controller)
+    return dataclasses.replace(scenario, duration=duration, controller=mode)
 
 
 def record_commands(scenario):
@@ -178,7 +179,9 @@ def record_commands(scenario):
     def add_loggers(builder, handles):
         for name in names:
             port = handles.controller.GetOutputPort(name)
-            loggers[name] = LogVectorOutput(port, builder, publish_period=scenario.control_period)
+            loggers[name] = LogVectorOutput(
+                port, builder, publish_period=scenario.controller.period
+            )
 
     built = build_diagram(scenario, add_extras=add_loggers)
     simulator = make_simulator(built, scenario)
@@ -308,7 +311,7 @@ def loop_and_floor(*, duration: float, repeat: int) -> dict:
     times, values = record_commands(sampled)
     nx = make_satellite_plant().num_multibody_states()
     runs = {"sampled": [], "floor": [], "python_minimum": [], "continuous": []}
-    period = sampled.control_period
+    period = sampled.controller.period
     for _ in range(repeat):
         runs["floor"].append(
             time_loop(sampled, cpp_stand_in(nx=nx, times=times, values=values, period=period))
@@ -360,10 +363,10 @@ def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
     from ffsat_drake.simulation import simulate
 
     scenario = _scenario(duration, mode, scenario_id=0)
-    kp, kd = float(scenario.kp), float(scenario.kd)
+    kp, kd = float(scenario.controller.kp), float(scenario.controller.kd)
     r, w = scenario.trajectory.radius, scenario.trajectory.omega
     center = np.asarray(scenario.trajectory.center)
-    h = scenario.control_period
+    h = scenario.controller.period
     rng = np.random.default_rng(scenario.seed)
 
     def v_cmd(t, q, qdot):  # eq. 39
@@ -388,10 +391,10 @@ def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
             q, qdot = z[:9].copy(), z[9:].copy()
             if k % round(scenario.log_period / h) == 0:
                 path.append(pr.end_effector_position(q))
-            q[6:] += rng.uniform(-scenario.delta_q, scenario.delta_q, 3)
-            qdot[6:] += rng.uniform(-scenario.delta_v, scenario.delta_v, 3)
+            q[6:] += rng.uniform(-scenario.noise.delta_q, scenario.noise.delta_q, 3)
+            qdot[6:] += rng.uniform(-scenario.noise.delta_v, scenario.noise.delta_v, 3)
             u, _ = pr.decoupling_torque(q, qdot, v_cmd(t, q, qdot))
-            u = u + rng.uniform(-scenario.delta_u, scenario.delta_u, 3)
+            u = u + rng.uniform(-scenario.noise.delta_u, scenario.noise.delta_u, 3)
             tick = solve_ivp(
                 lambda t, z, u=u: np.concatenate([z[9:], pr.forward_dynamics(z[:9], z[9:], u)]),
                 (t, t + h),
@@ -404,7 +407,7 @@ def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
         return np.array(path), nfev
 
     z0 = np.zeros(18)
-    z0[6:9] = scenario.initial_joint_positions
+    z0[6:9] = scenario.robot.initial_joint_positions
     t_log = np.arange(0.0, duration - 1e-12, scenario.log_period)
     walls = []
     for _ in range(repeat):
@@ -565,7 +568,7 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         "",
         *machine_lines(load_before=load_before, load_after=load_after, packages=["scipy"]),
         f"- scenario {SCENARIO} (δ0 = 1e-2, δ1 = 1e-3, δu = 1e-2: every noise channel drawn at "
-        "1 ms), 7 loggers at 10 ms, the default integrator (scenarios.default_simulator_config)",
+        "1 ms), 7 loggers at 10 ms, the default integrator (config.default_simulator_config)",
         "",
     ]
     c = m["controller_us"]

@@ -4,7 +4,8 @@ on a Dask LocalCluster, for one fixed small campaign (a script, not a test).
     python benchmarks/bench_sweep.py                 # scenarios 4, 7 x 6 seeds x 30 s = 12 runs
     python benchmarks/bench_sweep.py --seeds 3 --duration 2 --repeat 2
 
-Each configuration runs the same campaign into a fresh folder through ``ffsat_drake.sweep``;
+Each configuration runs the same campaign into a fresh folder through
+``ffsat_drake.campaigns.runner.run_campaign`` on a local process pool or a Dask executor;
 the wall time includes starting the executor (the local pool's forkserver, the Dask cluster and
 its workers' imports), which is also reported on its own for Dask. The four configurations run
 one after the other (``--repeat`` cycles through them again and keeps every measurement), so the
@@ -18,7 +19,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import datetime
-import functools
 import statistics
 import sys
 import tempfile
@@ -27,8 +27,11 @@ from pathlib import Path
 
 from machine import load, machine_lines
 
-from ffsat_drake import sweep as W
-from ffsat_drake.metrics import METRICS
+from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.campaigns.executors import dask_client, local_pool
+from ffsat_drake.campaigns.plan import Campaign, plan
+from ffsat_drake.campaigns.runner import run_campaign
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 
 RESULTS = Path(__file__).with_name("RESULTS_sweep.md")
 
@@ -41,18 +44,19 @@ def measure(runs, executor: str, workers: int) -> dict:
         startup = 0.0
         with contextlib.ExitStack() as stack:
             if executor == "local":
-                outcomes = functools.partial(W.local_outcomes, jobs=workers, keep_results=False)
+                pool = stack.enter_context(local_pool(workers))  # None for 1: in this process
             else:
                 client = stack.enter_context(
-                    W.dask_client("local", jobs=workers, timeout=120, progress=print)
+                    dask_client("local", jobs=workers, timeout=120, progress=print)
                 )
                 startup = time.perf_counter() - start
-                outcomes = functools.partial(W.dask_outcomes, client=client, keep_results=False)
-            result = W.sweep(
-                runs=runs, out=out, outcomes=outcomes, figures=False, progress=lambda line: None
+                pool = client.get_executor(pure=False, retries=0)
+                stack.callback(pool.shutdown, wait=False)
+            result = run_campaign(
+                runs=runs, out=out, executor=pool, figures=False, progress=lambda line: None
             )
         wall = time.perf_counter() - start
-        rows = W.read_campaign(out / W.CAMPAIGN_FILE)
+        rows = read_campaign(out / CAMPAIGN_FILE)
     if not result["ok"] or len(rows) != len(runs):
         raise RuntimeError(f"{executor} x {workers}: not every run succeeded")
     return {
@@ -82,7 +86,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-write", action="store_true", help=f"do not write {RESULTS.name}")
     args = parser.parse_args(argv)
 
-    runs = W.plan(W.Campaign(scenarios=args.scenarios, seeds=args.seeds, duration=args.duration))
+    runs = plan(Campaign(scenarios=args.scenarios, seeds=args.seeds, duration=args.duration))
     configs = [("local", 1), ("local", 2)] + ([] if args.no_dask else [("dask", 1), ("dask", 2)])
     load_before = load()
     print(

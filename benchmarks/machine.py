@@ -6,7 +6,7 @@ import os
 import platform
 from pathlib import Path
 
-from ffsat_drake.simulation import package_version
+from ffsat_drake.util import package_version
 
 
 def load() -> str:

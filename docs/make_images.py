@@ -3,7 +3,7 @@
 - ``fig_xy_trajectory.png`` and ``fig_errors_scenario_4.png``: from a default run of scenarios 0,
   4 and 8 (``ffsat_drake.run``; 100 s each, about a minute or two on 2 cores);
 - ``satellite_3d.png``: a headless Chromium screenshot of the Meshcat replay of scenario 0
-  (``ffsat_drake.animation``; needs Debian's ``chromium``).
+  (``ffsat_drake.animation``, ``ffsat_drake.extras.browser``; needs Debian's ``chromium``).
 
 Usage: ``python docs/make_images.py [--duration S]`` (default 100 s, the paper's length).
 """
@@ -18,8 +18,9 @@ import tempfile
 from pathlib import Path
 
 from ffsat_drake import animation
+from ffsat_drake.config import load_scenarios
+from ffsat_drake.extras import browser
 from ffsat_drake.run import run
-from ffsat_drake.scenarios import load_scenarios
 
 IMAGES = Path(__file__).resolve().parent / "images"
 WINDOW = (1280, 800)  # the 3D still [px]
@@ -43,10 +44,10 @@ def main(argv=None) -> int:
             shutil.copyfile(out / name, IMAGES / name)
             print(f"wrote {IMAGES / name}")
         page = animation.record_animation(scenarios[0], out / "scenario_0.html")
-        # The page plays the run from t = 0 on opening; the still is taken ~15 s in (page time),
-        # when the end effector has reached the circle.
-        animation.screenshot_html(
-            page, IMAGES / "satellite_3d.png", window_size=WINDOW, virtual_time_budget_ms=15000
+        # The still shows the recording paused 15 s in, when the end effector has reached the
+        # circle.
+        browser.screenshot_html(
+            page, IMAGES / "satellite_3d.png", window_size=WINDOW, recording_time=15.0
         )
         print(f"wrote {IMAGES / 'satellite_3d.png'}")
     return 0

@@ -6,8 +6,8 @@ frames the camera on the satellite and the circle, and writes ``Meshcat.StaticHt
 file: one self-contained page (three.js and the recording are inlined; it loads nothing from the
 network) that replays the run in any browser with WebGL.
 
-:func:`screenshot_html` takes a still of such a page with Debian's headless Chromium (the README
-picture and the tests use it).
+Stills of such a page by headless Chromium (the README picture, the tests) are taken by
+``ffsat_drake.extras.browser``, outside the library.
 
 The Meshcat server listens on localhost only. It runs threads: do not ``fork`` a process that
 holds one (the run CLI's pools use ``forkserver``).
@@ -15,13 +15,8 @@ holds one (the run CLI's pools use ``forkserver``).
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import shutil
-import signal
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +28,8 @@ from pydrake.geometry import (
     Rgba,
 )
 
-from ffsat_drake.scenarios import Scenario
+from ffsat_drake.config import Scenario
+from ffsat_drake.util import write_atomically
 
 #: Frames per second of the recording (the visualiser's publish period is its inverse).
 DEFAULT_FRAME_RATE = 30.0
@@ -51,37 +47,11 @@ CAMERA_FILL = 0.8
 #: Extra radius [m] around each framed body origin: covers the 0.5 m base cube (half-diagonal
 #: 0.43 m) and the base's drift during a run (centimetres).
 FRAMING_PADDING = 0.45
-#: The Chromium flags of :func:`screenshot_html`: headless, software WebGL (SwiftShader), no
-#: first-run, sync, update or background traffic, and every host name unresolvable so that the
-#: browser reaches no network at all (a page-initiated request then fails, visibly, in the net
-#: log).
-CHROMIUM_FLAGS = (
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--use-gl=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-extensions",
-    "--disable-default-apps",
-    "--no-pings",
-    "--disable-domain-reliability",
-    "--hide-scrollbars",
-    "--host-resolver-rules=MAP * ~NOTFOUND",
-)
 
 
 class AnimationPathError(ValueError):
     """The animation's output path is unusable (not ``.html``, a folder, or its folder is missing
     or not writable)."""
-
-
-class ChromiumNotFoundError(RuntimeError):
-    """No ``chromium`` executable on PATH (Debian: ``apt-get install chromium``)."""
 
 
 def check_html_path(path: str | os.PathLike) -> Path:
@@ -124,8 +94,8 @@ def framing_points(scenario: Scenario) -> np.ndarray:
         set_default_joint_angles,
     )
 
-    plant = make_satellite_plant(model_file=scenario.model_file or None)
-    set_default_joint_angles(plant, scenario.initial_joint_positions)
+    plant = make_satellite_plant(model_file=scenario.robot.model_file or None)
+    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
     context = plant.CreateDefaultContext()
     frames = [plant.GetBodyByName(BASE_BODY).body_frame()]
     frames += [plant.GetJointByName(name).frame_on_child() for name in JOINT_NAMES]
@@ -219,98 +189,5 @@ def record_animation(
     simulator.AdvanceTo(scenario.duration)
     visualizer.StopRecording()
     visualizer.PublishRecording()
-    _write_text_atomically(path, meshcat.StaticHtml())
+    write_atomically(path, lambda f: f.write(meshcat.StaticHtml()), mode="w")
     return path
-
-
-def _write_text_atomically(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def find_chromium() -> str | None:
-    """The path of a Chromium executable on PATH (``chromium``, ``chromium-browser``), or None."""
-    for name in ("chromium", "chromium-browser"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-def screenshot_html(
-    html: str | os.PathLike,
-    png: str | os.PathLike,
-    *,
-    window_size: tuple[int, int] = (1024, 768),
-    virtual_time_budget_ms: int = 5000,
-    net_log: str | os.PathLike | None = None,
-    timeout: float = 60.0,
-    attempts: int = 2,
-) -> Path:
-    """A PNG screenshot of the local page ``html`` by headless Chromium (``CHROMIUM_FLAGS``: a
-    fresh profile, software WebGL, no network), after ``virtual_time_budget_ms`` of page time.
-    ``net_log``: also write Chromium's network log (JSON) there. Returns ``png``.
-
-    Headless Chromium now and then never returns from a virtual-time screenshot: an attempt that
-    takes longer than ``timeout`` seconds is killed (its whole process group) and retried, up to
-    ``attempts`` times in all.
-
-    Raises ChromiumNotFoundError, or RuntimeError if Chromium fails or writes no picture.
-    """
-    chromium = find_chromium()
-    if chromium is None:
-        raise ChromiumNotFoundError("no chromium on PATH (Debian: apt-get install chromium)")
-    html, png = Path(html).resolve(), Path(png).resolve()
-    failures = []
-    for _ in range(max(1, attempts)):
-        png.unlink(missing_ok=True)
-        with tempfile.TemporaryDirectory(prefix="ffsat_chromium_") as profile:
-            command = [
-                chromium,
-                *CHROMIUM_FLAGS,
-                f"--user-data-dir={profile}",
-                f"--window-size={window_size[0]},{window_size[1]}",
-                f"--virtual-time-budget={int(virtual_time_budget_ms)}",
-                f"--screenshot={png}",
-            ]
-            if net_log is not None:
-                command.append(f"--log-net-log={Path(net_log).resolve()}")
-            command.append(html.as_uri())
-            failure = _run_chromium(command, timeout)
-        if failure is None and png.is_file():
-            return png
-        failures.append(failure or "it wrote no screenshot")
-    raise RuntimeError(f"chromium failed {len(failures)} time(s): " + "; ".join(failures))
-
-
-def _run_chromium(command: list[str], timeout: float) -> str | None:
-    """Runs Chromium in a new process group; None if it exited by itself, else why not (after
-    killing the group: the browser's renderer and GPU processes too)."""
-    process = subprocess.Popen(
-        command,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    try:
-        _, stderr = process.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)
-        process.communicate()
-        return f"no answer within {timeout:g} s"
-    with contextlib.suppress(ProcessLookupError):  # helpers left behind by the browser
-        os.killpg(process.pid, signal.SIGKILL)
-    if process.returncode != 0:
-        tail = " | ".join(stderr.strip().splitlines()[-3:])
-        return f"exit code {process.returncode}: {tail}"
-    return None

@@ -1,21 +1,18 @@
-"""What ``python -m ffsat_drake.run`` and ``python -m ffsat_drake.sweep`` share: exit codes,
-one-line usage errors, atomic file writes, Ctrl-C held back while files are written, and the
-pool of worker processes that runs simulations in parallel.
+"""What ``python -m ffsat_drake.run`` and ``python -m ffsat_drake.sweep`` share (the CLI layer,
+``docs/architecture.md``): exit codes, one-line usage errors, the parent parser of their common
+options, the output folder check and the progress display.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
-import multiprocessing
 import os
-import signal
+import sys
 import tempfile
-import threading
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+import time
 from pathlib import Path
+
+from ffsat_drake.config import COMPENSATIONS
 
 #: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT).
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -32,6 +29,58 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def make_parser(*, prog: str, description: str, out: str) -> Parser:
+    """A command's parser with the options ``run`` and ``sweep`` share (``out``: the default
+    output folder) already in it, from one parent parser."""
+    return Parser(prog=prog, description=description, parents=[_common_options(out=out)])
+
+
+def _common_options(*, out: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument(
+        "--scenarios",
+        type=int,
+        nargs="+",
+        metavar="ID",
+        help="scenario ids (default: every scenario, 0-8 for the paper's)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated time of every run [s] (default: each scenario's, 100)",
+    )
+    parser.add_argument(
+        "--compensation",
+        choices=list(COMPENSATIONS),
+        help="noise compensation between the sensors and the controller (default: each "
+        "scenario's, none as in the paper)",
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE.yaml",
+        help="YAML file whose scenarios extend or override the paper's (see README)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path(out), metavar="DIR", help=f"output folder ({out})"
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        default=os.cpu_count() or 1,
+        help="worker processes (default: the number of CPU cores)",
+    )
+    return parser
+
+
+def check_jobs(jobs: int) -> None:
+    """UsageError unless ``jobs`` is a positive integer."""
+    if jobs < 1:
+        raise UsageError(f"--jobs must be a positive integer, got {jobs}")
+
+
 def check_out(out: Path) -> None:
     """Creates ``out`` if needed; UsageError unless it is a writable folder."""
     try:
@@ -42,78 +91,94 @@ def check_out(out: Path) -> None:
         raise UsageError(f"--out {str(out)!r} is not a writable folder: {e.strerror}") from None
 
 
-def write_atomically(path: Path, write: Callable[[io.IOBase], None], mode: str = "wb") -> None:
-    """Calls ``write(f)`` on a temporary file next to ``path``, then renames it to ``path``: a
-    reader sees the old file or the whole new one, never a partial one."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+class Progress:
+    """What a long command shows while it works: plain lines (``line``), and on a terminal one
+    status line updated in place (``status``): the runs done of those planned, the time left
+    estimated from the rate so far, and any extra text (e.g. the simulated time of the running
+    runs). Not on a terminal (a log, a pipe, CI) only the plain lines appear."""
+
+    def __init__(self, *, stream=None, live: bool | None = None):
+        self._stream = stream or sys.stdout
+        self.live = self._stream.isatty() if live is None else live
+        self._shown = 0
+        self._start = time.monotonic()
+
+    def line(self, text: str) -> None:
+        self._clear()
+        print(text, file=self._stream, flush=True)
+
+    def status(self, done: int, total: int, extra: str = "", *, fraction: float | None = None):
+        """Shows ``done`` of ``total`` and the time left, from ``fraction`` (the share of the
+        work done, e.g. of the simulated time) if given, else from done / total."""
+        if not self.live:
+            return
+        elapsed = time.monotonic() - self._start
+        fraction = done / total if fraction is None and total else fraction
+        left = ""
+        if fraction and 0 < fraction < 1 and elapsed > 1:
+            left = f", ~{_duration(elapsed * (1 - fraction) / fraction)} left"
+        text = f"[{done}/{total} done, {_duration(elapsed)}{left}] {extra}".rstrip()
+        width = max(20, _terminal_width() - 1)
+        text = text[:width]
+        self._stream.write("\r" + text + " " * max(0, self._shown - len(text)))
+        self._stream.flush()
+        self._shown = len(text)
+
+    def _clear(self) -> None:
+        if self._shown:
+            self._stream.write("\r" + " " * self._shown + "\r")
+            self._shown = 0
+
+    def close(self) -> None:
+        self._clear()
+
+
+def _terminal_width() -> int:
     try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        columns = os.get_terminal_size().columns
+    except OSError:
+        columns = 0
+    return columns if columns >= 40 else 100
 
 
-@contextlib.contextmanager
-def interrupt_deferred():
-    """Holds back Ctrl-C while a finished simulation's files and its summary row are written,
-    so the two always agree; the interrupt is raised right after."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received = []
-    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if received:
-        raise KeyboardInterrupt
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds} s"
+    minutes, seconds = divmod(seconds, 60)
+    if minutes < 60:
+        return f"{minutes} min {seconds:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
 
 
-def _ignore_sigint() -> None:
-    # Workers leave Ctrl-C to the parent, which shuts the pool down and keeps what finished.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+class SimulatedTimes:
+    """The simulated time of each running simulation, for :class:`Progress`: a mapping that the
+    simulations write (``simulation.run_one``'s ``times``) — shared with worker processes
+    through a ``multiprocessing.Manager`` when there are any, else a dict that redraws the
+    status at each write."""
+
+    def __init__(self, redraw, *, shared: bool):
+        self._redraw = redraw
+        self._manager = None
+        if shared:
+            import multiprocessing
+
+            self._manager = multiprocessing.Manager()
+            self.times = self._manager.dict()
+        else:
+            self.times = _Notifying(redraw)
+
+    def close(self) -> None:
+        if self._manager is not None:
+            self._manager.shutdown()
 
 
-def map_unordered(
-    fn: Callable, calls: Sequence[tuple], *, jobs: int
-) -> Iterator[tuple[int, object, BaseException | None]]:
-    """Yields ``(i, fn(*calls[i]), None)`` for every call as it finishes: in this process for
-    ``jobs = 1``, else in a pool of ``jobs`` worker processes (``fn`` and the arguments must
-    pickle). A call whose worker died, or whose result could not be sent back, yields
-    ``(i, None, error)`` instead of raising; a dead worker breaks the whole pool, so the calls
-    still pending then yield their errors too, and the finished ones stay yielded.
+class _Notifying(dict):
+    def __init__(self, callback):
+        super().__init__()
+        self._callback = callback
 
-    The workers fork from a clean single-threaded forkserver that has imported
-    ffsat_drake.simulation (pydrake) once: fork itself is unsafe from a process with threads,
-    e.g. a Jupyter kernel. They ignore Ctrl-C; the caller's KeyboardInterrupt (or closing this
-    generator) shuts the pool down and stops them.
-    """
-    if jobs == 1:
-        for i, args in enumerate(calls):
-            yield i, fn(*args), None
-        return
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["ffsat_drake.simulation"])
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
-    processes = []
-    try:
-        pending = {pool.submit(fn, *args): i for i, args in enumerate(calls)}
-        processes = list((pool._processes or {}).values())  # to stop them on Ctrl-C
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                i = pending.pop(future)
-                try:
-                    result = future.result()
-                except Exception as e:  # noqa: BLE001 - a dead worker loses its call, not ours
-                    yield i, None, e
-                else:
-                    yield i, result, None
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        self._callback()

@@ -18,7 +18,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
-from ffsat_drake.plant import end_effector_frame, joint_position_indices
+from ffsat_drake.plant import check_plant, end_effector_frame, joint_position_indices
+from ffsat_drake.util import check_number
 
 PAPER_KP = 10.0
 PAPER_KD = 50.0
@@ -68,15 +69,6 @@ def gain_matrix(value: npt.ArrayLike, *, name: str = "gain") -> np.ndarray:
     if eigenvalues.min() <= 0:
         raise fail(f"is not positive definite (eigenvalues {eigenvalues.tolist()})")
     return K
-
-
-def _check_finite_above(name: str, value: float, bound: float, unit: str) -> None:
-    try:
-        ok = math.isfinite(value) and value > bound
-    except TypeError:
-        ok = False
-    if not ok:
-        raise ValueError(f"{name} = {value!r}; expected a finite value > {bound:g}{unit}")
 
 
 class InputOutputDecouplingController(LeafSystem):
@@ -139,10 +131,7 @@ class InputOutputDecouplingController(LeafSystem):
         max_condition_number: the largest cond(Ḡ) accepted (> 1).
         """
         super().__init__()
-        if not isinstance(plant, MultibodyPlant):
-            raise ValueError(f"plant = {plant!r}; expected a MultibodyPlant")
-        if not plant.is_finalized():
-            raise ValueError("plant is not finalised; call plant.Finalize() first")
+        check_plant(plant)
         if plant.time_step() != 0.0:
             raise ValueError(
                 f"plant has time_step = {plant.time_step()}; expected a continuous plant "
@@ -155,8 +144,8 @@ class InputOutputDecouplingController(LeafSystem):
             )
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
-        _check_finite_above("control_period", control_period, 0.0, " s")
-        _check_finite_above("max_condition_number", max_condition_number, 1.0, "")
+        check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
+        check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
         self._plant = plant
         self._Kp = gain_matrix(kp, name="kp")
         self._Kd = gain_matrix(kd, name="kd")

@@ -8,7 +8,6 @@ context: seed every run with :func:`seed_context`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -18,19 +17,14 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, AffineSystem, RandomSource
 
 from ffsat_drake.plant import joint_state_indices
+from ffsat_drake.util import is_finite
 
 DEFAULT_SAMPLE_PERIOD = 1e-3
-"""Noise sample period [s]: a new draw every control tick (DESIGN.md)."""
+"""Noise sample period [s]: a new draw every control tick (the README's defaults)."""
 
 MAX_SEED = 2**32 - 1
 """Largest seed :func:`seed_context` accepts; Drake's generator (mt19937) reduces a seed modulo
 2**32, so larger seeds would silently repeat smaller ones."""
-
-
-def _is_real(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
-        value, (bool, np.bool_)
-    )
 
 
 class UniformNoise(Diagram):
@@ -120,12 +114,12 @@ class UniformNoise(Diagram):
                 f"channels {channels}; give one amplitude per channel"
             )
         for a in amplitudes:
-            if not _is_real(a) or not math.isfinite(a) or a < 0:
+            if not is_finite(a) or a < 0:
                 raise ValueError(
                     f"UniformNoise: amplitude {a!r} in amplitudes = {amplitudes}; each amplitude "
                     "must be a finite number >= 0"
                 )
-        if not _is_real(sample_period) or not math.isfinite(sample_period) or sample_period <= 0:
+        if not is_finite(sample_period) or sample_period <= 0:
             raise ValueError(
                 f"UniformNoise: sample_period = {sample_period!r}; must be a finite number > 0 [s]"
             )

@@ -95,6 +95,16 @@ def make_satellite_plant(
     return plant
 
 
+def check_plant(plant) -> MultibodyPlant:
+    """``plant`` if it is a finalised MultibodyPlant; ValueError otherwise (the systems built on
+    a plant check their argument with this)."""
+    if not isinstance(plant, MultibodyPlant):
+        raise ValueError(f"plant = {plant!r}; expected a MultibodyPlant")
+    if not plant.is_finalized():
+        raise ValueError("plant is not finalised; call plant.Finalize() first")
+    return plant
+
+
 def set_default_joint_angles(plant: MultibodyPlant, angles) -> None:
     """Makes ``angles`` (q1, q2, q3) [rad] the plant's default joint angles: every new context
     starts from them, and so does seeding, which resets the state to the defaults."""

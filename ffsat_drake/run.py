@@ -1,5 +1,5 @@
-"""``python -m ffsat_drake.run``: simulates the paper's scenarios and writes the results contract
-(DESIGN.md) — one ``scenario_<id>.npz`` per scenario, ``summary.csv``/``summary.md`` and the
+"""``python -m ffsat_drake.run``: simulates the paper's scenarios and writes the results (the
+README lists them) — one ``scenario_<id>.npz`` per scenario, ``summary.csv``/``summary.md`` and the
 figures — into ``--out``.
 
 Scenarios run in parallel worker processes, each building its own diagram from a plain
@@ -11,81 +11,34 @@ from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
-import json
-import os
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
-
 from ffsat_drake import cli
-from ffsat_drake.compensation import COMPENSATIONS
-from ffsat_drake.metrics import METRICS, summarize
-from ffsat_drake.scenarios import (
-    CONTROLLER_MODES,
+from ffsat_drake.analysis.conclusions import compare, statement, transient_note
+from ffsat_drake.analysis.metrics import METRICS, summarize
+from ffsat_drake.campaigns.executors import interrupt_deferred, local_pool, map_unordered
+from ffsat_drake.config import (
     ConfigError,
     Scenario,
     load_scenarios,
-    scenario_to_dict,
     select,
     validate,
+    with_changes,
 )
-
-
-def run_one(scenario: Scenario) -> dict:
-    """Simulates one scenario; never raises for a failed simulation (the error is returned),
-    so a worker's failure is recorded and the others go on."""
-    from ffsat_drake.simulation import simulate
-
-    start = time.perf_counter()
-    try:
-        results = simulate(scenario)
-    except Exception as e:  # noqa: BLE001 - a failed scenario is data, not a crash
-        return {
-            "id": scenario.id,
-            "status": "failed",
-            "error": f"{type(e).__name__}: {e}",
-            "wall_time": time.perf_counter() - start,
-        }
-    return {
-        "id": scenario.id,
-        "status": "ok",
-        "results": results,
-        "wall_time": time.perf_counter() - start,
-    }
-
-
-def save_results(path: Path, results: dict[str, np.ndarray]) -> None:
-    """Writes one scenario's arrays as ``.npz``, atomically (temporary file, then rename)."""
-    cli.write_atomically(path, lambda f: np.savez(f, **results))
-
-
-def load_results(path: Path) -> dict[str, np.ndarray]:
-    """Reads a ``scenario_<id>.npz`` back into a dict of arrays."""
-    with np.load(path) as data:
-        return {key: data[key] for key in data.files}
-
-
-def _matching_results(path: Path, scenario: Scenario) -> dict | None:
-    """The saved results at ``path`` if their metadata records this exact scenario."""
-    try:
-        results = load_results(path)
-        meta = json.loads(str(results["meta"]))
-    except (OSError, ValueError, KeyError):
-        return None
-    return results if meta.get("scenario") == scenario_to_dict(scenario) else None
+from ffsat_drake.io_decoupling import MODES
+from ffsat_drake.results import matching_results, meta, save_results
+from ffsat_drake.util import write_atomically
 
 
 def _summary_row(scenario: Scenario, outcome: dict, metrics: dict | None) -> dict:
     row = {
         "scenario": scenario.id,
         "status": outcome["status"],
-        "delta_q": scenario.delta_q,
-        "delta_v": scenario.delta_v,
-        "delta_u": scenario.delta_u,
+        "delta_q": scenario.noise.delta_q,
+        "delta_v": scenario.noise.delta_v,
+        "delta_u": scenario.noise.delta_u,
         "seed": scenario.seed,
     }
     row.update({key: (metrics or {}).get(key, float("nan")) for key in METRICS})
@@ -94,8 +47,19 @@ def _summary_row(scenario: Scenario, outcome: dict, metrics: dict | None) -> dic
     return row
 
 
-def write_summary(out: Path, rows: Sequence[dict]) -> str:
-    """Writes ``summary.csv`` and ``summary.md`` (atomically) and returns the Markdown table."""
+def conclusion_lines(rows: Sequence[dict], *, window_start: float) -> list[str]:
+    """The paper's conclusions (``analysis.conclusions.compare``) from the steady-window RMS
+    error of the successful scenarios in the summary ``rows``, one run each (the single-run
+    rule), with the transient note if the window starts at ``window_start`` < 60 s."""
+    values = {r["scenario"]: [r["rms_e_steady"]] for r in rows if r["status"] in ("ok", "resumed")}
+    lines = [statement(c) for c in compare(values)]
+    note = transient_note(window_start)
+    return lines + [note] if lines and note else lines
+
+
+def write_summary(out: Path, rows: Sequence[dict], *, window_start: float = 60.0) -> str:
+    """Writes ``summary.csv`` and ``summary.md`` (atomically: the table, the metrics' legend
+    and :func:`conclusion_lines`) and returns the Markdown table."""
     rows = sorted(rows, key=lambda r: r["scenario"])
     columns = list(rows[0]) if rows else ["scenario"]
 
@@ -111,13 +75,20 @@ def write_summary(out: Path, rows: Sequence[dict]) -> str:
     lines += ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
     legend = [f"- `{k}`: {desc} [{unit}]" for k, (desc, unit) in METRICS.items()]
     markdown = "\n".join(lines) + "\n"
-    cli.write_atomically(out / "summary.csv", write_csv, mode="w")
-    cli.write_atomically(
-        out / "summary.md",
-        lambda f: f.write("# Summary\n\n" + markdown + "\n" + "\n".join(legend) + "\n"),
-        mode="w",
-    )
+    text = "# Summary\n\n" + markdown + "\n" + "\n".join(legend) + "\n"
+    conclusions = conclusion_lines(rows, window_start=window_start)
+    if conclusions:
+        text += "\n## The paper's conclusions\n\n" + "".join(f"- {c}\n" for c in conclusions)
+    write_atomically(out / "summary.csv", write_csv, mode="w")
+    write_atomically(out / "summary.md", lambda f: f.write(text), mode="w")
     return markdown
+
+
+def run_one(scenario: Scenario, times=None) -> dict:
+    """``simulation.run_one``, imported in the worker (this module stays light to import)."""
+    from ffsat_drake.simulation import run_one as simulate_one
+
+    return simulate_one(scenario, times)
 
 
 def run(
@@ -128,21 +99,25 @@ def run(
     resume: bool = False,
     figures: bool = True,
     progress: Callable[[str], None] = print,
+    display: cli.Progress | None = None,
 ) -> tuple[list[dict], bool]:
     """Runs ``scenarios`` into ``out``; returns (summary rows, whether every scenario succeeded).
+    ``progress`` gets a line per finished scenario; a live ``display`` (on a terminal) also
+    shows each running scenario's simulated time and the time left.
 
     A KeyboardInterrupt is re-raised after what finished has been written, with the summary
     marking the unfinished scenarios ``interrupted``.
     """
-    from ffsat_drake import plots
+    from ffsat_drake.analysis import plots
 
     out.mkdir(parents=True, exist_ok=True)
     by_id = {s.id: s for s in scenarios}
+    window_start = min((s.duration * s.steady_fraction for s in scenarios), default=60.0)
     rows: dict[int, dict] = {}
     results: dict[int, dict] = {}
 
     def finish(scenario: Scenario, outcome: dict) -> None:
-        with cli.interrupt_deferred():
+        with interrupt_deferred():
             record(scenario, outcome)
 
     def record(scenario: Scenario, outcome: dict) -> None:
@@ -159,7 +134,7 @@ def run(
                     out / f"fig_errors_scenario_{scenario.id}.png",
                 )
         rows[scenario.id] = _summary_row(scenario, outcome, metrics)
-        write_summary(out, list(rows.values()))
+        write_summary(out, list(rows.values()), window_start=window_start)
         detail = (
             f"steady RMS |e| = {metrics['rms_e_steady']:.3e} m"
             if metrics
@@ -172,30 +147,47 @@ def run(
 
     todo = []
     for scenario in scenarios:
-        saved = _matching_results(out / f"scenario_{scenario.id}.npz", scenario) if resume else None
+        saved = matching_results(out / f"scenario_{scenario.id}.npz", scenario) if resume else None
         if saved is None:
             todo.append(scenario)
         else:
-            wall = json.loads(str(saved["meta"])).get("wall_time", float("nan"))
+            wall = meta(saved).get("wall_time", float("nan"))
             finish(scenario, {"status": "resumed", "results": saved, "wall_time": wall})
+    live = display is not None and display.live
+    jobs = min(jobs, max(len(todo), 1))
+    total = sum(s.duration for s in scenarios)
+
+    def redraw() -> None:
+        running = {i: t for i, t in sorted(times.times.items()) if i not in rows}
+        simulated = sum(by_id[i].duration for i in rows) + sum(running.values())
+        extra = "  ".join(
+            f"scenario {i} {t:.0f}/{by_id[i].duration:g} s" for i, t in running.items()
+        )
+        display.status(len(rows), len(by_id), extra, fraction=simulated / total)
+
+    times = cli.SimulatedTimes(redraw, shared=jobs > 1) if live else None
     try:
-        calls = [(scenario,) for scenario in todo]
-        for i, outcome, lost in cli.map_unordered(
-            run_one, calls, jobs=min(jobs, max(len(todo), 1))
-        ):
-            if lost is not None:  # the worker died: this scenario is failed, the others go on
-                outcome = {
-                    "status": "failed",
-                    "error": f"worker lost: {type(lost).__name__}: {lost}",
-                }
-            finish(todo[i], outcome)
+        calls = [(scenario, times.times if times else None) for scenario in todo]
+        with local_pool(jobs) as executor:
+            for i, outcome, lost in map_unordered(
+                run_one, calls, executor=executor, on_wait=redraw if live else None
+            ):
+                if lost is not None:  # the worker died: this scenario failed, the others go on
+                    outcome = {
+                        "status": "failed",
+                        "error": f"worker lost: {type(lost).__name__}: {lost}",
+                    }
+                finish(todo[i], outcome)
     except KeyboardInterrupt:
         for scenario in scenarios:
             if scenario.id not in rows:
                 rows[scenario.id] = _summary_row(scenario, {"status": "interrupted"}, None)
-        write_summary(out, list(rows.values()))
+        write_summary(out, list(rows.values()), window_start=window_start)
         raise
     finally:
+        if times is not None:
+            times.close()
+            display.close()
         if figures and results:
             shown = {i: results[i] for i in (0, 4, 8) if i in results} or dict(
                 [next(iter(sorted(results.items())))]
@@ -211,22 +203,13 @@ def run(
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = cli.Parser(
+    parser = cli.make_parser(
         prog="python -m ffsat_drake.run",
         description=(
             "Simulate the paper's noise scenarios (Table 1) with the input-output decoupling "
             "controller and write results, a summary and the figures."
         ),
-    )
-    parser.add_argument(
-        "--scenarios",
-        type=int,
-        nargs="+",
-        metavar="ID",
-        help="scenario ids to run (default: every scenario, 0-8 for the paper's)",
-    )
-    parser.add_argument(
-        "--duration", type=float, metavar="S", help="simulated time per scenario [s] (100)"
+        out="results",
     )
     parser.add_argument(
         "--seed",
@@ -235,31 +218,9 @@ def _parser() -> argparse.ArgumentParser:
         help="noise seed for every selected scenario (default: each scenario's own fixed seed)",
     )
     parser.add_argument(
-        "--out", type=Path, default=Path("results"), metavar="DIR", help="output folder (results)"
-    )
-    parser.add_argument(
-        "--config",
-        type=Path,
-        metavar="FILE.yaml",
-        help="YAML file whose scenarios extend or override the paper's (see README)",
-    )
-    parser.add_argument(
         "--controller",
-        metavar="MODE",
-        help=f"controller mode, one of {', '.join(CONTROLLER_MODES)} (sampled: 1 ms ZOH)",
-    )
-    parser.add_argument(
-        "--compensation",
-        metavar="NAME",
-        help=f"noise compensation between the sensors and the controller, one of "
-        f"{', '.join(COMPENSATIONS)} (default: each scenario's, none as in the paper)",
-    )
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        metavar="N",
-        default=os.cpu_count() or 1,
-        help="worker processes (default: the number of CPU cores)",
+        choices=MODES,
+        help="controller mode (default: each scenario's, sampled: a 1 ms zero-order hold)",
     )
     parser.add_argument(
         "--resume",
@@ -281,24 +242,21 @@ def _parser() -> argparse.ArgumentParser:
 
 def _configure(args: argparse.Namespace) -> list[Scenario]:
     """The scenarios the command line asks for, validated; raises ConfigError/UsageError."""
-    if args.jobs < 1:
-        raise cli.UsageError(f"--jobs must be a positive integer, got {args.jobs}")
+    cli.check_jobs(args.jobs)
     scenarios = load_scenarios(args.config)
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
-    overrides = {
-        key: value
-        for key, value in (
-            ("duration", args.duration),
-            ("seed", args.seed),
-            ("controller", args.controller),
-            ("compensation", args.compensation),
+    return [
+        validate(
+            with_changes(
+                s,
+                duration=args.duration,
+                seed=args.seed,
+                mode=args.controller,
+                compensation=args.compensation,
+            )
         )
-        if value is not None
-    }
-    chosen = [dataclasses.replace(s, **overrides) for s in chosen]
-    for scenario in chosen:
-        validate(scenario)
-    return chosen
+        for s in chosen
+    ]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -347,13 +305,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"into {args.out}/",
         flush=True,
     )
+    display = cli.Progress()
     try:
         rows, ok = run(
             scenarios=scenarios,
             out=args.out,
             jobs=args.jobs,
             resume=args.resume,
-            progress=lambda line: print(line, flush=True),
+            progress=display.line,
+            display=display,
         )
     except KeyboardInterrupt:
         print(

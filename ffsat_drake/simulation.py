@@ -1,6 +1,7 @@
-"""Builds the closed-loop diagram of one Scenario and simulates it into the results arrays.
+"""The simulation layer (``docs/architecture.md``): builds the closed-loop diagram of one
+Scenario, simulates it, and returns the results arrays.
 
-The data flow (DESIGN.md)::
+The data flow::
 
     trajectory ─(y_d, ẏ_d, ÿ_d)──────────────────────────┐
     plant.state ─► measurement_noise ─(estimated_state)─► controller ─u_cmd─► torque_noise ─u─►
@@ -14,18 +15,18 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, MutableMapping
 from dataclasses import dataclass
-from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, System
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus, System
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from ffsat_drake.compensation import make_compensation
+from ffsat_drake.config import Kalman, LowPass, NoCompensation, Scenario, scenario_to_dict
+from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
 from ffsat_drake.plant import (
@@ -37,8 +38,8 @@ from ffsat_drake.plant import (
     make_satellite_plant,
     set_default_joint_angles,
 )
-from ffsat_drake.scenarios import Scenario, scenario_to_dict
 from ffsat_drake.trajectory import CircleTrajectorySource, check_reachable
+from ffsat_drake.util import package_version
 
 #: The reach check's margin [m]: the path must stay this far inside the arm's reach.
 REACH_MARGIN = 0.05
@@ -58,7 +59,42 @@ class ScenarioDiagram:
 
 
 def _model_file(scenario: Scenario):
-    return scenario.model_file or None
+    return scenario.robot.model_file or None
+
+
+def make_controller(scenario: Scenario) -> System:
+    """The scenario's control law as a system, with its own model of the robot."""
+    c = scenario.controller
+    return InputOutputDecouplingController(
+        plant=make_satellite_plant(model_file=_model_file(scenario)),
+        kp=c.kp,
+        kd=c.kd,
+        mode=c.mode,
+        control_period=c.period,
+        max_condition_number=c.max_condition_number,
+    )
+
+
+def make_compensation(scenario: Scenario) -> System | None:
+    """The system ``scenario.compensation`` names, built for the scenario's model, noise bounds
+    and noise period, or None for the paper's ``NoCompensation``."""
+    compensation, noise = scenario.compensation, scenario.noise
+    if isinstance(compensation, NoCompensation):
+        return None
+    plant = make_satellite_plant(model_file=_model_file(scenario))
+    if isinstance(compensation, LowPass):
+        return StateLowPassFilter(plant=plant, cutoff=compensation.cutoff, period=noise.period)
+    if isinstance(compensation, Kalman):
+        return JointKalmanFilter(
+            plant=plant,
+            delta_q=noise.delta_q,
+            delta_v=noise.delta_v,
+            delta_u=noise.delta_u,
+            accel_std=compensation.accel_std,
+            period=noise.period,
+            torque="held" if scenario.controller.mode == "sampled" else "linear",
+        )
+    raise ValueError(f"compensation = {compensation!r}; not a compensation type")
 
 
 def trajectory_source(scenario: Scenario) -> CircleTrajectorySource:
@@ -73,7 +109,8 @@ def build_diagram(
     controller: System | None = None,
     add_extras: Callable[[DiagramBuilder, ScenarioDiagram], None] | None = None,
 ) -> ScenarioDiagram:
-    """Plant, controller, noise, trajectory and loggers for ``scenario``, wired as in DESIGN.md.
+    """Plant, controller, noise, trajectory and loggers for ``scenario``, wired as in the module
+    docstring.
     ``controller`` replaces the scenario's InputOutputDecouplingController (another law, or a
     stand-in as in ``benchmarks/bench_speed.py``): any system with the input ports
     ``estimated_state``, ``desired_trajectory`` and the output ports ``actuation``,
@@ -82,32 +119,21 @@ def build_diagram(
     builder = DiagramBuilder()
     plant, scene_graph = add_satellite(builder, model_file=_model_file(scenario))
     # The base starts at rest at the origin, identity orientation.
-    set_default_joint_angles(plant, scenario.initial_joint_positions)
-    if controller is None:
-        controller = InputOutputDecouplingController(
-            plant=make_satellite_plant(model_file=_model_file(scenario)),
-            kp=scenario.kp,
-            kd=scenario.kd,
-            mode=scenario.controller,
-            control_period=scenario.control_period,
-            max_condition_number=scenario.max_condition_number,
-        )
-    controller = builder.AddNamedSystem("controller", controller)
+    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
+    controller = builder.AddNamedSystem("controller", controller or make_controller(scenario))
+    noise = scenario.noise
     measurement_noise = builder.AddSystem(
         make_measurement_noise(
-            plant,
-            delta_q=scenario.delta_q,
-            delta_v=scenario.delta_v,
-            sample_period=scenario.noise_period,
+            plant, delta_q=noise.delta_q, delta_v=noise.delta_v, sample_period=noise.period
         )
     )
     torque_noise = builder.AddSystem(
-        make_torque_noise(plant, delta_u=scenario.delta_u, sample_period=scenario.noise_period)
+        make_torque_noise(plant, delta_u=noise.delta_u, sample_period=noise.period)
     )
     trajectory = builder.AddNamedSystem("trajectory", trajectory_source(scenario))
     builder.Connect(plant.get_state_output_port(), measurement_noise.GetInputPort("signal"))
     measured_state = measurement_noise.GetOutputPort("noisy_signal")
-    compensation = make_compensation(scenario)  # None for "none" (the paper)
+    compensation = make_compensation(scenario)  # None for NoCompensation (the paper)
     if compensation is not None:  # a filter or estimator between the sensors and the controller
         compensation = builder.AddNamedSystem("compensation", compensation)
         builder.Connect(measured_state, compensation.GetInputPort("measured_state"))
@@ -158,14 +184,22 @@ def check_scenario(scenario: Scenario) -> None:
     """The checks done before any simulation: the model loads and the path is reachable from
     the initial pose. Raises ModelError or UnreachableTrajectoryError."""
     plant = make_satellite_plant(model_file=_model_file(scenario))
-    set_default_joint_angles(plant, scenario.initial_joint_positions)
+    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
     check_reachable(
         plant, plant.CreateDefaultContext(), trajectory_source(scenario), margin=REACH_MARGIN
     )
 
 
-def simulate(scenario: Scenario) -> dict[str, np.ndarray]:
-    """Runs ``scenario`` and returns the results-contract arrays (DESIGN.md), ``meta`` included.
+#: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.
+REPORT_FRACTION = 0.005
+
+
+def simulate(
+    scenario: Scenario, *, report: Callable[[float], None] | None = None
+) -> dict[str, np.ndarray]:
+    """Runs ``scenario`` and returns the results arrays (the README lists them), ``meta``
+    included. ``report(t)``, if given, hears of the simulated time t every
+    :data:`REPORT_FRACTION` of the duration (a Simulator monitor: it changes no step).
 
     Raises SingularityError (from the controller) if the arm reaches a dynamic singularity.
     """
@@ -173,12 +207,55 @@ def simulate(scenario: Scenario) -> dict[str, np.ndarray]:
     built = build_diagram(scenario)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
+    if report is not None:
+        step = REPORT_FRACTION * scenario.duration
+        due = [0.0]
+
+        def monitor(monitored: Context) -> EventStatus:
+            t = monitored.get_time()
+            if t >= due[0]:
+                due[0] = t + step
+                report(t)
+            return EventStatus.Succeeded()
+
+        simulator.set_monitor(monitor)
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
     results = _post_process(built, logs)
     results["meta"] = np.array(json.dumps(_meta(scenario, time.perf_counter() - start)))
     return results
+
+
+def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -> dict:
+    """Simulates one scenario; never raises for a failed simulation (the error is returned), so
+    a worker's failure is recorded and the others go on: {"id", "status" ("ok" or "failed"),
+    "results" (if ok), "error" (if failed), "wall_time"}. With ``times`` (a mapping shared with
+    the caller, e.g. a ``multiprocessing.Manager().dict()``), ``times[key]`` follows the
+    simulated time (``key`` defaults to the scenario id), for a progress display."""
+    start = time.perf_counter()
+    report = None
+    if times is not None:
+        key = scenario.id if key is None else key
+
+        def report(t: float) -> None:
+            times[key] = t
+
+    try:
+        results = simulate(scenario, report=report)
+    except Exception as e:  # noqa: BLE001 - a failed scenario is data, not a crash
+        return {
+            "id": scenario.id,
+            "status": "failed",
+            "error": f"{type(e).__name__}: {e}",
+            "wall_time": time.perf_counter() - start,
+        }
+    return {
+        "id": scenario.id,
+        "status": "ok",
+        "results": results,
+        "wall_time": time.perf_counter() - start,
+    }
 
 
 def _post_process(built: ScenarioDiagram, logs) -> dict[str, np.ndarray]:
@@ -238,11 +315,3 @@ def _meta(scenario: Scenario, wall_time: float) -> dict:
             "python": platform.python_version(),
         },
     }
-
-
-def package_version(name: str) -> str:
-    """The installed version of distribution ``name``, or "unknown"."""
-    try:
-        return version(name)
-    except PackageNotFoundError:
-        return "unknown"

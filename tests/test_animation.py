@@ -1,6 +1,6 @@
 """The 3D animation (ffsat_drake.animation, the run CLI's --animation): the standalone HTML page
 holds the whole recording, loads nothing from the network, and actually draws the satellite in a
-browser (headless Chromium with software WebGL)."""
+browser (headless Chromium with software WebGL, driven by ffsat_drake.extras.browser)."""
 
 import base64
 import dataclasses
@@ -15,7 +15,8 @@ from PIL import Image
 
 from ffsat_drake import animation, cli
 from ffsat_drake import run as R
-from ffsat_drake.scenarios import load_scenarios
+from ffsat_drake.config import load_scenarios
+from ffsat_drake.extras import browser
 
 DURATION = 2.0  # simulated seconds of the recorded run
 WINDOW = (1024, 768)  # screenshot size [px]
@@ -111,10 +112,12 @@ def test_cli_animation(tmp_path, capsys):
 
 
 def _chromium_or_skip():
-    if animation.find_chromium() is None:
-        if os.environ.get("CI"):
-            pytest.fail("CI is set but chromium is not installed (.ci/run installs it)")
-        pytest.skip("chromium is not installed (Debian: apt-get install chromium)")
+    """Absent chromium fails the test in CI (the CI variable set: .ci/run installs chromium) and
+    skips it elsewhere."""
+    if browser.find_chromium() is None:
+        if "CI" in os.environ:
+            pytest.fail("CI is set but chromium is not on PATH (.ci/run installs it)")
+        pytest.skip("chromium is not on PATH and CI is not set (Debian: apt-get install chromium)")
 
 
 def _page_requests(net_log) -> list[str]:
@@ -146,9 +149,11 @@ def _project(points, p_WC, p_WT, size):
     return np.column_stack([(x + 1) / 2 * size[0], (1 - y) / 2 * size[1]])
 
 
+@pytest.mark.slow
 def test_chromium_draws_the_satellite(page, scenario, tmp_path):
-    """Screenshots of the page and of an empty Meshcat scene with the same camera: they differ
-    where the satellite stands, and the page requested nothing from the network.
+    """Screenshots of the page (its recording paused at the end of the run) and of an empty
+    Meshcat scene with the same camera: they differ where the satellite stands, and the page
+    requested nothing from the network.
 
     An empty scene is not blank (sky gradient, grid, axes triad), so the test compares the two
     screenshots pixel by pixel: a pixel "changed" if one of its channels moved by more than 40
@@ -168,10 +173,10 @@ def test_chromium_draws_the_satellite(page, scenario, tmp_path):
     empty.write_text(meshcat.StaticHtml(), encoding="utf-8")
 
     net_log = tmp_path / "net.json"
-    shot = animation.screenshot_html(
-        page, tmp_path / "page.png", window_size=WINDOW, net_log=net_log
+    shot = browser.screenshot_html(
+        page, tmp_path / "page.png", window_size=WINDOW, net_log=net_log, recording_time=DURATION
     )
-    blank = animation.screenshot_html(empty, tmp_path / "empty.png", window_size=WINDOW)
+    blank = browser.screenshot_html(empty, tmp_path / "empty.png", window_size=WINDOW)
     assert _page_requests(net_log) == []
 
     a = np.asarray(Image.open(shot).convert("RGB"), dtype=int)
@@ -198,11 +203,17 @@ def test_network_check_sees_a_remote_script(tmp_path):
     bad = tmp_path / "remote.html"
     bad.write_text('<script src="https://cdn.example.invalid/three.js"></script>remote')
     net_log = tmp_path / "net.json"
-    animation.screenshot_html(
-        bad,
-        tmp_path / "remote.png",
-        window_size=(200, 100),
-        net_log=net_log,
-        virtual_time_budget_ms=500,
-    )
+    browser.screenshot_html(bad, tmp_path / "remote.png", window_size=(200, 100), net_log=net_log)
     assert _page_requests(net_log) == ["https://cdn.example.invalid/three.js"]
+
+
+@pytest.mark.slow
+def test_a_page_that_never_loads_fails_clearly(tmp_path):
+    """A page whose script never returns: screenshot_html gives up at its budget with an error
+    that names the step, instead of hanging."""
+    _chromium_or_skip()
+    stuck = tmp_path / "stuck.html"
+    stuck.write_text("<script>while (true) {}</script>stuck")
+    with pytest.raises(browser.ChromiumError, match=r"chromium, \w[^:]*: .*within the 8 s budget"):
+        browser.screenshot_html(stuck, tmp_path / "stuck.png", timeout=8)
+    assert not (tmp_path / "stuck.png").exists()

@@ -1,5 +1,6 @@
-"""The worker pool shared by the run and sweep CLIs: results as they finish, in this process or
-in workers, and a dead worker reported as data instead of an exception."""
+"""The executors shared by the run and sweep CLIs (``campaigns.executors``): results as they
+finish, in this process or in local worker processes, and a dead worker reported as data instead
+of an exception; and the atomic file writes (``util``)."""
 
 import math
 import os
@@ -7,19 +8,26 @@ from concurrent.futures.process import BrokenProcessPool
 
 import pytest
 
-from ffsat_drake.cli import map_unordered, write_atomically
+from ffsat_drake.campaigns.executors import local_pool, map_unordered
+from ffsat_drake.util import write_atomically
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_every_call_yields_its_result_once(jobs):
     calls = [(float(k),) for k in range(5)]
-    got = {i: (result, error) for i, result, error in map_unordered(math.sqrt, calls, jobs=jobs)}
+    with local_pool(jobs) as executor:
+        assert (executor is None) == (jobs == 1)  # one job: in this process
+        got = {
+            i: (result, error)
+            for i, result, error in map_unordered(math.sqrt, calls, executor=executor)
+        }
     assert got == {k: (math.sqrt(k), None) for k in range(5)}
 
 
 def test_a_dead_worker_is_reported_not_raised():
     # os._exit kills the worker process outright (as a segfault or a Drake abort would).
-    (outcome,) = list(map_unordered(os._exit, [(3,)], jobs=2))
+    with local_pool(2) as executor:
+        (outcome,) = list(map_unordered(os._exit, [(3,)], executor=executor))
     i, result, error = outcome
     assert i == 0 and result is None and isinstance(error, BrokenProcessPool)
 

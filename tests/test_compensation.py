@@ -16,19 +16,29 @@ from pydrake.systems.primitives import LogVectorOutput
 from ffsat_drake import run as R
 from ffsat_drake import simulation
 from ffsat_drake import sweep as W
-from ffsat_drake.compensation import (
+from ffsat_drake.analysis.metrics import summarize
+from ffsat_drake.campaigns.plan import Campaign, plan
+from ffsat_drake.config import (
     COMPENSATIONS,
+    ConfigError,
+    Kalman,
+    LowPass,
+    NoCompensation,
+    load_scenarios,
+    validate,
+    with_changes,
+)
+from ffsat_drake.estimators import (
     DEFAULT_LOWPASS_CUTOFF,
     JointKalmanFilter,
     StateLowPassFilter,
     lowpass_alpha,
     lowpass_is_stable,
     lowpass_loop_analysis,
-    make_compensation,
     steady_state_gain,
 )
+from ffsat_drake.extras.notebook import noise_induced_error, run_variants
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
-from ffsat_drake.metrics import summarize
 from ffsat_drake.plant import (
     JOINT_NAMES,
     add_satellite,
@@ -36,18 +46,13 @@ from ffsat_drake.plant import (
     joint_state_indices,
     make_satellite_plant,
 )
-from ffsat_drake.scenarios import ConfigError, load_scenarios, validate
-from ffsat_drake.study import noise_induced_error, run_variants
+from ffsat_drake.results import load_results, scenario_of
+from ffsat_drake.simulation import make_compensation
 from ffsat_drake.trajectory import CircleTrajectorySource
 
 H = 1e-3  # the noise and control period
 KP, KD = 10.0, 50.0
 SCENARIO_4 = dict(delta_q=1e-2, delta_v=1e-3, delta_u=0.0)  # Table 1
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return load_scenarios()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -135,25 +140,27 @@ def test_lowpass_cutoff_design():
 
 
 def _noiseless(scenario, duration):
-    return dataclasses.replace(scenario, duration=duration, delta_q=0.0, delta_v=0.0, delta_u=0.0)
+    return with_changes(scenario, duration=duration, noise_scale=0.0)
 
 
+@pytest.mark.slow
 def test_lowpass_lag_in_the_closed_loop_matches_the_analysis(paper, tmp_path):
     """Without noise, the only effect of the filter is its lag: the RMS deviation from the
     unfiltered run over the steady window (t >= 12 s of 20 s) equals the analysis' tracking lag
     r·|e/y_d| = 2.13e-4 m within 3 % (measured 30 s runs: 2.128e-4 m); the lag of the linear
     analysis holds because the whole measured state is filtered alike."""
     base = _noiseless(paper[0], 20.0)
+    lowpass = dataclasses.replace(base, compensation=LowPass())
     runs = run_variants(
-        {"none": base, "lowpass": dataclasses.replace(base, compensation="lowpass")},
+        {"none": base, "lowpass": lowpass},
         out=tmp_path,
         jobs=2,
         progress=lambda _: None,
     )
     lag = noise_induced_error(runs, reference="none")["lowpass"]
-    expected = (
-        base.trajectory.radius * lowpass_loop_analysis(cutoff=base.lowpass_cutoff)["tracking_gain"]
-    )
+    cutoff = lowpass.compensation.cutoff
+    assert cutoff == DEFAULT_LOWPASS_CUTOFF
+    expected = base.trajectory.radius * lowpass_loop_analysis(cutoff=cutoff)["tracking_gain"]
     assert lag == pytest.approx(expected, rel=0.03)
 
 
@@ -162,7 +169,7 @@ def test_joint_only_lowpass_destabilises_the_loop(paper, monkeypatch):
     recoils against the arm, momentum conservation) is a positive velocity feedback. The joint
     rates of the paper's start-up stay below 0.3 rad/s with the whole state filtered and exceed
     5 rad/s within 0.15 s with the joints alone filtered."""
-    scenario = dataclasses.replace(paper[0], duration=0.15, compensation="lowpass")
+    scenario = dataclasses.replace(paper[0], duration=0.15, compensation=LowPass())
 
     def peak_rate():
         v = simulation.simulate(scenario)["v"][:, 6:]
@@ -182,6 +189,7 @@ def test_joint_only_lowpass_destabilises_the_loop(paper, monkeypatch):
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_kalman_covariances_and_steady_gain_match_the_riccati_equation():
     """R = diag(δ0²/3, δ1²/3) (variance of U[−a, a]). With the arm at rest in a fixed
     configuration Q and the linearisation Φ are constant; the filter's gain after 1000 of its
@@ -288,6 +296,7 @@ def _closed_form(e0, e_dot0, t):
     return np.real((V[:3] * c) @ np.exp(np.outer(lam, t))).T
 
 
+@pytest.mark.slow
 def test_kalman_without_noise_tracks_the_state_and_keeps_the_error_dynamics():
     """Exact measurements, a filter designed for scenario 4's noise (so it leans on its model):
     the estimate stays on the true state and the loop keeps the controller's error dynamics.
@@ -313,6 +322,7 @@ def test_kalman_without_noise_tracks_the_state_and_keeps_the_error_dynamics():
     assert error[:, :3].max() < 1e-6 and error[:, 3:].max() < 1e-6
 
 
+@pytest.mark.slow  # 4-5 s: keeps the fast set near 90 s
 def test_kalman_converges_from_an_initial_error():
     """An error δ = 1e-3 rad added to the estimated angles right after the initialization
     (P_0 = R), in the 1.7 m start-up transient. At first the filter averages the measurements:
@@ -343,7 +353,7 @@ def test_kalman_passes_exact_sensors_through(paper):
     random) to rounding."""
     scenario = dataclasses.replace(paper[8], duration=1.0)
     none = simulation.simulate(scenario)
-    kalman = simulation.simulate(dataclasses.replace(scenario, compensation="kalman"))
+    kalman = simulation.simulate(dataclasses.replace(scenario, compensation=Kalman()))
     np.testing.assert_allclose(kalman["e"], none["e"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(kalman["noise_u"], none["noise_u"])
 
@@ -352,15 +362,14 @@ def test_no_algebraic_loop_and_feedthrough(paper):
     """The filter's output depends on the measurement (current-estimator form) but not on the
     torque: no algebraic loop through the controller, in continuous mode too (where the
     controller's torque depends on its input at once)."""
-    kalman = make_compensation(dataclasses.replace(paper[4], compensation="kalman"))
+    kalman = make_compensation(dataclasses.replace(paper[4], compensation=Kalman()))
     measured = kalman.get_measured_state_input_port().get_index()
     actuation = kalman.get_actuation_input_port().get_index()
     assert kalman.HasDirectFeedthrough(measured, 0)
     assert not kalman.HasDirectFeedthrough(actuation, 0)
     for name in ("lowpass", "kalman"):
-        scenario = dataclasses.replace(
-            paper[4], duration=0.05, controller="continuous", compensation=name
-        )
+        scenario = with_changes(paper[4], duration=0.05, mode="continuous", compensation=name)
+        assert isinstance(scenario.compensation, COMPENSATIONS[name])
         built = simulation.build_diagram(scenario)
         assert built.diagram.HasSubsystemNamed("compensation")
         results = simulation.simulate(scenario)
@@ -372,6 +381,7 @@ def test_no_algebraic_loop_and_feedthrough(paper):
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_compensation_on_scenario_4(paper, tmp_path):
     """Scenario 4 (δ0 = 1e-2 rad, δ1 = 1e-3 rad/s), 20 s, seeds 1004 and 2004, steady window
     t >= 12 s, against the noiseless uncompensated run (which removes the shared start-up
@@ -394,7 +404,7 @@ def test_compensation_on_scenario_4(paper, tmp_path):
     variants = {"reference": _noiseless(paper[0], 20.0)}
     for seed in seeds:
         for name in COMPENSATIONS:
-            variants[(name, seed)] = dataclasses.replace(base, seed=seed, compensation=name)
+            variants[(name, seed)] = with_changes(base, seed=seed, compensation=name)
     runs = run_variants(variants, out=tmp_path, jobs=2, progress=lambda _: None)
     deviation = noise_induced_error(runs, reference="reference")
     steady = runs["reference"]["t"] >= 12.0
@@ -424,7 +434,7 @@ def test_kalman_on_scenario_4_at_100_s(paper, tmp_path):
     variants = {}
     for seed in (1004, 2004):
         for name in ("none", "kalman"):
-            variants[(name, seed)] = dataclasses.replace(paper[4], seed=seed, compensation=name)
+            variants[(name, seed)] = with_changes(paper[4], seed=seed, compensation=name)
     runs = run_variants(variants, out=tmp_path, jobs=2, progress=lambda _: None)
     for seed in (1004, 2004):
         rms = {
@@ -441,34 +451,62 @@ def test_kalman_on_scenario_4_at_100_s(paper, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "changes, key",
+    "compensation, key, value",
     [
-        ({"compensation": "median"}, "compensation"),
-        ({"compensation": 1}, "compensation"),
-        ({"lowpass_cutoff": 0.0}, "lowpass_cutoff"),
-        ({"lowpass_cutoff": math.nan}, "lowpass_cutoff"),
-        ({"compensation": "lowpass", "lowpass_cutoff": 0.1}, "lowpass_cutoff"),
-        ({"kalman_accel_std": -1e-5}, "kalman_accel_std"),
+        ("median", "compensation", "median"),
+        (1, "compensation", 1),
+        (LowPass(cutoff=0.0), "compensation.cutoff", 0.0),
+        (LowPass(cutoff=math.nan), "compensation.cutoff", math.nan),
+        (LowPass(cutoff=0.1), "compensation.cutoff", 0.1),  # finite, > 0, but unstable
+        (Kalman(accel_std=-1e-5), "compensation.accel_std", -1e-5),
     ],
 )
-def test_bad_scenario_values_are_config_errors(paper, changes, key):
+def test_bad_scenario_values_are_config_errors(paper, compensation, key, value):
     with pytest.raises(ConfigError) as info:
-        validate(dataclasses.replace(paper[4], **changes))
+        validate(dataclasses.replace(paper[4], compensation=compensation))
     assert info.value.key == key
-    assert repr(changes[key]) in str(info.value) or str(changes[key]) in str(info.value)
+    assert f"{key} = {value!r}" in str(info.value)
 
 
-def test_unstable_cutoff_is_fine_without_the_filter(paper):
-    validate(dataclasses.replace(paper[4], lowpass_cutoff=0.1))  # not used: no error
+def test_the_cutoff_is_checked_against_the_loop_only_with_the_filter(paper):
+    """The low-pass filter's stability check relates the cut-off to the gains (the loop needs
+    ω_c above Kp/Kd): gains for which the default 200 rad/s is unstable (Kp/Kd = 500 1/s) are
+    refused with !LowPass and accepted, unchanged, without it or with the Kalman filter; a
+    slower cut-off (0.1 rad/s) is refused with the paper's gains (Kp/Kd = 0.2) and accepted
+    with Kp/Kd = 0.02."""
+    stiff = with_changes(paper[4], kp=1000.0, kd=2.0)
+    assert not lowpass_is_stable(cutoff=DEFAULT_LOWPASS_CUTOFF, kp=1000.0, kd=2.0, period=H)
+    with pytest.raises(ConfigError, match="unstable") as info:
+        validate(dataclasses.replace(stiff, compensation=LowPass()))
+    assert info.value.key == "compensation.cutoff" and info.value.value == DEFAULT_LOWPASS_CUTOFF
+    for compensation in (NoCompensation(), Kalman()):
+        scenario = dataclasses.replace(stiff, compensation=compensation)
+        assert validate(scenario) is scenario
+    slow = LowPass(cutoff=0.1)
+    with pytest.raises(ConfigError, match="unstable"):
+        validate(dataclasses.replace(paper[4], compensation=slow))
+    relaxed = dataclasses.replace(with_changes(paper[4], kp=1.0), compensation=slow)
+    assert validate(relaxed) is relaxed
 
 
 def test_yaml_selects_compensation(tmp_path):
     config = tmp_path / "c.yaml"
-    config.write_text("scenario_4:\n  compensation: kalman\n  kalman_accel_std: 2.0e-5\n")
-    s = load_scenarios(config)[4]
-    assert (s.compensation, s.kalman_accel_std) == ("kalman", 2e-5)
+    config.write_text("scenario_4:\n  compensation: !Kalman {accel_std: 2.0e-5}\n")
+    assert load_scenarios(config)[4].compensation == Kalman(accel_std=2e-5)
+    config.write_text("scenario_4:\n  compensation: !LowPass {}\n")
+    assert load_scenarios(config)[4].compensation == LowPass(cutoff=DEFAULT_LOWPASS_CUTOFF)
+
+
+def test_yaml_rejects_unknown_and_old_compensations(tmp_path):
+    config = tmp_path / "c.yaml"
     config.write_text("scenario_4:\n  compensation: wiener\n")
     with pytest.raises(ConfigError, match="compensation = 'wiener'"):
+        load_scenarios(config)
+    config.write_text("scenario_4:\n  compensation: kalman\n")  # the old flat form
+    with pytest.raises(ConfigError, match=r"compensation = 'kalman': write .*!Kalman \{\}"):
+        load_scenarios(config)
+    config.write_text("scenario_4:\n  kalman_accel_std: 2.0e-5\n")
+    with pytest.raises(ConfigError, match=r"it moved: write compensation: !Kalman \{accel_std"):
         load_scenarios(config)
 
 
@@ -498,15 +536,16 @@ def test_cli_bad_compensation_exits_2_with_one_line(main, tmp_path, capsys):
     assert main(args) == 2
     out, err = capsys.readouterr()
     assert len(err.strip().splitlines()) == 1
-    assert "compensation = 'median'" in err and "'kalman'" in err
+    assert "argument --compensation: invalid choice: 'median'" in err and "'kalman'" in err
 
 
+@pytest.mark.slow  # 4-5 s: keeps the fast set near 90 s
 def test_cli_compensation_reaches_the_runs(tmp_path, capsys):
     args = ["--scenarios", "4", "--duration", "0.05", "--compensation", "kalman"]
     assert R.main([*args, "--out", str(tmp_path), "--jobs", "1"]) == 0
-    meta = R.load_results(tmp_path / "scenario_4.npz")["meta"]
-    assert '"compensation": "kalman"' in str(meta)
-    runs = W.plan(W.Campaign(scenarios=[4], seeds=2, compensation="lowpass"))
-    assert {r.scenario.compensation for r in runs} == {"lowpass"}
-    keys = {r.key for r in W.plan(W.Campaign(scenarios=[4], seeds=2))}
+    recorded = scenario_of(load_results(tmp_path / "scenario_4.npz"))["compensation"]
+    assert recorded == {"_tag": "!Kalman", "accel_std": Kalman().accel_std}
+    runs = plan(Campaign(scenarios=[4], seeds=2, compensation="lowpass"))
+    assert {r.scenario.compensation.__class__ for r in runs} == {LowPass}
+    keys = {r.key for r in plan(Campaign(scenarios=[4], seeds=2))}
     assert keys.isdisjoint(r.key for r in runs)

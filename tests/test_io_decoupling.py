@@ -14,7 +14,11 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from ffsat_drake.io_decoupling import InputOutputDecouplingController, SingularityError
+from ffsat_drake.io_decoupling import (
+    InputOutputDecouplingController,
+    SingularityError,
+    gain_matrix,
+)
 from ffsat_drake.plant import (
     JOINT_NAMES,
     add_satellite,
@@ -321,6 +325,7 @@ def _impulse_response(t):
     return (np.exp(l1 * t) - np.exp(l2 * t)) / (l1 - l2)
 
 
+@pytest.mark.slow
 def test_sampled_agrees_with_continuous_within_derived_bound():
     """The 1 ms zero-order hold against the continuous law, over 5 s from the same state.
 
@@ -666,6 +671,19 @@ def test_gain_forms(kp, expected):
     assert controller.mode == "continuous" and controller.control_period == 1e-3
 
 
+def test_gain_matrix():
+    # The one check of gains (the controller's arguments and the scenario files).
+    np.testing.assert_array_equal(gain_matrix(4), 4.0 * np.eye(3))
+    np.testing.assert_array_equal(gain_matrix([1, 2, 3]), np.diag([1.0, 2.0, 3.0]))
+    K = [[2.0, 0.5, 0.0], [0.5, 2.0, 0.0], [0.0, 0.0, 1.0]]
+    np.testing.assert_array_equal(gain_matrix(K), K)
+    assert gain_matrix(np.array(4)).dtype == float
+    with pytest.raises(ValueError, match=r"^controller\.kp = \[1, 2\] has shape \(2,\); expected"):
+        gain_matrix([1, 2], name="controller.kp")
+    with pytest.raises(ValueError, match=r"^gain = True is not numeric"):
+        gain_matrix(True)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -680,11 +698,14 @@ def test_gain_forms(kp, expected):
         ({"kp": [[1, 2, 0], [2, 1, 0], [0, 0, 1]]}, r"kp = .*not positive definite .*eigenvalues"),
         ({"kp": "ten"}, r"kp = 'ten' is not numeric"),
         ({"mode": "discrete"}, r"mode = 'discrete'; expected one of \('continuous', 'sampled'\)"),
-        ({"control_period": 0.0}, r"control_period = 0.0; expected a finite value > 0"),
+        ({"control_period": 0.0}, r"control_period = 0.0; expected a finite number > 0"),
         ({"control_period": -1e-3}, r"control_period = -0.001"),
         ({"control_period": np.inf}, r"control_period = inf"),
-        ({"control_period": "1 ms"}, r"control_period = '1 ms'; expected a finite value > 0 s"),
-        ({"max_condition_number": 1.0}, r"max_condition_number = 1.0; expected a finite value > 1"),
+        ({"control_period": "1 ms"}, r"control_period = '1 ms'; expected a finite number > 0 s"),
+        (
+            {"max_condition_number": 1.0},
+            r"max_condition_number = 1.0; expected a finite number > 1",
+        ),
     ],
 )
 def test_invalid_arguments(kwargs, match):

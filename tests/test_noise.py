@@ -31,7 +31,7 @@ from ffsat_drake.plant import (
 
 N = 20000  # samples per channel
 K = 5.0  # standard deviations for every statistical tolerance
-INITIAL_JOINT_POSITIONS = [0.6, -1.0, -0.3]  # the Scenario default
+INITIAL_JOINT_POSITIONS = [0.6, -1.0, -0.3]  # the Scenario default (robot.initial_joint_positions)
 
 
 def simulate_noise(noise: UniformNoise, signal, *, seed, n_samples=N, log_period=None):

@@ -68,7 +68,8 @@ def test_notebook_executes(name, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# The closing cell's verdicts (ffsat_drake.study.paper_conclusions), on synthetic results.
+# The closing cell's verdicts (ffsat_drake.analysis.conclusions.paper_conclusions, which the
+# notebook calls as ffsat_drake.extras.notebook.paper_conclusions), on synthetic results.
 
 TABLE_1 = {  # id: (δ0, δ1, δu)
     0: (0, 0, 0),
@@ -81,11 +82,16 @@ TABLE_1 = {  # id: (δ0, δ1, δu)
     7: (0, 0, 1e-3),
     8: (0, 0, 1e-2),
 }
+#: The steady-window RMS |e − e_0| [m] of a 100 s run as the paper describes it: state noise of
+#: 1e-2 (4-6) far above torque noise alone (7, 8), torque noise adding little to it (5, 6 ≈ 4),
+#: the larger torque noise (8) 10x the smaller (7).
+PAPER_LIKE = {0: 0, 1: 1e-6, 2: 1e-6, 3: 1.2e-6, 4: 2e-4, 5: 2e-4, 6: 2.2e-4, 7: 2e-6, 8: 2e-5}
 
 
 def _synthetic(duration, noise_level, *, growing=()):
     """Results of the nine scenarios: e_0 decays at the paper's slow rate; scenario i adds a
-    stationary random error of RMS ``noise_level[i]`` (growing linearly in time for ``growing``)."""
+    stationary random error of RMS ``noise_level[i]`` (growing linearly in time for ``growing``).
+    Their metadata is a scenario as ``config.scenario_to_dict`` writes it (the nested form)."""
     import json
 
     import numpy as np
@@ -99,34 +105,56 @@ def _synthetic(duration, noise_level, *, growing=()):
         wobble = rng.standard_normal((len(t), 3)) / np.sqrt(3) * noise_level[i]
         if i in growing:
             wobble *= t[:, None] / duration * 4
-        scenario = {"delta_q": dq, "delta_v": dv, "delta_u": du, "kp": 10.0, "kd": 50.0}
-        scenario["steady_fraction"] = 0.6
+        scenario = {
+            "id": i,
+            "duration": duration,
+            "noise": {"delta_q": dq, "delta_v": dv, "delta_u": du},
+            "controller": {"kp": 10.0, "kd": 50.0},
+            "steady_fraction": 0.6,
+        }
         meta = json.dumps({"scenario": scenario})
         results[i] = {"t": t, "e": e0 + wobble, "meta": np.array(meta)}
     return results
 
 
 def _verdicts(results):
-    from ffsat_drake import study
+    from ffsat_drake.analysis import conclusions
 
-    return [f.verdict for f in study.paper_conclusions(results)]
+    findings = conclusions.paper_conclusions(results)
+    assert [f.claim for f in findings] == [
+        "Scenario 0 (no noise) converges to the path",
+        *(c.claim for c in conclusions.COMPARISONS[:2]),
+        "Torque-noise errors are bounded: they neither vanish nor grow",
+        conclusions.COMPARISONS[2].claim,
+    ]
+    return [f.verdict for f in findings]
 
 
 def test_conclusion_verdicts():
-    from ffsat_drake import study
+    """In order: [converges, state_vs_torque, torque_large_vs_small, bounded, torque_on_state].
+    From single runs a "greater" claim needs every A at least 3x every B, a "similar" one all
+    of A and B within 2x."""
+    from ffsat_drake.analysis import conclusions
+    from ffsat_drake.extras import notebook as study
 
-    paper_like = {0: 0, 1: 1e-6, 2: 1e-6, 3: 1.2e-6, 4: 2e-4, 5: 2e-4, 6: 2.2e-4, 7: 2e-6, 8: 2e-5}
-    C, N, P, U = study.CONFIRMED, study.NOT_CONFIRMED, study.PARTLY, study.INCONCLUSIVE
-    assert _verdicts(_synthetic(100.0, paper_like)) == [C, C, C, C, C]
+    assert study.paper_conclusions is conclusions.paper_conclusions  # the notebook's name
+    C, N, U = conclusions.CONFIRMED, conclusions.NOT_CONFIRMED, conclusions.INCONCLUSIVE
+    assert _verdicts(_synthetic(100.0, PAPER_LIKE)) == [C, C, C, C, C]
     # Too short to judge convergence and boundedness; the comparisons still hold.
-    assert _verdicts(_synthetic(10.0, paper_like)) == [U, C, C, U, C]
-    # Torque noise as large as the state noise; no growth with δu; torque noise that grows.
-    flat = {**paper_like, 7: 2e-4, 8: 2e-4}
+    assert _verdicts(_synthetic(10.0, PAPER_LIKE)) == [U, C, C, U, C]
+    # Torque noise as large as the state noise (and no growth with δu).
+    flat = {**PAPER_LIKE, 7: 2e-4, 8: 2e-4}
     assert _verdicts(_synthetic(100.0, flat)) == [C, N, N, C, C]
-    assert _verdicts(_synthetic(100.0, paper_like, growing={8}))[3] == N
-    # Torque noise that matters at the small state-noise level only (as in the Drake runs).
-    partly = {**paper_like, 3: 1.2e-5}
-    assert _verdicts(_synthetic(100.0, partly))[4] == P
+    # Torque noise that grows within the run.
+    assert _verdicts(_synthetic(100.0, PAPER_LIKE, growing={8}))[3] == N
+    # Torque noise on top of large state noise that does matter: 6 is 10x 4.
+    strong = {**PAPER_LIKE, 6: 2e-3}
+    assert _verdicts(_synthetic(100.0, strong)) == [C, C, C, C, N]
+    # Near the thresholds: 8 only 2.5x 7 is not clearly greater; 6 at 1.8x 4 is still similar.
+    assert _verdicts(_synthetic(100.0, {**PAPER_LIKE, 8: 5e-6}))[2] == N
+    assert _verdicts(_synthetic(100.0, {**PAPER_LIKE, 6: 3.6e-4}))[4] == C
     # Without the noiseless reference nothing can be said.
-    no_reference = {i: r for i, r in _synthetic(100.0, paper_like).items() if i}
+    no_reference = {i: r for i, r in _synthetic(100.0, PAPER_LIKE).items() if i}
     assert set(_verdicts(no_reference)) == {U}
+    text = study.findings_markdown(conclusions.paper_conclusions(no_reference))
+    assert text.count("- **inconclusive** — ") == 5 and "no noiseless scenario" in text

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import paper_reference
 import pytest
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine
@@ -157,6 +158,14 @@ def test_model_file_without_the_arm(tmp_path):
 
 def test_discrete_time_step():
     assert P.make_satellite_plant(time_step=1e-3).time_step() == 1e-3
+
+
+def test_check_plant(plant):
+    assert P.check_plant(plant) is plant
+    with pytest.raises(ValueError, match=r"plant = None; expected a MultibodyPlant"):
+        P.check_plant(None)
+    with pytest.raises(ValueError, match="not finalised; call plant.Finalize"):
+        P.check_plant(MultibodyPlant(0.0))
 
 
 @pytest.mark.slow

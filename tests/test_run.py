@@ -13,10 +13,10 @@ import paper_reference
 import pytest
 
 from ffsat_drake import run as R
-from ffsat_drake.scenarios import load_scenarios
+from ffsat_drake.results import load_results, scenario_of
 from ffsat_drake.simulation import build_diagram
 
-CONTRACT = {  # key -> shape, with K log samples (DESIGN.md's results contract)
+CONTRACT = {  # key -> shape, with K log samples (the README's list of what each .npz holds)
     "t": ("K",),
     "y": ("K", 3),
     "y_d": ("K", 3),
@@ -37,15 +37,25 @@ CONTRACT = {  # key -> shape, with K log samples (DESIGN.md's results contract)
 FIGURES = ["fig_xy_trajectory.png", "fig_euler_angles.png", "fig_scenarios_overview.png"]
 
 
+def wait_for(condition, process, *, what: str, timeout: float = 600.0) -> None:
+    """Returns once ``condition()`` holds while ``process`` still runs; fails if the process ends
+    first or nothing happens within ``timeout`` s (generous: a loaded 2-core machine)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if process.poll() is not None:
+            _, stderr = process.communicate()
+            pytest.fail(f"the process ended (code {process.returncode}) before {what}: {stderr}")
+        if time.monotonic() > deadline:
+            process.kill()
+            process.communicate()
+            pytest.fail(f"no {what} within {timeout:g} s")
+        time.sleep(0.05)
+
+
 def _main(capsys, *args):
     code = R.main([str(a) for a in args])
     out, err = capsys.readouterr()
     return code, out, err
-
-
-@pytest.fixture(scope="module")
-def paper():
-    return load_scenarios()
 
 
 def test_diagram_structure(paper):
@@ -87,7 +97,7 @@ def short_run(tmp_path_factory):
 
 def test_contract_files(short_run):
     for scenario_id in (0, 4):
-        results = R.load_results(short_run / f"scenario_{scenario_id}.npz")
+        results = load_results(short_run / f"scenario_{scenario_id}.npz")
         K = len(results["t"])
         assert K == 201  # 2 s logged every 10 ms, both ends included
         np.testing.assert_allclose(results["t"], np.arange(K) * 0.01, atol=1e-12)
@@ -97,9 +107,15 @@ def test_contract_files(short_run):
         assert list(results["q_names"][:4]) == ["base_qw", "base_qx", "base_qy", "base_qz"]
         assert list(results["v_names"][-3:]) == ["joint1_w", "joint2_w", "joint3_w"]
         meta = json.loads(str(results["meta"]))
+        assert meta["scenario"] == scenario_of(results)
         assert meta["scenario"]["id"] == scenario_id
-        for key in ("delta_q", "delta_v", "delta_u", "seed", "kp", "kd", "duration"):
+        for key in ("seed", "duration", "steady_fraction"):
             assert key in meta["scenario"]
+        for key in ("delta_q", "delta_v", "delta_u"):
+            assert key in meta["scenario"]["noise"]
+        for key in ("kp", "kd", "mode"):
+            assert key in meta["scenario"]["controller"]
+        assert meta["scenario"]["duration"] == 2.0
         assert {"drake", "numpy", "python", "ffsat_drake"} <= set(meta["versions"])
         np.testing.assert_array_equal(results["e"], results["y"] - results["y_d"])
         assert (short_run / f"fig_errors_scenario_{scenario_id}.png").stat().st_size > 10_000
@@ -111,8 +127,8 @@ def test_contract_files(short_run):
 
 
 def test_noise_logs_match_table_1(short_run):
-    r0 = R.load_results(short_run / "scenario_0.npz")
-    r4 = R.load_results(short_run / "scenario_4.npz")
+    r0 = load_results(short_run / "scenario_0.npz")
+    r4 = load_results(short_run / "scenario_4.npz")
     for key in ("noise_q", "noise_v", "noise_u"):
         np.testing.assert_array_equal(r0[key], 0.0)
     assert np.abs(r4["noise_q"]).max() <= 1e-2 and np.abs(r4["noise_q"]).max() > 0.9e-2
@@ -123,7 +139,7 @@ def test_noise_logs_match_table_1(short_run):
 def test_euler_and_conservation(short_run):
     """euler_xyz follows eq. (1) (checked by rebuilding R from the angles with the reference's
     elementary rotations against R from the quaternion); COM and momentum stay put."""
-    r = R.load_results(short_run / "scenario_4.npz")
+    r = load_results(short_run / "scenario_4.npz")
     for k in range(0, len(r["t"]), 20):
         w, x, y, z = r["q"][k, :4]
         R_WB = np.array(
@@ -141,11 +157,12 @@ def test_euler_and_conservation(short_run):
 
 
 def _arrays(path):
-    results = R.load_results(path)
+    results = load_results(path)
     results.pop("meta")
     return results
 
 
+@pytest.mark.slow
 def test_jobs_1_and_2_are_bit_identical(short_run, tmp_path, capsys):
     code, _, _ = _main(capsys, "--scenarios", 0, 4, "--duration", 2, "--out", tmp_path, "--jobs", 1)
     assert code == 0
@@ -157,6 +174,7 @@ def test_jobs_1_and_2_are_bit_identical(short_run, tmp_path, capsys):
             np.testing.assert_array_equal(one[key], two[key], err_msg=key)
 
 
+@pytest.mark.slow
 def test_resume_skips_done_and_redoes_changed(tmp_path, capsys):
     args = ["--scenarios", 0, 7, "--duration", 1, "--out", tmp_path, "--jobs", 1]
     assert _main(capsys, *args)[0] == 0
@@ -169,8 +187,7 @@ def test_resume_skips_done_and_redoes_changed(tmp_path, capsys):
     assert code == 0 and ": resumed" not in out and out.count(": ok") == 2
     assert (tmp_path / "scenario_0.npz").stat().st_mtime_ns != stamp
     assert (
-        json.loads(str(R.load_results(tmp_path / "scenario_7.npz")["meta"]))["scenario"]["seed"]
-        == 5
+        json.loads(str(load_results(tmp_path / "scenario_7.npz")["meta"]))["scenario"]["seed"] == 5
     )
 
 
@@ -183,7 +200,7 @@ def test_resume_skips_done_and_redoes_changed(tmp_path, capsys):
         (["--duration", "0"], "duration = 0.0"),
         (["--duration", "abc"], "invalid float value: 'abc'"),
         (["--duration", "nan"], "duration = nan"),
-        (["--controller", "pid"], "controller = 'pid'"),
+        (["--controller", "pid"], "argument --controller: invalid choice: 'pid'"),
         (["--jobs", "0"], "--jobs must be a positive integer, got 0"),
         (["--config", "/nonexistent/file.yaml"], "/nonexistent/file.yaml"),
         (["--out", "/dev/null/sub"], "--out '/dev/null/sub' is not a writable folder"),
@@ -228,9 +245,11 @@ def test_cli_subprocess_bad_input_has_no_traceback(tmp_path):
     ]
 
 
+@pytest.mark.slow
 def test_failed_scenario_is_recorded_and_the_rest_kept(tmp_path, capsys):
     config = tmp_path / "singular.yaml"
-    config.write_text("scenario_9: {max_condition_number: 2.0}\n")  # cond(Ḡ) ~ 10 at the start
+    # cond(Ḡ) ~ 10 at the start
+    config.write_text("scenario_9: {controller: {max_condition_number: 2.0}}\n")
     out = tmp_path / "out"
     code, stdout, _ = _main(
         capsys, "--config", config, "--scenarios", 0, 9, "--duration", 1, "--out", out
@@ -242,6 +261,7 @@ def test_failed_scenario_is_recorded_and_the_rest_kept(tmp_path, capsys):
     assert "| 0 | ok |" in summary
 
 
+@pytest.mark.slow
 def test_interrupted_run_keeps_what_finished(tmp_path):
     out = tmp_path / "out"
     process = subprocess.Popen(
@@ -251,21 +271,21 @@ def test_interrupted_run_keeps_what_finished(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    deadline = time.monotonic() + 120
-    while not (out / "scenario_0.npz").exists() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert process.poll() is None, "the run finished before it could be interrupted"
+    # Interrupt once the first scenario is on disk (written atomically: complete once it exists),
+    # while the other two still have 6 simulated seconds to go.
+    wait_for(lambda: (out / "scenario_0.npz").exists(), process, what="scenario_0.npz")
     os.kill(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
     assert "interrupted" in stderr and "Traceback" not in stderr
-    results = R.load_results(out / "scenario_0.npz")
+    results = load_results(out / "scenario_0.npz")
     assert len(results["t"]) == 301
     summary = (out / "summary.md").read_text()
     assert "| 0 | ok |" in summary and "| 2 | interrupted |" in summary
     assert not list(out.glob(".*.tmp"))  # no half-written files left behind
 
 
+@pytest.mark.slow
 def test_papers_findings(tmp_path):
     """Section 7 on a shortened run (30 s, steady window t >= 18 s): state noise of δ0 = 1e-2
     moves the end effector away from the noiseless run far more than δ0 = 1e-4 or torque noise
@@ -282,7 +302,7 @@ def test_papers_findings(tmp_path):
     ids = [0, 1, 4, 7, 8]
     args = ["--scenarios", *ids, "--duration", 30, "--out", tmp_path, "--jobs", 2]
     assert R.main([str(a) for a in args]) == 0
-    r = {i: R.load_results(tmp_path / f"scenario_{i}.npz") for i in ids}
+    r = {i: load_results(tmp_path / f"scenario_{i}.npz") for i in ids}
     steady = r[0]["t"] >= 18.0
 
     def deviation(i):
@@ -294,3 +314,9 @@ def test_papers_findings(tmp_path):
     assert d[8] > 3 * d[7], d
     e0 = np.linalg.norm(r[0]["e"], axis=1)
     assert e0[-1] < 0.01 * e0[0] and np.all(np.diff(e0[steady]) < 0)
+    # summary.md closes with the paper's comparisons from these rows, and says that a steady
+    # window from 18 s still holds part of the transient.
+    summary = (tmp_path / "summary.md").read_text()
+    conclusions = summary.split("\n## The paper's conclusions\n\n")[1]
+    assert "large state noise (scenario 4) against torque noise alone (scenarios 7, 8)" in summary
+    assert "Note: the steady window starts at 18 s" in conclusions

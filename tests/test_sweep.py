@@ -3,6 +3,7 @@ statistics.csv, local and Dask executors agreeing run for run, resuming an inter
 failed runs, and bad input (one line, exit code 2)."""
 
 import csv
+import dataclasses
 import math
 import os
 import signal
@@ -10,16 +11,46 @@ import subprocess
 import sys
 import textwrap
 import time
+from concurrent.futures import Executor, Future
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
 
-from ffsat_drake import statistics
 from ffsat_drake import sweep as W
-from ffsat_drake.metrics import METRICS
-from ffsat_drake.run import load_results
+from ffsat_drake.analysis import statistics
+from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.campaigns.executors import LOST, evaluate
+from ffsat_drake.campaigns.plan import Campaign, load_campaign, plan, run_key
+from ffsat_drake.campaigns.report import (
+    CONCLUSION_FILE,
+    DISTRIBUTION_FIGURE,
+    NOISE_FIGURE,
+    STATISTICS_COLUMNS,
+    conclusions,
+    write_conclusion,
+)
+from ffsat_drake.campaigns.runner import run_campaign
+from ffsat_drake.campaigns.store import RUN_COLUMNS
+from ffsat_drake.config import ConfigError, default_simulator_config
+from ffsat_drake.results import load_results
 
 SWEEP = [sys.executable, "-m", "ffsat_drake.sweep"]
+
+
+def wait_for(condition, process, *, what: str, timeout: float = 600.0) -> None:
+    """Returns once ``condition()`` holds while ``process`` still runs; fails if the process ends
+    first or nothing happens within ``timeout`` s (generous: a loaded 2-core machine)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if process.poll() is not None:
+            _, stderr = process.communicate()
+            pytest.fail(f"the process ended (code {process.returncode}) before {what}: {stderr}")
+        if time.monotonic() > deadline:
+            process.kill()
+            process.communicate()
+            pytest.fail(f"no {what} within {timeout:g} s")
+        time.sleep(0.02)
 
 
 def _main(capsys, *args):
@@ -38,8 +69,8 @@ def _rows(path):
 
 
 def test_plan_seeds_grid_and_order():
-    campaign = W.Campaign(scenarios=[4, 7], seeds=3, scale_noise=[0.1, 1.0], kp=[10.0, 20.0])
-    runs = W.plan(campaign)
+    campaign = Campaign(scenarios=[4, 7], seeds=3, scale_noise=[0.1, 1.0], kp=[10.0, 20.0])
+    runs = plan(campaign)
     assert len(runs) == 2 * 3 * 2 * 2
     assert len({r.key for r in runs}) == len(runs)
     # Seed k of scenario i is the scenario's own seed (1000 + i) + 1000 k: k = 0 is the paper's.
@@ -53,25 +84,37 @@ def test_plan_seeds_grid_and_order():
     ]
     assert [r.seed_index for r in runs] == sorted(r.seed_index for r in runs)  # seed-major
     scaled = next(r for r in runs if r.scenario.id == 4 and r.scale == 0.1)
-    assert scaled.scenario.delta_q == pytest.approx(1e-3) and scaled.scenario.delta_u == 0.0
+    assert scaled.scenario.noise.delta_q == pytest.approx(1e-3)
+    assert scaled.scenario.noise.delta_u == 0.0
     assert {r.kp for r in runs} == {"10.0", "20.0"} and {r.kd for r in runs} == {"50.0"}
-    assert float(runs[0].scenario.kd) == 50.0  # the scenario's own Kd when not in the grid
+    assert float(runs[0].scenario.controller.kd) == 50.0  # the scenario's own Kd: no Kd grid
     # A base seed gives every scenario the same seeds (common random numbers).
-    based = W.plan(W.Campaign(scenarios=[4, 7], seeds=2, seed=5))
+    based = plan(Campaign(scenarios=[4, 7], seeds=2, seed=5))
     assert sorted({r.scenario.seed for r in based}) == [5, 1005]
 
 
 def test_run_key_is_the_full_configuration():
-    (run,) = W.plan(W.Campaign(scenarios=[4], seeds=1, duration=2.0))
+    (run,) = plan(Campaign(scenarios=[4], seeds=1, duration=2.0))
     s = run.scenario
-    assert W.run_key(s) == run.key
-    for change in ({"seed": 7}, {"duration": 3.0}, {"kd": np.array(40.0)}, {"log_period": 0.02}):
-        assert W.run_key(W.dataclasses.replace(s, **change)) != run.key, change
-    assert W.run_key(W.dataclasses.replace(s, description="renamed")) == run.key
+    assert run_key(s) == run.key
+    replace = dataclasses.replace
+    finer = default_simulator_config()
+    finer.accuracy = 1e-9
+    changed = {
+        "seed": replace(s, seed=7),
+        "duration": replace(s, duration=3.0),
+        "kd": replace(s, controller=replace(s.controller, kd=np.array(40.0))),
+        "noise period": replace(s, noise=replace(s.noise, period=2e-3)),
+        "log_period": replace(s, log_period=0.02),
+        "integrator": replace(s, simulator_config=finer),
+    }
+    for name, scenario in changed.items():
+        assert run_key(scenario) != run.key, name
+    assert run_key(replace(s, description="renamed")) == run.key
 
 
 def test_campaign_file(tmp_path):
-    (tmp_path / "mine.yaml").write_text("scenario_9: {delta_u: 0.002}\n")
+    (tmp_path / "mine.yaml").write_text("scenario_9: {noise: {delta_u: 0.002}}\n")
     path = tmp_path / "c.yaml"
     path.write_text(
         textwrap.dedent(
@@ -85,24 +128,24 @@ def test_campaign_file(tmp_path):
             """
         )
     )
-    campaign = W.load_campaign(path)
+    campaign = load_campaign(path)
     assert campaign.scenarios == [9, 4] and campaign.seeds == 2 and campaign.kd == [40.0]
     assert campaign.config == str(tmp_path / "mine.yaml")
-    runs = W.plan(campaign)
+    runs = plan(campaign)
     assert len(runs) == 2 * 2 * 2
-    assert {r.scenario.delta_u for r in runs if r.scenario.id == 9} == {0.001, 0.004}
+    assert {r.scenario.noise.delta_u for r in runs if r.scenario.id == 9} == {0.001, 0.004}
     assert {r.scenario.duration for r in runs} == {1.5}
     path.write_text("seeds: 2\nnoise_scale: [1]\n")
-    with pytest.raises(W.ConfigError, match="unknown key 'noise_scale'"):
-        W.load_campaign(path)
+    with pytest.raises(ConfigError, match="unknown key 'noise_scale'"):
+        load_campaign(path)
     path.write_text("seeds: two\n")
-    with pytest.raises(W.ConfigError, match="seeds = 'two'"):
-        W.load_campaign(path)
+    with pytest.raises(ConfigError, match="seeds = 'two'"):
+        load_campaign(path)
 
 
 def test_conclusions_from_known_rows(tmp_path):
     """The paper's comparisons on made-up rows: state noise (4, 5) 10x torque noise (7, 8)."""
-    runs = W.plan(W.Campaign(scenarios=[4, 5, 7, 8, 0], seeds=3, duration=100.0))
+    runs = plan(Campaign(scenarios=[4, 5, 7, 8, 0], seeds=3, duration=100.0))
     spread = {0: 1.0, 1: 2.0, 2: 0.5}  # same spread in every scenario: gmean 1
     level = {4: 1e-3, 5: 1e-3, 7: 1e-4, 8: 1e-4, 0: 1e-6}
     rows = [
@@ -114,14 +157,14 @@ def test_conclusions_from_known_rows(tmp_path):
         for r in runs
     ]
     rows[-1] = {**rows[-1], "status": "failed", "rms_e_steady": math.nan}  # left out
-    found = {c["name"]: c for c in W.conclusions(runs, rows)}
+    found = {c["name"]: c for c in conclusions(runs, rows)}
     assert set(found) == {"state_vs_torque", "torque_large_vs_small", "torque_on_state"}
     main = found["state_vs_torque"]
     assert main["a"] == [4, 5] and main["b"] == [7, 8] and (main["n_a"], main["n_b"]) == (6, 6)
     assert main["ratio"] == pytest.approx(10.0, rel=1e-12)
     assert main["ci_low"] > 1.0
     assert found["torque_large_vs_small"]["ratio"] == pytest.approx(1.0, rel=1e-12)
-    text = W.write_conclusion(tmp_path, runs, rows)
+    text = write_conclusion(tmp_path, runs, rows)
     lines = text.splitlines()
     assert lines[0].startswith(
         "large state noise (scenarios 4, 5) raises the steady error over torque noise alone "
@@ -134,12 +177,12 @@ def test_conclusions_from_known_rows(tmp_path):
     )
     assert "not resolved: the interval contains 1" in lines[1]
     assert "no significant effect, as the paper finds (section 7.2)" in lines[2]
-    written = (tmp_path / W.CONCLUSION_FILE).read_text()
+    written = (tmp_path / CONCLUSION_FILE).read_text()
     assert all(line in written for line in lines) and "Note:" not in written  # 100 s runs
     # Without both sides there is nothing to conclude.
     alone = [r for r in runs if r.scenario.id in (0, 4)]
-    assert W.conclusions(alone, rows) == []
-    assert W.write_conclusion(tmp_path, alone, rows).startswith("No conclusion")
+    assert conclusions(alone, rows) == []
+    assert write_conclusion(tmp_path, alone, rows).startswith("No conclusion")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,7 +206,7 @@ def local_campaign(tmp_path_factory):
 
 def test_campaign_files(local_campaign):
     rows = _rows(local_campaign / "campaign.csv")
-    assert list(rows[0]) == W.RUN_COLUMNS and len(rows) == 4
+    assert list(rows[0]) == RUN_COLUMNS and len(rows) == 4
     assert {(r["scenario"], r["seed"]) for r in rows} == {
         ("4", "1004"),
         ("4", "2004"),
@@ -173,7 +216,7 @@ def test_campaign_files(local_campaign):
     assert all(r["status"] == "ok" and r["error"] == "" for r in rows)
     assert {r["delta_q"] for r in rows if r["scenario"] == "4"} == {"0.01"}
     stats = _rows(local_campaign / "statistics.csv")
-    assert list(stats[0]) == W.STATISTICS_COLUMNS
+    assert list(stats[0]) == STATISTICS_COLUMNS
     assert len(stats) == 2 * len(METRICS)
     # The statistics are those of the campaign rows.
     for scenario in ("4", "7"):
@@ -189,12 +232,13 @@ def test_campaign_files(local_campaign):
     assert "torque noise alone (scenario 7)" in conclusion
     assert "95 % CI" in conclusion and "Welch" in conclusion and "n = 2 and 2 runs" in conclusion
     assert "Note: the steady window starts at 0.6 s" in conclusion  # 1 s runs: transient
-    assert (local_campaign / W.DISTRIBUTION_FIGURE).stat().st_size > 10_000
-    assert not (local_campaign / W.NOISE_FIGURE).exists()  # no noise grid
+    assert (local_campaign / DISTRIBUTION_FIGURE).stat().st_size > 10_000
+    assert not (local_campaign / NOISE_FIGURE).exists()  # no noise grid
     assert not (local_campaign / "runs").exists()
     assert "seeds: 2" in (local_campaign / "campaign.yaml").read_text()
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_identical_runs(local_campaign, tmp_path, capsys):
     args = ["--scenarios", 4, 7, "--seeds", 2, "--duration", 1, "--out", tmp_path]
     code, out, err = _main(capsys, *args, "--dask", "local", "--jobs", 2)
@@ -207,6 +251,7 @@ def test_dask_local_cluster_gives_identical_runs(local_campaign, tmp_path, capsy
     assert len(workers) >= 1 and all(":" in w for w in workers)
 
 
+@pytest.mark.slow
 def test_dask_scheduler_address(local_campaign, tmp_path, capsys):
     """--dask ADDRESS: an existing scheduler (here a LocalCluster's), with and without workers."""
     from dask.distributed import LocalCluster
@@ -229,6 +274,7 @@ def test_dask_scheduler_address(local_campaign, tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_grid_and_saved_runs(tmp_path, capsys):
     args = ["--scenarios", 8, "--seeds", 2, "--duration", 1, "--jobs", 1, "--out", tmp_path]
     code, out, _ = _main(capsys, *args, "--scale-noise", 0.5, 2, "--kp", 10, 20, "--save-runs")
@@ -243,7 +289,7 @@ def test_grid_and_saved_runs(tmp_path, capsys):
     }
     stats = _rows(tmp_path / "statistics.csv")
     assert len(stats) == 4 * len(METRICS)
-    assert (tmp_path / W.NOISE_FIGURE).stat().st_size > 10_000
+    assert (tmp_path / NOISE_FIGURE).stat().st_size > 10_000
     saved = sorted((tmp_path / "runs").glob("scenario_8_seed_*.npz"))
     assert len(saved) == 8
     row = rows[0]
@@ -255,9 +301,11 @@ def test_grid_and_saved_runs(tmp_path, capsys):
     assert np.abs(results["noise_u"]).max() <= float(row["delta_u"])
 
 
+@pytest.mark.slow
 def test_failed_runs_are_recorded_and_the_campaign_goes_on(tmp_path, capsys):
     config = tmp_path / "singular.yaml"
-    config.write_text("scenario_9: {max_condition_number: 2.0}\n")  # cond(Ḡ) ~ 10 at the start
+    # cond(Ḡ) ~ 10 at the start
+    config.write_text("scenario_9: {controller: {max_condition_number: 2.0}}\n")
     out = tmp_path / "out"
     args = ["--config", config, "--scenarios", 9, 0, "--seeds", 2, "--duration", 1]
     args += ["--jobs", 2, "--out", out]
@@ -281,6 +329,69 @@ def test_failed_runs_are_recorded_and_the_campaign_goes_on(tmp_path, capsys):
     assert code == 1 and "2 to run" in stdout and len(_rows(out / "campaign.csv")) == 6
 
 
+class _FakeExecutor(Executor):
+    """An executor that simulates nothing: each call gets a made-up ``evaluate`` report at
+    once, except the calls of the seeds in ``lose``, whose worker "dies"."""
+
+    def __init__(self, lose=()):
+        self.lose = set(lose)
+        self.calls = []
+
+    def submit(self, fn, /, *args, **kwargs):
+        assert fn is evaluate
+        scenario, seed = args[:2]  # evaluate(scenario, seed, ...)
+        self.calls.append((scenario.id, seed))
+        future = Future()
+        if seed in self.lose:
+            future.set_exception(BrokenProcessPool("a process was terminated abruptly"))
+        else:
+            level = 1e-3 if scenario.id == 4 else 1e-4
+            future.set_result(
+                {
+                    "status": "ok",
+                    "metrics": {m: level * seed / 1000 for m in METRICS},
+                    "error": "",
+                    "wall_time": 0.5,
+                    "cpu_time": 0.4,
+                    "worker": "fake:1",
+                }
+            )
+        return future
+
+
+def test_a_lost_run_is_recorded_and_redone_on_resume(tmp_path):
+    """A run whose worker died (the executor's future raises) is a ``lost`` row, with the error,
+    while the others are kept; running the campaign again redoes that run only."""
+    runs = plan(Campaign(scenarios=[4, 7], seeds=2, duration=1.0))
+    lines = []
+    executor = _FakeExecutor(lose={2007})
+    result = run_campaign(
+        runs=runs, out=tmp_path, executor=executor, figures=False, progress=lines.append
+    )
+    assert sorted(executor.calls) == [(4, 1004), (4, 2004), (7, 1007), (7, 2007)]
+    assert not result["ok"] and result["ran"] == 4
+    rows = _rows(tmp_path / "campaign.csv")
+    (lost,) = [r for r in rows if r["status"] == LOST]
+    assert (lost["scenario"], lost["seed"], lost["rms_e_steady"]) == ("7", "2007", "")
+    assert lost["error"] == "BrokenProcessPool: a process was terminated abruptly"
+    assert {r["status"] for r in rows if r is not lost} == {"ok"}
+    assert any(": lost (nan s) BrokenProcessPool" in line for line in lines), lines
+
+    executor = _FakeExecutor()
+    result = run_campaign(
+        runs=runs, out=tmp_path, executor=executor, figures=False, progress=lines.append
+    )
+    assert executor.calls == [(7, 2007)]
+    assert result["ok"] and result["todo"] == result["ran"] == 1
+    rows = _rows(tmp_path / "campaign.csv")
+    assert len(rows) == 5 and rows[-1]["seed"] == "2007" and rows[-1]["status"] == "ok"
+    stats = {
+        r["scenario"]: r for r in _rows(tmp_path / "statistics.csv") if r["metric"] == "final_e"
+    }
+    assert (stats["7"]["ok"], stats["7"]["count"]) == ("2", "2")  # the lost row is superseded
+
+
+@pytest.mark.slow
 def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys):
     out = tmp_path / "out"
     args = ["--scenarios", "0", "7", "--seeds", "4", "--duration", "1", "--jobs", "1"]
@@ -289,12 +400,11 @@ def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys):
         SWEEP + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
     path = out / "campaign.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if path.exists() and len(path.read_text().splitlines()) >= 3:  # header + 2 runs
-            break
-        time.sleep(0.02)
-    assert process.poll() is None, "the campaign finished before it could be interrupted"
+
+    def two_rows():  # the header and two complete rows (each row is flushed as one line)
+        return path.exists() and path.read_text().count("\n") >= 3
+
+    wait_for(two_rows, process, what="two rows in campaign.csv")
     os.kill(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     assert process.returncode == 130, stderr
@@ -359,9 +469,11 @@ def test_campaign_file_that_is_not_a_mapping(tmp_path, capsys):
     campaign.write_text("- 4\n- 7\n")
     code, _, err = _main(capsys, "--campaign", campaign, "--out", tmp_path / "out")
     assert code == 2 and "Traceback" not in err
-    assert "the top level is list [4, 7]; expected a mapping of the keys scenarios, seeds" in err
+    expected = "the top level is list [4, 7]; expected a plain mapping of the keys scenarios, seeds"
+    assert expected in err
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_exits_2_with_one_line(tmp_path):
     result = subprocess.run(
         SWEEP

@@ -1,6 +1,10 @@
-"""Summary metrics of one scenario's results: the numbers in summary.csv and the sweeps."""
+"""Summary metrics of one run's results (the numbers in summary.csv and the sweeps), and the
+deviation of a run from its noiseless twin (what the noise did, without the shared transient).
+"""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -18,7 +22,7 @@ METRICS = {
 }
 
 
-def _rms(x: np.ndarray) -> float:
+def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(x * x, axis=-1)))) if len(x) else float("nan")
 
 
@@ -36,13 +40,35 @@ def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict
     e, t = results["e"], results["t"]
     steady = steady_mask(t, steady_fraction)
     return {
-        "rms_e": _rms(e),
+        "rms_e": rms(e),
         "max_e": _max_norm(e),
-        "rms_e_steady": _rms(e[steady]),
+        "rms_e_steady": rms(e[steady]),
         "max_e_steady": _max_norm(e[steady]),
         "final_e": float(np.linalg.norm(e[-1])),
-        "rms_u": _rms(results["u"]),
+        "rms_u": rms(results["u"]),
         "max_cond_G": float(np.max(results["cond_G"])),
         "com_drift": _max_norm(results["com"] - results["com"][0]),
         "momentum_drift": float(np.max(np.abs(results["momentum"] - results["momentum"][0]))),
     }
+
+
+def deviation(
+    run: Mapping[str, np.ndarray],
+    reference: Mapping[str, np.ndarray],
+    *,
+    steady_fraction: float,
+    key: str = "e",
+) -> float:
+    """RMS over the steady window of |x(t) − x_ref(t)| (x = ``run[key]``: the tracking error e by
+    default, or e.g. the commanded torque ``u_cmd``), the reference a run of the same scenario
+    without noise (its twin): the noise's effect without the start-up transient every run
+    shares. ValueError if the two were logged at other times."""
+    t, t_ref = run["t"], reference["t"]
+    if t.shape != t_ref.shape or not np.allclose(t, t_ref):
+        raise ValueError(
+            f"the run was logged at other times than its reference ({len(t)} samples to "
+            f"{t[-1]:g} s against {len(t_ref)} to {t_ref[-1]:g} s): run them with the same "
+            "duration and log period"
+        )
+    steady = steady_mask(t_ref, steady_fraction)
+    return rms((run[key] - reference[key])[steady])

@@ -1,22 +1,16 @@
-"""The paper's figures (Figs. 2-12) and an overview across scenarios, from results arrays."""
+"""The figures of one run of the scenarios, from results arrays: the paper's (Figs. 2-12) and an
+overview across scenarios."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
-
-def _save(fig, path: Path) -> Path:
-    """Writes the figure atomically (a hidden temporary file, then a rename)."""
-    fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    tmp.replace(path)
-    return path
+from ffsat_drake.results import scenario_of
+from ffsat_drake.util import save_figure
 
 
 def plot_xy_trajectory(results: Mapping[int, dict], path: Path) -> Path:
@@ -40,7 +34,7 @@ def plot_xy_trajectory(results: Mapping[int, dict], path: Path) -> Path:
     )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_euler_angles(results: Mapping[int, dict], path: Path) -> Path:
@@ -59,7 +53,7 @@ def plot_euler_angles(results: Mapping[int, dict], path: Path) -> Path:
     axes[0].set_title("Satellite base orientation, XYZ Euler angles (Fig. 3)")
     axes[-1].set_xlabel("t [s]")
     axes[0].legend(fontsize=8, ncol=3, loc="best")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_errors(scenario_id: int, r: dict, path: Path) -> Path:
@@ -70,7 +64,7 @@ def plot_errors(scenario_id: int, r: dict, path: Path) -> Path:
         ax.plot(r["t"], r["e"][:, i], lw=1, label=f"$e_{name}$")
     title = f"Tracking errors, scenario {scenario_id}"
     if "meta" in r:
-        s = json.loads(str(r["meta"]))["scenario"]
+        s = scenario_of(r)["noise"]
         title += f" (δ0 = {s['delta_q']:g}, δ1 = {s['delta_v']:g}, δu = {s['delta_u']:g})"
     ax.set(ylabel="e [m]", title=title)
     ax.legend(loc="best")
@@ -78,7 +72,7 @@ def plot_errors(scenario_id: int, r: dict, path: Path) -> Path:
     ax_log.set(xlabel="t [s]", ylabel="|e| [m] (log)")
     for a in (ax, ax_log):
         a.grid(True, alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_scenarios_overview(
@@ -97,4 +91,4 @@ def plot_scenarios_overview(
         ylabel="RMS |e| in the steady window [m] (log)",
     )
     ax.grid(True, axis="y", which="both", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -1,0 +1,59 @@
+"""Are two output folders of ``run`` or ``sweep`` the same? Every array of every ``.npz`` (but the
+``meta`` text, which records the wall time) bit for bit, and every number of ``summary.csv`` /
+``campaign.csv`` / ``statistics.csv`` but the timings and the run keys (a hash of the
+configuration's text form):
+
+    python benchmarks/compare_runs.py BEFORE_DIR AFTER_DIR
+
+Exit code 0 if identical, 1 with the differences listed otherwise. Used to show that a
+refactoring left the paper's numbers unmoved.
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+IGNORED_COLUMNS = {"wall_time", "cpu_time", "worker", "run_key"}
+
+
+def _npz_differences(a: Path, b: Path) -> list[str]:
+    with np.load(a) as x, np.load(b) as y:
+        keys = (set(x.files) | set(y.files)) - {"meta"}
+        out = []
+        for key in sorted(keys):
+            if key not in x.files or key not in y.files:
+                out.append(f"{a.name}: {key} only in one of them")
+            elif x[key].shape != y[key].shape or not np.array_equal(x[key], y[key]):
+                out.append(f"{a.name}: {key} differs")
+        return out
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return [{k: v for k, v in r.items() if k not in IGNORED_COLUMNS} for r in csv.DictReader(f)]
+
+
+def differences(before: Path, after: Path) -> list[str]:
+    out = []
+    for path in sorted(before.rglob("*.npz")):
+        twin = after / path.relative_to(before)
+        if not twin.exists():  # sweep's run files are named by the run key: match by prefix
+            matches = sorted(twin.parent.glob(path.stem.rsplit("_", 1)[0] + "_*.npz"))
+            twin = matches[0] if len(matches) == 1 else twin
+        out += _npz_differences(path, twin) if twin.exists() else [f"{twin}: missing"]
+    for name in ("summary.csv", "campaign.csv", "statistics.csv"):
+        if (before / name).exists():
+            key = lambda r: tuple(r.values())  # noqa: E731 - rows in any order
+            if sorted(_rows(before / name), key=key) != sorted(_rows(after / name), key=key):
+                out.append(f"{name} differs")
+    return out
+
+
+if __name__ == "__main__":
+    found = differences(Path(sys.argv[1]), Path(sys.argv[2]))
+    print("\n".join(found) if found else "identical")
+    sys.exit(1 if found else 0)

@@ -1,0 +1,239 @@
+"""Where simulations run: one :func:`map_unordered` over any ``concurrent.futures`` executor — a
+pool of local worker processes (:func:`local_executor`) or a Dask cluster
+(``Client.get_executor()``, :func:`dask_client`) — and the task every executor runs
+(:func:`evaluate`). Also Ctrl-C held back while a finished run's files are written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+import math
+import multiprocessing
+import os
+import platform
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+
+from ffsat_drake.analysis.metrics import summarize
+from ffsat_drake.config import ConfigError, Scenario
+from ffsat_drake.simulation import run_one
+from ffsat_drake.util import package_version
+
+
+@contextlib.contextmanager
+def interrupt_deferred():
+    """Holds back Ctrl-C while a finished simulation's files and its summary row are written,
+    so the two always agree; the interrupt is raised right after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt
+
+
+def _ignore_sigint() -> None:
+    # Workers leave Ctrl-C to the parent, which shuts the pool down and keeps what finished.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def local_executor(jobs: int) -> ProcessPoolExecutor:
+    """A pool of ``jobs`` worker processes. They fork from a clean single-threaded forkserver
+    that has imported ``ffsat_drake.simulation`` (pydrake) once: fork itself is unsafe from a
+    process with threads, e.g. a Jupyter kernel. They ignore Ctrl-C (the caller stops them)."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["ffsat_drake.simulation"])
+    return ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
+
+
+def map_unordered(
+    fn: Callable,
+    calls: Sequence[tuple],
+    *,
+    executor: Executor | None,
+    on_wait: Callable[[], None] | None = None,
+    poll: float = 0.5,
+) -> Iterator[tuple[int, object, BaseException | None]]:
+    """Yields ``(i, fn(*calls[i]), None)`` for every call as it finishes: in this process for
+    ``executor = None``, else on the executor (``fn`` and the arguments must pickle). A call
+    whose worker died, or whose result could not be sent back, yields ``(i, None, error)``
+    instead of raising (a dead local worker breaks the whole pool: the calls still pending then
+    yield their errors too). ``on_wait()``, if given, is called every ``poll`` seconds while
+    the executor works (a progress display). The caller's KeyboardInterrupt, or closing this
+    generator, cancels what has not finished and stops local workers; the executor itself stays
+    the caller's."""
+    if executor is None:
+        for i, args in enumerate(calls):
+            yield i, fn(*args), None
+        return
+    pending = {executor.submit(fn, *args): i for i, args in enumerate(calls)}
+    try:
+        while pending:
+            done, _ = wait(pending, timeout=poll if on_wait else None, return_when=FIRST_COMPLETED)
+            if not done and on_wait is not None:
+                on_wait()
+            for future in done:
+                i = pending.pop(future)
+                try:
+                    result = future.result()
+                except Exception as e:  # noqa: BLE001 - a dead worker loses its call, not ours
+                    yield i, None, e
+                else:
+                    yield i, result, None
+    finally:
+        for future in pending:
+            future.cancel()
+        if pending and isinstance(executor, ProcessPoolExecutor):
+            processes = list((executor._processes or {}).values())
+            executor.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
+
+
+@contextlib.contextmanager
+def local_pool(jobs: int):
+    """:func:`local_executor` as a context (None for ``jobs = 1``: run in this process)."""
+    if jobs <= 1:
+        yield None
+        return
+    executor = local_executor(jobs)
+    try:
+        yield executor
+    finally:
+        executor.shutdown(wait=False, cancel_futures=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# The task.
+
+
+def evaluate(
+    scenario: Scenario, seed: int, keep_results: bool = False, times=None, key=None
+) -> dict:
+    """Simulates ``scenario`` with noise seed ``seed`` and returns plain data: ``status``
+    ("ok" or "failed"), ``metrics`` (metrics.METRICS; empty if failed), ``error``, ``wall_time``
+    and ``cpu_time`` [s] (their ratio shows how much of a core the run had), ``worker``
+    (host:pid) and, with ``keep_results``, the results arrays. Never raises for a
+    failed simulation. Builds its own diagram: a worker needs only this function and the values.
+    ``times[key]`` follows the simulated time if ``times`` is given (``simulation.run_one``).
+    """
+    scenario = dataclasses.replace(scenario, seed=seed)
+    cpu_start = time.process_time()
+    outcome = run_one(scenario, times, key)
+    report = {
+        "status": outcome["status"],
+        "metrics": {},
+        "error": outcome.get("error", ""),
+        "wall_time": outcome["wall_time"],
+        "cpu_time": time.process_time() - cpu_start,
+        "worker": f"{platform.node()}:{os.getpid()}",
+    }
+    if outcome["status"] == "ok":
+        try:
+            report["metrics"] = summarize(
+                outcome["results"], steady_fraction=scenario.steady_fraction
+            )
+        except Exception as e:  # noqa: BLE001 - recorded like a failed simulation
+            report.update(status="failed", error=f"{type(e).__name__}: {e}")
+        if keep_results:
+            report["results"] = outcome["results"]
+    return report
+
+
+LOST = "lost"
+"""The status of a run the executor lost (a worker died): redone on resume."""
+
+
+def lost(error: BaseException) -> dict:
+    """The :func:`evaluate` report of a run the executor lost."""
+    text = " ".join(f"{type(error).__name__}: {error}".split())
+    return {
+        "status": LOST,
+        "metrics": {},
+        "error": text,
+        "wall_time": math.nan,
+        "cpu_time": math.nan,
+        "worker": "",
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Dask.
+
+
+def _worker_versions() -> dict:
+    """Runs on every Dask worker before the campaign: can it import the project?"""
+    import ffsat_drake.simulation  # noqa: F401 - the import is the check (and warms pydrake)
+
+    return {"ffsat_drake": package_version("ffsat_drake"), "drake": package_version("drake")}
+
+
+@contextlib.contextmanager
+def dask_client(address: str, *, jobs: int, timeout: float, progress=print):
+    """A connected ``dask.distributed.Client``: to the scheduler at ``address``, or to a new
+    ``LocalCluster`` of ``jobs`` single-threaded worker processes for ``address = "local"``.
+    Waits (up to ``timeout`` s) for a worker and checks that the workers can import
+    ffsat_drake. ConfigError if Dask is missing, the scheduler unreachable or no worker usable.
+    Its ``get_executor(pure=False, retries=0)`` is what :func:`map_unordered` takes."""
+    try:
+        import dask
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError(
+            "--dask needs Dask: pip install 'ffsat_drake[cluster]' (or 'dask[distributed]')"
+        ) from None
+    with contextlib.ExitStack() as stack:
+        if address == "local":
+            # Dask's statistical profiler samples every worker thread each 10 ms: with a Python
+            # controller holding the GIL it costs ~15 % of each run. Workers of a remote
+            # cluster: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False (README).
+            stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
+            cluster = LocalCluster(
+                n_workers=jobs,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",  # any free port: 8787 may be taken
+                silence_logs=logging.ERROR,
+            )
+            stack.callback(cluster.close)
+            client = Client(cluster, timeout=timeout)
+        else:
+            try:
+                client = Client(address, timeout=timeout)
+            except Exception as e:  # noqa: BLE001 - OSError, TimeoutError, ValueError, ...
+                detail = " ".join(str(e).split())
+                raise ConfigError(
+                    f"--dask {address}: no Dask scheduler reachable there within {timeout:g} s "
+                    f"({type(e).__name__}: {detail})"
+                ) from None
+        stack.callback(client.close)
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except (TimeoutError, OSError):
+            raise ConfigError(
+                f"--dask {address}: the scheduler has no worker after {timeout:g} s; start "
+                f"some with `dask worker {client.scheduler.address}`"
+            ) from None
+        try:
+            versions = client.run(_worker_versions)
+        except Exception as e:  # noqa: BLE001 - ModuleNotFoundError on the workers, mostly
+            raise ConfigError(
+                f"--dask {address}: the workers cannot run ffsat_drake ({type(e).__name__}: "
+                f"{' '.join(str(e).split())}); install it on every worker"
+            ) from None
+        mine = _worker_versions()
+        for worker, theirs in versions.items():
+            if theirs != mine:
+                progress(f"warning: worker {worker} has {theirs}, this process {mine}")
+        yield client

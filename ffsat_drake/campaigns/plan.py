@@ -1,0 +1,229 @@
+"""What a campaign runs: its definition (:class:`Campaign`, a ``--campaign`` YAML file), and the
+plan — every :class:`Run` with its seed, noise scale and gains applied.
+
+Seeds: the k-th seed (k = 0 … N-1) of a scenario is ``base + SEED_STRIDE·k`` with ``base`` the
+``--seed`` if given (then every scenario sees the same noise streams: common random numbers),
+else the scenario's own seed (the paper's 1000 + id, so k = 0 is exactly the run of
+``python -m ffsat_drake.run``, and scenarios 0-999 never share a seed).
+
+A run is identified by :func:`run_key`, a hash of its full configuration (every Scenario field
+but the description: noise, seed, gains, duration, integrator, …), so running the same campaign
+again resumes it and a changed configuration is a new run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ffsat_drake.config import (
+    COMPENSATIONS,
+    ConfigError,
+    Scenario,
+    load_scenarios,
+    read_yaml,
+    scenario_to_dict,
+    select,
+    validate,
+    with_changes,
+)
+from ffsat_drake.util import is_finite, is_integer, is_real
+
+SEED_STRIDE = 1000
+"""Seed k of a scenario is base + SEED_STRIDE·k (see the module docstring)."""
+
+#: The key of campaign YAML files, and what each holds.
+CAMPAIGN_KEYS = {
+    "scenarios": "a list of scenario ids",
+    "seeds": "the number of seeds per scenario (an integer >= 1)",
+    "seed": "the base seed (an integer >= 0)",
+    "scale_noise": "a number or a list of numbers >= 0 (multiplies delta_q, delta_v, delta_u)",
+    "kp": "a number or a list of numbers > 0 (the Kp grid)",
+    "kd": "a number or a list of numbers > 0 (the Kd grid)",
+    "duration": "the simulated time of every run [s] (a number > 0)",
+    "compensation": "the noise compensation of every run (none, lowpass or kalman)",
+    "config": "a scenarios YAML file, relative to the campaign file (as --config)",
+}
+
+
+@dataclasses.dataclass
+class Campaign:
+    """What a campaign runs (the fields of a ``--campaign`` YAML file, all optional there).
+
+    Fields:
+        scenarios: scenario ids (None: every scenario, the paper's 0-8 and any from ``config``).
+        seeds: the number of seeds per scenario and grid point (>= 1).
+        seed: the base seed (None: each scenario's own seed).
+        scale_noise: the noise scales: each multiplies delta_q, delta_v and delta_u.
+        kp, kd: the gain grids (None: each scenario's own gains).
+        duration: simulated time of every run [s] (None: each scenario's own).
+        compensation: the noise compensation of every run (``Scenario.compensation``; None:
+            each scenario's own).
+        config: a scenarios YAML file (``run.py``'s ``--config``).
+    """
+
+    scenarios: list[int] | None = None
+    seeds: int | None = None
+    seed: int | None = None
+    scale_noise: list[float] = dataclasses.field(default_factory=lambda: [1.0])
+    kp: list[float] | None = None
+    kd: list[float] | None = None
+    duration: float | None = None
+    compensation: str | None = None
+    config: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One planned run: its scenario (seed, gains, noise and duration applied) and its labels."""
+
+    key: str
+    scenario: Scenario
+    seed_index: int
+    scale: float
+    kp: str
+    kd: str
+
+    @property
+    def group(self) -> tuple:
+        """The statistics group: (scenario id, scale, kp, kd)."""
+        return (self.scenario.id, self.scale, self.kp, self.kd)
+
+
+def load_campaign(path: Path) -> Campaign:
+    """A :class:`Campaign` from a YAML file; ConfigError (naming the file, key and value) on a
+    mistake."""
+    path = Path(path).expanduser().absolute()
+    document = read_yaml(path, kind="campaign", keys=f"the keys {', '.join(CAMPAIGN_KEYS)}")
+    campaign = Campaign()
+    for key, value in document.items():
+        if key not in CAMPAIGN_KEYS:
+            raise ConfigError(
+                f"unknown key {key!r} (value {value!r}); allowed keys: {', '.join(CAMPAIGN_KEYS)}",
+                file=path,
+                key=key,
+                value=value,
+            )
+
+        def bad(what, key=key, value=value):
+            return ConfigError(
+                f"{key} = {value!r}: must be {what}", file=path, key=key, value=value
+            )
+
+        if key == "scenarios":
+            items = value if isinstance(value, list) else [value]
+            if not items or not all(is_integer(i) for i in items):
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.scenarios = [int(i) for i in items]
+        elif key in ("seeds", "seed"):
+            if not is_integer(value):
+                raise bad(CAMPAIGN_KEYS[key])
+            setattr(campaign, key, int(value))
+        elif key in ("scale_noise", "kp", "kd"):
+            items = value if isinstance(value, list) else [value]
+            if not items or not all(is_real(x) for x in items):
+                raise bad(CAMPAIGN_KEYS[key])
+            setattr(campaign, key, [float(x) for x in items])
+        elif key == "duration":
+            if not is_real(value):
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.duration = float(value)
+        elif key == "compensation":
+            if value not in COMPENSATIONS:
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.compensation = value
+        elif key == "config":
+            if not isinstance(value, str) or not value:
+                raise bad("the path of a scenarios YAML file")
+            campaign.config = str((path.parent / Path(value).expanduser()).resolve())
+    return campaign
+
+
+def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
+    """The k-th seed of ``scenario``: (``base`` or the scenario's own seed) + SEED_STRIDE·k."""
+    return (scenario.seed if base is None else base) + SEED_STRIDE * k
+
+
+def run_key(scenario: Scenario) -> str:
+    """The identity of a run: a hash of its full configuration (every field but the
+    description, which is only a label)."""
+    data = scenario_to_dict(scenario)
+    data.pop("description", None)
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _gain_label(gain: np.ndarray) -> str:
+    gain = np.asarray(gain, dtype=float)
+    return repr(float(gain)) if gain.ndim == 0 else json.dumps(gain.tolist())
+
+
+def _check_grid(name: str, values: Sequence[float], *, positive: bool) -> None:
+    if not values:
+        raise ConfigError(f"{name} needs at least one value")
+    for value in values:
+        if not is_finite(value) or value < 0 or (positive and value == 0):
+            allowed = "finite numbers > 0" if positive else "finite numbers >= 0"
+            raise ConfigError(f"{name} {value!r}: the values must be {allowed}")
+    repeated = sorted({v for v in values if list(values).count(v) > 1})
+    if repeated:
+        raise ConfigError(f"{name} lists {repeated[0]!r} more than once")
+
+
+def plan(campaign: Campaign) -> list[Run]:
+    """Every run of ``campaign``, validated, seed-major (k = 0 for every scenario and grid point,
+    then k = 1, …: an interrupted campaign has every group partly done). Raises ConfigError."""
+    if campaign.seeds is None:
+        raise ConfigError("--seeds is required: the number of seeds per scenario (>= 1)")
+    if not is_integer(campaign.seeds) or campaign.seeds < 1:
+        raise ConfigError(f"--seeds must be a positive integer, got {campaign.seeds!r}")
+    if campaign.seed is not None and campaign.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {campaign.seed!r}")
+    _check_grid("--scale-noise", campaign.scale_noise, positive=False)
+    for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
+        if values is not None:
+            _check_grid(name, values, positive=True)
+    scenarios = load_scenarios(campaign.config)
+    chosen = select(scenarios, campaign.scenarios) if campaign.scenarios else select(scenarios)
+    runs = []
+    for k in range(campaign.seeds):
+        for base in chosen:
+            base = with_changes(
+                base, duration=campaign.duration, compensation=campaign.compensation
+            )
+            for scale in campaign.scale_noise:
+                for kp in campaign.kp or [None]:
+                    for kd in campaign.kd or [None]:
+                        scenario = with_changes(
+                            base,
+                            seed=seed_of(base, k, campaign.seed),
+                            noise_scale=scale,
+                            kp=kp,
+                            kd=kd,
+                        )
+                        scenario = validate(scenario)
+                        runs.append(
+                            Run(
+                                key=run_key(scenario),
+                                scenario=scenario,
+                                seed_index=k,
+                                scale=float(scale),
+                                kp=_gain_label(scenario.controller.kp),
+                                kd=_gain_label(scenario.controller.kd),
+                            )
+                        )
+    return runs
+
+
+def campaign_yaml(campaign: Campaign) -> str:
+    """The campaign as the YAML text :func:`load_campaign` reads."""
+    data = {k: v for k, v in dataclasses.asdict(campaign).items() if v is not None}
+    return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
+        yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    )

@@ -1,0 +1,149 @@
+"""The campaign's store: ``campaign.csv``, one row per finished run, appended and flushed as each
+run finishes (so an interrupted campaign loses nothing). Rows whose status is ``ok`` or
+``failed`` (the simulation itself failed: deterministic) count as done; ``lost`` (the executor
+lost the run: a worker died) is redone, and so is ``failed`` with ``--retry-failed``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.campaigns.plan import Run
+from ffsat_drake.config import ConfigError
+
+CAMPAIGN_FILE = "campaign.csv"
+#: Run statuses that count as done (not redone on resume).
+DONE_STATUSES = ("ok", "failed")
+
+#: A run's grid point and noise, columns of campaign.csv and statistics.csv alike.
+GRID_COLUMNS = ["scale", "kp", "kd", "delta_q", "delta_v", "delta_u", "duration"]
+#: The columns of campaign.csv, in order.
+RUN_COLUMNS = [
+    "run_key",
+    "scenario",
+    "seed_index",
+    "seed",
+    *GRID_COLUMNS,
+    *METRICS,
+    "wall_time",
+    "cpu_time",
+    "status",
+    "error",
+    "worker",
+]
+
+
+def format_value(value) -> str:
+    """A value as campaign.csv writes it (floats exactly, NaN as an empty cell)."""
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+def row_of(run: Run, report: dict) -> dict:
+    """The campaign.csv row of a finished run (``report``: ``executors.evaluate``'s)."""
+    s = run.scenario
+    row = {
+        "run_key": run.key,
+        "scenario": s.id,
+        "seed_index": run.seed_index,
+        "seed": s.seed,
+        "scale": run.scale,
+        "kp": run.kp,
+        "kd": run.kd,
+        "delta_q": s.noise.delta_q,
+        "delta_v": s.noise.delta_v,
+        "delta_u": s.noise.delta_u,
+        "duration": s.duration,
+    }
+    row.update({m: float(report["metrics"].get(m, math.nan)) for m in METRICS})
+    row.update(
+        wall_time=float(report["wall_time"]),
+        cpu_time=float(report["cpu_time"]),
+        status=report["status"],
+        error=report["error"],
+        worker=report["worker"],
+    )
+    row["error"] = " ".join(str(row["error"]).split())  # one line: rows are lines of the file
+    return row
+
+
+def _parse_row(raw: dict) -> dict | None:
+    """A campaign.csv row as values; None if it is not a complete row."""
+    if None in raw or any(v is None for v in raw.values()):
+        return None  # a short or long (damaged) line
+    row = dict(raw)
+    try:
+        for key in ("scenario", "seed_index", "seed"):
+            row[key] = int(row[key])
+        numbers = ("scale", "delta_q", "delta_v", "delta_u", "duration", *METRICS)
+        for key in (*numbers, "wall_time", "cpu_time"):
+            row[key] = float(row[key]) if row[key] != "" else math.nan
+    except ValueError:
+        return None
+    return row
+
+
+def read_campaign(path: Path) -> list[dict]:
+    """The rows of a campaign.csv (complete rows only), in file order. ConfigError if its columns
+    are not this version's."""
+    if not path.exists():
+        return []
+    text = path.read_text(encoding="utf-8")
+    text = text[: text.rfind("\n") + 1]  # a last line without its newline is incomplete
+    with io.StringIO(text, newline="") as f:
+        reader = csv.DictReader(f)
+        if reader.fieldnames is None:
+            return []
+        if list(reader.fieldnames) != RUN_COLUMNS:
+            raise ConfigError(
+                f"{path} has other columns than this version writes ({', '.join(RUN_COLUMNS)}); "
+                "choose another --out or move the file away"
+            )
+        return [row for row in map(_parse_row, reader) if row is not None]
+
+
+class CampaignWriter:
+    """Appends rows to campaign.csv, each flushed to disk at once. A partial last line (a run
+    killed mid-write) is cut off first."""
+
+    def __init__(self, path: Path):
+        self._path = path
+        if path.exists() and path.stat().st_size:
+            with open(path, "rb+") as f:
+                data = f.read()
+                if not data.endswith(b"\n"):
+                    f.truncate(data.rfind(b"\n") + 1)
+        new = not path.exists() or path.stat().st_size == 0
+        self._file = open(path, "a", newline="", encoding="utf-8")  # noqa: SIM115
+        self._writer = csv.DictWriter(self._file, fieldnames=RUN_COLUMNS)
+        if new:
+            self._writer.writeheader()
+            self._flush()
+
+    def _flush(self):
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def write(self, row: dict) -> None:
+        self._writer.writerow({key: format_value(value) for key, value in row.items()})
+        self._flush()
+
+    def close(self):
+        self._file.close()
+
+
+def latest_rows(runs: Sequence[Run], rows: Iterable[dict]) -> dict[str, dict]:
+    """The last row of each planned run (a retried run appears more than once)."""
+    planned = {run.key for run in runs}
+    latest = {}
+    for row in rows:
+        if row["run_key"] in planned:
+            latest[row["run_key"]] = row
+    return latest

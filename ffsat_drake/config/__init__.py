@@ -1,0 +1,56 @@
+"""The configuration layer (``docs/architecture.md``): the :class:`Scenario` types, their one
+validator, and their YAML files. Imports only the systems layer (for its constants and the
+checks the systems define)."""
+
+from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.files import (
+    MOVED_KEYS,
+    dump_scenarios,
+    load_scenarios,
+    paper_scenarios_file,
+    read_yaml,
+    scenario_from_dict,
+    select,
+)
+from ffsat_drake.config.types import (
+    COMPENSATIONS,
+    SEED_BASE,
+    CircleTrajectory,
+    IoDecoupling,
+    Kalman,
+    LowPass,
+    NoCompensation,
+    Robot,
+    Scenario,
+    UniformNoise,
+    compensation_name,
+    default_simulator_config,
+    scenario_to_dict,
+    with_changes,
+)
+
+__all__ = [
+    "COMPENSATIONS",
+    "MOVED_KEYS",
+    "SEED_BASE",
+    "CircleTrajectory",
+    "ConfigError",
+    "IoDecoupling",
+    "Kalman",
+    "LowPass",
+    "NoCompensation",
+    "Robot",
+    "Scenario",
+    "UniformNoise",
+    "compensation_name",
+    "default_simulator_config",
+    "dump_scenarios",
+    "load_scenarios",
+    "paper_scenarios_file",
+    "read_yaml",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "select",
+    "validate",
+    "with_changes",
+]

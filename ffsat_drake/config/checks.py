@@ -1,0 +1,150 @@
+"""The one validator of a :class:`~ffsat_drake.config.types.Scenario`, driven by the field types
+and the bounds declared with them, plus the few checks that relate several fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+
+from ffsat_drake import io_decoupling
+from ffsat_drake.config.types import LowPass, Scenario
+from ffsat_drake.estimators import lowpass_is_stable
+from ffsat_drake.noise import MAX_SEED
+from ffsat_drake.util import is_finite, is_integer
+
+
+class ConfigError(ValueError):
+    """A user mistake in a scenario: its file (if any), its entry, the key, the offending value
+    and what is allowed are in the message, and as attributes."""
+
+    def __init__(self, message: str, *, file=None, entry=None, key=None, value=None):
+        prefix = ", ".join(str(p) for p in (file, entry) if p is not None)
+        super().__init__(f"{prefix}: {message}" if prefix else message)
+        self.file = None if file is None else str(file)
+        self.entry = entry
+        self.key = key
+        self.value = value
+
+
+def shown(value):
+    """A value as the user wrote it (arrays as lists), for messages."""
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+#: bound -> (test, what is allowed).
+_BOUNDS = {
+    "": (lambda x: True, "a finite number"),
+    "> 0": (lambda x: x > 0, "a finite number > 0"),
+    ">= 0": (lambda x: x >= 0, "a finite number >= 0"),
+    "> 1": (lambda x: x > 1, "a finite number > 1"),
+    "[0, 1)": (lambda x: 0 <= x < 1, "a number in [0, 1)"),
+}
+
+#: SimulatorConfig's fields (a C++ type: no dataclass metadata) -> bound.
+_SIMULATOR_BOUNDS = {"max_step_size": "> 0", "accuracy": "> 0", "target_realtime_rate": ">= 0"}
+
+
+def _fail(message: str, *, key: str, value, where: dict):
+    raise ConfigError(f"{key} = {shown(value)!r}: {message}", key=key, value=shown(value), **where)
+
+
+def _check_number(value, bound: str, unit: str, *, key: str, where: dict) -> None:
+    test, allowed = _BOUNDS[bound]
+    if not (is_finite(value) and test(value)):
+        _fail(
+            f"must be {allowed}" + (f" [{unit}]" if unit else ""), key=key, value=value, where=where
+        )
+
+
+def _check_field(f: dataclasses.Field, value, *, key: str, where: dict) -> None:
+    meta = f.metadata
+    if f.type is float:
+        _check_number(value, meta.get("bound", ""), meta.get("unit", ""), key=key, where=where)
+    elif f.type is int:
+        bound = meta.get("bound", "")
+        if bound == "seed":
+            if not (is_integer(value) and 0 <= value <= MAX_SEED):
+                _fail(f"must be an integer in [0, {MAX_SEED}]", key=key, value=value, where=where)
+        elif not (is_integer(value) and value >= 0):
+            _fail("must be an integer >= 0", key=key, value=value, where=where)
+    elif f.type is str:
+        choices = meta.get("choices")
+        if not isinstance(value, str) or (choices and value not in choices):
+            allowed = f"one of {', '.join(map(repr, choices))}" if choices else "a string"
+            _fail(f"must be {allowed}", key=key, value=value, where=where)
+        if meta.get("file") and value and not Path(value).is_file():
+            _fail('must be "" (the default) or the path of an existing file', key=key,
+                  value=value, where=where)  # fmt: skip
+    elif f.type == list[float]:
+        length = meta["length"]
+        if not (isinstance(value, list) and len(value) == length and all(map(is_finite, value))):
+            unit = f" [{meta['unit']}]" if "unit" in meta else ""
+            _fail(f"must be a list of {length} finite numbers{unit}", key=key, value=value,
+                  where=where)  # fmt: skip
+    elif meta.get("gain"):
+        try:
+            io_decoupling.gain_matrix(value, name=key)
+        except ValueError as e:
+            raise ConfigError(str(e), key=key, value=shown(value), **where) from None
+    elif f.type is SimulatorConfig:
+        _check_simulator_config(value, key=key, where=where)
+    else:
+        alternatives = typing.get_args(f.type) or (f.type,)
+        if not isinstance(value, alternatives):
+            names = " or ".join(f"!{t.__name__}" for t in alternatives)
+            _fail(f"must be {names}", key=key, value=value, where=where)
+        _check_dataclass(value, prefix=f"{key}.", where=where)
+
+
+def _check_dataclass(obj, *, prefix: str, where: dict) -> None:
+    for f in dataclasses.fields(obj):
+        _check_field(f, getattr(obj, f.name), key=prefix + f.name, where=where)
+
+
+def _check_simulator_config(config, *, key: str, where: dict) -> None:
+    if not isinstance(config, SimulatorConfig):
+        _fail("must be a SimulatorConfig mapping", key=key, value=config, where=where)
+    schemes = GetIntegrationSchemes()
+    if config.integration_scheme not in schemes:
+        _fail(f"must be one of {', '.join(schemes)}", key=f"{key}.integration_scheme",
+              value=config.integration_scheme, where=where)  # fmt: skip
+    for name, bound in _SIMULATOR_BOUNDS.items():
+        _check_number(getattr(config, name), bound, "", key=f"{key}.{name}", where=where)
+    if config.start_time != 0:
+        _fail("must be 0 (every scenario starts at t = 0)", key=f"{key}.start_time",
+              value=config.start_time, where=where)  # fmt: skip
+
+
+def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
+    """Checks every field of ``scenario`` (the loaders, the CLI overrides and the workers all use
+    this one function); returns it unchanged, or raises ConfigError naming the file (if given),
+    the entry, the key, the value and what is allowed."""
+    if not isinstance(scenario, Scenario):
+        raise ConfigError(f"expected a Scenario, got {scenario!r}", file=file, entry=entry)
+    where = {"file": file, "entry": entry}
+    id_field = next(f for f in dataclasses.fields(Scenario) if f.name == "id")
+    _check_field(id_field, scenario.id, key="id", where=where)
+    where["entry"] = entry if entry is not None else f"scenario_{scenario.id}"
+    _check_dataclass(scenario, prefix="", where=where)
+    # The checks that relate several fields.
+    compensation, controller = scenario.compensation, scenario.controller
+    if isinstance(compensation, LowPass) and not lowpass_is_stable(
+        cutoff=compensation.cutoff,
+        kp=controller.kp,
+        kd=controller.kd,
+        period=scenario.noise.period,
+    ):
+        _fail(
+            f"makes the sampled loop with kp = {shown(controller.kp)}, kd = "
+            f"{shown(controller.kd)} unstable; raise it (the loop needs a cut-off well above "
+            "Kp/Kd, see estimators.lowpass_loop_analysis)",
+            key="compensation.cutoff",
+            value=compensation.cutoff,
+            where=where,
+        )
+    return scenario

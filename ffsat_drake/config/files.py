@@ -1,0 +1,511 @@
+"""Scenario files: the paper's nine (Table 1, ``models/paper_scenarios.yaml``), a user's
+``--config`` file over them, and plain-data round trips.
+
+Format (the paper's file and a user's file alike)::
+
+    defaults:                  # optional: applied to every scenario (the paper's too) first
+      duration: 20.0
+    scenario_3:                # a paper id: starts from the paper's scenario 3
+      noise: {delta_u: 0.05}
+    scenario_9:                # a new id: starts from the Scenario defaults (seed 1000 + 9)
+      controller: !IoDecoupling {kp: 20.0, kd: [50.0, 50.0, 60.0]}
+      compensation: !LowPass {cutoff: 300.0}
+
+Every field not given keeps its value (nested parts field by field; a tag that names another
+alternative starts that alternative from its defaults). Root keys starting with ``_`` are
+ignored (room for YAML anchors, as in Drake). A relative ``robot.model_file`` is resolved
+against the folder of the YAML file that names it.
+
+Each scenario is read by one ``yaml_load_typed`` call, with the scenario it starts from as
+``defaults``; before it, the raw data is walked against the types, so that a mistake names its
+file, entry, key and value (and a key of the old flat form says where it moved).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import typing
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
+from pydrake.systems.analysis import SimulatorConfig
+
+from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.types import SEED_BASE, Scenario
+from ffsat_drake.plant import models_dir
+from ffsat_drake.util import is_integer, is_real
+
+PAPER_SCENARIOS_FILE_NAME = "paper_scenarios.yaml"
+_KEY_PATTERN = re.compile(r"^scenario_([0-9]+)$")
+_DEFAULTS_KEY = "defaults"
+
+#: The keys of the flat scenario format (before the nested one) and where each went.
+MOVED_KEYS = {
+    "delta_q": "noise: {delta_q: ...}",
+    "delta_v": "noise: {delta_v: ...}",
+    "delta_u": "noise: {delta_u: ...}",
+    "noise_period": "noise: {period: ...}",
+    "kp": "controller: !IoDecoupling {kp: ...}",
+    "kd": "controller: !IoDecoupling {kd: ...}",
+    "control_period": "controller: !IoDecoupling {period: ...}",
+    "max_condition_number": "controller: !IoDecoupling {max_condition_number: ...}",
+    "lowpass_cutoff": "compensation: !LowPass {cutoff: ...}",
+    "kalman_accel_std": "compensation: !Kalman {accel_std: ...}",
+    "model_file": "robot: {model_file: ...}",
+    "initial_joint_positions": "robot: {initial_joint_positions: [...]}",
+}
+#: A string where the nested format has a mapping, and what to write instead.
+_MOVED_VALUES = {
+    "controller": "the mode moved: controller: !IoDecoupling {mode: %s}",
+    "compensation": "write compensation: !NoCompensation {} (none), !LowPass {} or !Kalman {}",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading YAML.
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects a key repeated in one mapping (PyYAML keeps the last silently),
+    reads ``1e-4`` as a number (YAML 1.2), and keeps a tag as the ``_tag`` key of its mapping
+    (pydrake's raw form: ``!LowPass {cutoff: 1}`` -> ``{"_tag": "!LowPass", "cutoff": 1}``)."""
+
+
+def _construct_strict_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # `<<: *anchor` keys may be overridden by explicit keys.
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.setdefault(key, key_node.start_mark)
+        except TypeError:
+            continue  # Unhashable key: SafeLoader reports it below.
+        if first is not key_node.start_mark:
+            raise yaml.constructor.ConstructorError(
+                "while constructing a mapping",
+                node.start_mark,
+                f"found the key {key!r} a second time (first at line {first.line + 1}); "
+                "each key may appear once",
+                key_node.start_mark,
+            )
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+def _construct_tagged(loader, suffix, node):
+    tag = "!" + suffix  # PyYAML passes what follows the "!" prefix
+    if isinstance(node, yaml.ScalarNode) and node.value == "":
+        return {"_tag": tag}  # `compensation: !NoCompensation` with nothing after it
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"the tag {tag} must be followed by a mapping", node.start_mark
+        )
+    return {"_tag": tag, **_construct_strict_mapping(loader, node, deep=True)}
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_strict_mapping)
+_Loader.add_multi_constructor("!", _construct_tagged)
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9]+(\.[0-9]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _describe_yaml_error(e: yaml.YAMLError) -> str:
+    """PyYAML's message as one line with line/column numbers (1-based), without the echo of
+    the source text."""
+    if not isinstance(e, yaml.MarkedYAMLError):
+        return " ".join(str(e).split())
+    parts = []
+    for what, mark in ((e.context, e.context_mark), (e.problem, e.problem_mark)):
+        if what:
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+            parts.append(f"{what}{where}")
+    return "; ".join(parts) or " ".join(str(e).split())
+
+
+def read_yaml(path: Path, *, kind: str = "scenarios", keys: str | None = None) -> dict:
+    """The mapping in a ``kind`` YAML file (scenarios, or a sweep's campaign), without its
+    ``_``-prefixed keys (YAML anchors); ConfigError naming the file if it is missing, unreadable,
+    not YAML or not a mapping (of ``keys``, as described to the user)."""
+    if keys is None:
+        keys = f"'{_DEFAULTS_KEY}' and/or scenario_<id> keys to scenario fields"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"no such file (expected a {kind} YAML file)", file=path) from None
+    except IsADirectoryError:
+        raise ConfigError(f"is a folder (expected a {kind} YAML file)", file=path) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise ConfigError(f"cannot read it: {e}", file=path) from None
+    try:
+        document = yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"is not valid YAML: {_describe_yaml_error(e)}", file=path) from None
+    if document is None:
+        return {}
+    if not isinstance(document, dict) or "_tag" in document:
+        what = (
+            f"tagged {document['_tag']}" if isinstance(document, dict) else type(document).__name__
+        )
+        raise ConfigError(
+            f"the top level is {what} {document!r}; expected a plain mapping of {keys}",
+            file=path,
+        )
+    return {k: v for k, v in document.items() if not (isinstance(k, str) and k.startswith("_"))}
+
+
+# ---------------------------------------------------------------------------------------------
+# The raw data against the types.
+
+
+def _fields(schema) -> dict[str, typing.Any]:
+    if schema is SimulatorConfig:
+        return {f.name: f.type for f in SimulatorConfig.__fields__}
+    return {f.name: f.type for f in dataclasses.fields(schema)}
+
+
+def _is_part(schema) -> bool:
+    """A nested part (a dataclass, a Union of them, or SimulatorConfig), read from a mapping."""
+    return (
+        schema is SimulatorConfig
+        or dataclasses.is_dataclass(schema)
+        or bool(typing.get_args(schema) and typing.get_origin(schema) is typing.Union)
+    )
+
+
+def _leaf_ok(schema, value) -> tuple[bool, str]:
+    """Whether a raw YAML leaf fits ``schema``, and what the schema wants in words."""
+    if schema is float:
+        return is_real(value), "a number"
+    if schema is int:
+        return is_integer(value), "an integer"
+    if schema is bool:
+        return isinstance(value, bool), "true or false"
+    if schema is str:
+        return isinstance(value, str), "a string"
+    if schema == list[float]:
+        return isinstance(value, list) and all(map(is_real, value)), "a list of numbers"
+    if schema is np.ndarray:
+        try:
+            ok = not isinstance(value, (str, bool)) and np.array(value, dtype=float).ndim <= 2
+        except (TypeError, ValueError):
+            ok = False
+        return ok, "a gain (a number, a list of 3 numbers, or a 3x3 list of lists of numbers)"
+    return True, ""
+
+
+def _tags(alternatives) -> dict[str, type]:
+    return {f"!{t.__name__}": t for t in alternatives}
+
+
+def _part_hint(part, alternatives) -> str:
+    """What a part's mapping may hold, in words (its keys; the other alternatives' tags)."""
+    keys = ", ".join(_fields(type(part))) or f"no keys ({type(part).__name__})"
+    others = [tag for tag, t in _tags(alternatives).items() if not isinstance(part, t)]
+    return keys + (f"; or another alternative: {', '.join(others)}" if others else "")
+
+
+def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
+    """``mapping`` (raw YAML of the part whose present value is ``current``) checked key by key
+    against the types: unknown keys (with where an old key moved), unknown tags and leaves of
+    the wrong type raise ConfigError. Returns it with its tags normalised: every part that has
+    alternatives names the one it means (an untagged mapping: the present one), a part without
+    alternatives has none (Drake takes no tag there)."""
+    fields = _fields(type(current))
+    result = {}
+    for key, value in mapping.items():
+        dotted = f"{prefix}{key}"
+        if key == "_tag":
+            continue
+        if key not in fields:
+            moved = MOVED_KEYS.get(dotted)
+            hint = (
+                f"it moved: write {moved}" if moved else f"allowed keys: {_part_hint(current, ())}"
+            )
+            raise ConfigError(
+                f"unknown key {dotted!r} (value {value!r}); {hint}",
+                key=dotted,
+                value=value,
+                **where,
+            )
+        field_type = fields[key]
+        if not _is_part(field_type):
+            ok, wanted = _leaf_ok(field_type, value)
+            if not ok:
+                raise ConfigError(
+                    f"{dotted} = {value!r}: must be {wanted}", key=dotted, value=value, **where
+                )
+            result[key] = value
+            continue
+        alternatives = typing.get_args(field_type) or (field_type,)
+        part = getattr(current, key)
+        if not isinstance(value, Mapping):
+            if dotted in _MOVED_VALUES and isinstance(value, str):
+                hint = _MOVED_VALUES[dotted].replace("%s", value)
+            else:
+                hint = f"must be a mapping of {_part_hint(part, alternatives)}"
+            raise ConfigError(f"{dotted} = {value!r}: {hint}", key=dotted, value=value, **where)
+        tag = value.get("_tag")
+        if tag is not None:
+            names = _tags(alternatives)
+            if tag not in names:
+                raise ConfigError(
+                    f"{dotted}: unknown tag {tag}; allowed: {', '.join(names)}",
+                    key=dotted,
+                    value=tag,
+                    **where,
+                )
+            if not isinstance(part, names[tag]):
+                part = names[tag]()
+        try:
+            checked = _check_raw(value, part, prefix=f"{dotted}.", where=where)
+        except ConfigError as e:
+            others = [t for t, kind in _tags(alternatives).items() if not isinstance(part, kind)]
+            nested = e.key and e.key.count(".") == dotted.count(".") + 1
+            if tag is None and others and nested and "unknown key" in str(e):
+                raise ConfigError(
+                    f"{e.args[0].split(': ', 1)[-1]}; a key of another alternative needs its "
+                    f"tag ({', '.join(others)})",
+                    key=e.key,
+                    value=e.value,
+                    **where,
+                ) from None
+            raise
+        if len(alternatives) > 1:
+            checked["_tag"] = f"!{type(part).__name__}"
+        result[key] = checked
+    return result
+
+
+def _current(base, checked: dict):
+    """``base`` with each part whose alternative ``checked`` (normalised raw data) switches
+    replaced by that alternative's defaults, recursively: what the next layer of raw data is
+    checked against (its values are not loaded here; that is ``_load``'s one call)."""
+    if not dataclasses.is_dataclass(base):
+        return base
+    changes = {}
+    for f in dataclasses.fields(base):
+        raw = checked.get(f.name)
+        if not isinstance(raw, dict):
+            continue
+        part = getattr(base, f.name)
+        tag = raw.get("_tag")
+        if tag is not None and tag != f"!{type(part).__name__}":
+            part = _tags(typing.get_args(f.type))[tag]()
+        changes[f.name] = _current(part, raw)
+    return dataclasses.replace(base, **changes) if changes else base
+
+
+def _merged(base: dict, over: dict) -> dict:
+    """Normalised raw ``over`` applied to normalised raw ``base``, part by part (a part with
+    another tag replaces the one before)."""
+    result = dict(base)
+    for key, value in over.items():
+        old = result.get(key)
+        if (
+            isinstance(old, dict)
+            and isinstance(value, dict)
+            and value.get("_tag") == old.get("_tag")
+        ):
+            result[key] = _merged(old, value)
+        else:
+            result[key] = value
+    return result
+
+
+def _resolve_paths(mapping: dict, base_dir: Path | None) -> dict:
+    robot = mapping.get("robot")
+    if base_dir is None or not isinstance(robot, dict):
+        return mapping
+    model_file = robot.get("model_file")
+    if isinstance(model_file, str) and model_file:
+        robot = {**robot, "model_file": str((base_dir / Path(model_file).expanduser()).resolve())}
+    return {**mapping, "robot": robot}
+
+
+def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> dict:
+    """Raw YAML ``mapping`` over ``base``, checked and normalised (:func:`_check_raw`)."""
+    if mapping is None:
+        return {}
+    if not isinstance(mapping, Mapping) or "_tag" in mapping:
+        raise ConfigError(
+            f"{mapping!r} is not a mapping of scenario fields", value=mapping, **where
+        )
+    return _check_raw(_resolve_paths(dict(mapping), base_dir), base, prefix="", where=where)
+
+
+def _load(base: Scenario, checked: dict, *, where: dict) -> Scenario:
+    """``base`` updated with the checked raw data by one ``yaml_load_typed`` call."""
+    try:
+        return yaml_load_typed(schema=Scenario, data=yaml_dump(checked), defaults=base)
+    except Exception as e:  # noqa: BLE001 - Drake reports a mismatch as RuntimeError, ValueError, …
+        detail = " ".join(str(e).split())
+        raise ConfigError(f"cannot be read as a scenario: {detail}", **where) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# Files and plain data.
+
+
+def _new_scenario(scenario_id: int) -> Scenario:
+    return Scenario(id=scenario_id, seed=SEED_BASE + scenario_id)
+
+
+def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
+    """id -> (key, raw mapping) of the scenario_<id> keys of a file's ``document``."""
+    entries = {}
+    for key, mapping in document.items():
+        match = _KEY_PATTERN.match(key) if isinstance(key, str) else None
+        if match is None:
+            raise ConfigError(
+                f"unknown top-level key {key!r}; allowed: '{_DEFAULTS_KEY}', keys starting "
+                "with '_' (ignored), or scenario_<id> with <id> an integer >= 0 (e.g. scenario_9)",
+                file=path,
+                key=key,
+                value=mapping,
+            )
+        scenario_id = int(match.group(1))
+        if scenario_id in entries:
+            raise ConfigError(
+                f"{key!r} and {entries[scenario_id][0]!r} both define scenario id {scenario_id}; "
+                "each id may appear once",
+                file=path,
+                entry=key,
+                key="id",
+                value=scenario_id,
+            )
+        mapping = {} if mapping is None else mapping
+        if not isinstance(mapping, Mapping) or "_tag" in mapping:
+            raise ConfigError(
+                f"{mapping!r} is not a mapping of scenario fields",
+                file=path,
+                entry=key,
+                key=key,
+                value=mapping,
+            )
+        mapping = dict(mapping)
+        if "id" in mapping:
+            given = mapping.pop("id")
+            if given != scenario_id or not is_integer(given):
+                raise ConfigError(
+                    f"id = {given!r} does not match the key {key!r}; leave id out (the key "
+                    f"sets it) or give {scenario_id}",
+                    file=path,
+                    entry=key,
+                    key="id",
+                    value=given,
+                )
+        entries[scenario_id] = (key, mapping)
+    return entries
+
+
+def _apply_file(path: Path, scenarios: dict[int, Scenario]) -> dict[int, Scenario]:
+    """The scenarios of the YAML file at ``path`` applied over ``scenarios``."""
+    document = read_yaml(path)
+    defaults = document.pop(_DEFAULTS_KEY, None)
+    where = {"file": path, "entry": _DEFAULTS_KEY}
+    if defaults is not None:
+        if not isinstance(defaults, Mapping) or "_tag" in defaults:
+            raise ConfigError(
+                f"{defaults!r} is not a mapping of scenario fields",
+                key=_DEFAULTS_KEY,
+                value=defaults,
+                **where,
+            )
+        if "id" in defaults:
+            raise ConfigError(
+                f"id = {defaults['id']!r} cannot be set in '{_DEFAULTS_KEY}' (an id belongs to "
+                "one scenario: use a scenario_<id> key)",
+                key="id",
+                value=defaults["id"],
+                **where,
+            )
+        # Checked once on its own, so that a bad default is reported as such.
+        checked = _checked(Scenario(), defaults, where=where, base_dir=path.parent)
+        validate(_load(Scenario(), checked, where=where), **where)
+    entries = _entries(path, document)
+    result = {}
+    for scenario_id in sorted(set(scenarios) | set(entries)):
+        key, mapping = entries.get(scenario_id, (None, {}))
+        entry = {"file": path, "entry": key}
+        base = scenarios[scenario_id] if scenario_id in scenarios else _new_scenario(scenario_id)
+        # The defaults over the base, then the entry over that: each checked against what it
+        # applies to (an untagged part merges into the alternative in force there).
+        first = _checked(base, defaults, where=where, base_dir=path.parent)
+        then = _checked(_current(base, first), mapping, where=entry, base_dir=path.parent)
+        scenario = _load(base, _merged(first, then), where=entry)
+        result[scenario_id] = validate(scenario, **entry)
+    return result
+
+
+def paper_scenarios_file() -> Path:
+    """``models/paper_scenarios.yaml``: Table 1 as data."""
+    return models_dir() / PAPER_SCENARIOS_FILE_NAME
+
+
+def load_scenarios(config_file: str | Path | None = None) -> dict[int, Scenario]:
+    """The paper's nine scenarios (ids 0-8), extended or overridden by the user's YAML
+    ``config_file`` if given; validated, ordered by id.
+
+    In the user's file, ``scenario_<id>`` for a paper id starts from that paper scenario (so one
+    changed field is enough); a new id starts from the Scenario defaults with seed 1000 + id. An
+    optional ``defaults`` mapping is applied to every scenario first. See the module docstring
+    for the format. ConfigError (naming the file, entry, key and value) on any mistake.
+    """
+    scenarios = _apply_file(paper_scenarios_file(), {})
+    if config_file is not None:
+        scenarios = _apply_file(Path(config_file).expanduser().absolute(), scenarios)
+    return scenarios
+
+
+def scenario_from_dict(data: Mapping, *, file=None) -> Scenario:
+    """A validated Scenario from plain data (``scenario_to_dict`` output, e.g. read back from
+    JSON); missing fields take the dataclass defaults (and seed 1000 + id). ConfigError if a key
+    is unknown or a value invalid."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            f"a scenario must be a mapping of field names to values, got {data!r}", file=file
+        )
+    data = dict(data)
+    scenario_id = data.pop("id", 0)
+    entry = f"scenario_{scenario_id}"
+    if not is_integer(scenario_id) or scenario_id < 0:
+        raise ConfigError(
+            f"id = {scenario_id!r}: must be an integer >= 0", file=file, key="id", value=scenario_id
+        )
+    where = {"file": file, "entry": entry}
+    base = _new_scenario(scenario_id)
+    scenario = _load(base, _checked(base, data, where=where, base_dir=None), where=where)
+    return validate(scenario, **where)
+
+
+def dump_scenarios(scenarios: Mapping[int, Scenario] | Iterable[Scenario]) -> str:
+    """The scenarios as YAML text in the format :func:`load_scenarios` reads (one complete
+    ``scenario_<id>`` entry each), e.g. to save the effective configuration of a run."""
+    items = scenarios.values() if isinstance(scenarios, Mapping) else scenarios
+    return "".join(yaml_dump_typed(s, child_name=f"scenario_{s.id}") for s in items)
+
+
+def select(scenarios: Mapping[int, Scenario], ids: Iterable[int] | None = None) -> list[Scenario]:
+    """The scenarios with the given ids, in the order given (all, by id, when ``ids`` is None);
+    ConfigError for an id that does not exist or is repeated."""
+    if ids is None:
+        return [scenarios[i] for i in sorted(scenarios)]
+    chosen, seen = [], set()
+    available = ", ".join(str(i) for i in sorted(scenarios))
+    for i in ids:
+        if not is_integer(i) or int(i) not in scenarios:
+            raise ConfigError(
+                f"no scenario with id {i!r}; available ids: {available}", key="id", value=i
+            )
+        if int(i) in seen:
+            raise ConfigError(f"scenario id {i!r} is selected twice", key="id", value=i)
+        seen.add(int(i))
+        chosen.append(scenarios[int(i)])
+    return chosen

@@ -1,0 +1,319 @@
+"""The configuration types: one :class:`Scenario` of nested dataclasses, in the style of Drake's
+``examples/hardware_sim`` (a part with alternatives is a ``typing.Union``, chosen in YAML by a
+tag such as ``compensation: !LowPass {cutoff: 200}``).
+
+Each numeric field carries its bound and unit as field metadata (:func:`_number`); the one
+validator (``config.checks``) reads them, so a new field is checked by declaring it here.
+"""
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_data
+from pydrake.systems.analysis import SimulatorConfig
+
+from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
+from ffsat_drake.io_decoupling import MODES
+from ffsat_drake.util import is_real
+
+# No `from __future__ import annotations` here: yaml_load_typed reads the field types, which
+# must be real types, not strings.
+
+SEED_BASE = 1000
+"""A scenario without an explicit seed gets ``SEED_BASE + id`` (the paper's use the same rule)."""
+
+
+def _number(default, *, bound: str = "", unit: str = "", **kwargs):
+    """A dataclass field with its allowed range: ``bound`` is "" (any finite number), "> 0",
+    ">= 0", "> 1" or "[0, 1)"; ``unit`` is shown in error messages."""
+    metadata = {"bound": bound, "unit": unit}
+    if callable(default):
+        return field(default_factory=default, metadata=metadata, **kwargs)
+    return field(default=default, metadata=metadata, **kwargs)
+
+
+def _normalise(obj) -> None:
+    """Coerces ints to floats in float fields, sequences of numbers to list[float] and gains to
+    float ndarrays (so ``dataclasses.replace(s, duration=5)`` is typed like a loaded value).
+    Values that do not convert are left for the validator to report."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.type is float and is_real(value):
+            setattr(obj, f.name, float(value))
+        elif f.type is int and isinstance(value, np.integer):
+            setattr(obj, f.name, int(value))
+        elif f.type == list[float]:
+            try:
+                items = list(value)
+            except TypeError:
+                continue
+            if all(is_real(x) for x in items):
+                setattr(obj, f.name, [float(x) for x in items])
+        elif f.type is np.ndarray:
+            try:
+                setattr(obj, f.name, np.array(value, dtype=float))
+            except (TypeError, ValueError):
+                pass
+
+
+class _Normalised:
+    def __post_init__(self):
+        _normalise(self)
+
+
+@dataclass
+class UniformNoise(_Normalised):
+    """The paper's homogeneous noise (section 6, Table 1): uniform on [-a, a], a new draw every
+    ``period``, held in between, each channel independent.
+
+    Fields:
+        delta_q: δ0, half-width on each measured joint angle q_r [rad].
+        delta_v: δ1, half-width on each measured joint rate q̇_r [rad/s].
+        delta_u: δu, half-width on each applied joint torque [N m].
+        period: time between two draws [s] (1 ms: one draw per control tick).
+    """
+
+    delta_q: float = _number(0.0, bound=">= 0", unit="rad")
+    delta_v: float = _number(0.0, bound=">= 0", unit="rad/s")
+    delta_u: float = _number(0.0, bound=">= 0", unit="N m")
+    period: float = _number(1e-3, bound="> 0", unit="s")
+
+
+@dataclass
+class IoDecoupling(_Normalised):
+    """The paper's input-output decoupling law (eqs. 28-39), ``io_decoupling``.
+
+    Fields:
+        kp, kd: the PD gains of eq. (39) [1/s², 1/s]: a positive scalar (times the 3x3
+            identity), a list of 3 positive numbers (a diagonal), or a 3x3 list of lists
+            (symmetric positive definite). Stored as a float ``numpy.ndarray`` of shape (),
+            (3,) or (3, 3). Paper: 10 and 50.
+        mode: "sampled" (zero-order hold every ``period``) or "continuous" (the paper's ideal
+            law, evaluated at every integrator stage).
+        period: the sampled controller's period [s].
+        max_condition_number: the largest cond(Ḡ) the controller accepts; beyond it the run
+            stops as a (dynamic) singularity.
+    """
+
+    kp: np.ndarray = field(default_factory=lambda: np.array(10.0), metadata={"gain": True})
+    kd: np.ndarray = field(default_factory=lambda: np.array(50.0), metadata={"gain": True})
+    mode: str = field(default="sampled", metadata={"choices": MODES})
+    period: float = _number(1e-3, bound="> 0", unit="s")
+    max_condition_number: float = _number(1e4, bound="> 1")
+
+
+@dataclass
+class NoCompensation:
+    """The paper's setting: the controller sees the noisy measurement as it is."""
+
+
+@dataclass
+class LowPass(_Normalised):
+    """A first-order low-pass filter on the measured state (``estimators.StateLowPassFilter``).
+
+    Fields:
+        cutoff: ω_c [rad/s]; it must keep the sampled loop stable with the controller's gains
+            (200 = 4 Kd: the fast closed-loop pair stays real).
+    """
+
+    cutoff: float = _number(DEFAULT_LOWPASS_CUTOFF, bound="> 0", unit="rad/s")
+
+
+@dataclass
+class Kalman(_Normalised):
+    """A Kalman filter of the joint states driven by the commanded torque through the dynamics
+    (``estimators.JointKalmanFilter``).
+
+    Fields:
+        accel_std: the model error σ_m of the predicted joint acceleration [rad/s²] (process
+            noise added to the torque noise's share).
+    """
+
+    accel_std: float = _number(DEFAULT_KALMAN_ACCEL_STD, bound="> 0", unit="rad/s²")
+
+
+Compensation = typing.Union[NoCompensation, LowPass, Kalman]  # noqa: UP007 (yaml_load_typed)
+
+#: The command line's names of the compensation alternatives (``--compensation NAME``).
+COMPENSATIONS = {"none": NoCompensation, "lowpass": LowPass, "kalman": Kalman}
+
+
+def compensation_name(compensation) -> str:
+    """The command-line name of a compensation value ("none", "lowpass" or "kalman")."""
+    return next(k for k, v in COMPENSATIONS.items() if isinstance(compensation, v))
+
+
+@dataclass
+class CircleTrajectory(_Normalised):
+    """The desired end-effector path (section 7), in world:
+    y_d(t) = center + radius (cos(omega t), sin(omega t), 0).
+
+    Fields:
+        radius: r [m] (0 = hold the point ``center``).
+        omega: ω [rad/s], any finite value (negative turns clockwise); the paper's 0.03π.
+        center: (d_x, d_y, d_z) [m].
+    """
+
+    radius: float = _number(0.5, bound=">= 0", unit="m")
+    omega: float = _number(0.03 * math.pi, unit="rad/s")
+    center: list[float] = field(
+        default_factory=lambda: [2.3, 0.1, 0.0], metadata={"length": 3, "unit": "m"}
+    )
+
+
+@dataclass
+class Robot(_Normalised):
+    """The simulated robot.
+
+    Fields:
+        model_file: SDFormat model file; "" = the paper's ``models/ffsat_3r.sdf``. A relative
+            path in a YAML file is relative to that file's folder (stored resolved); one set in
+            Python is relative to the working directory.
+        initial_joint_positions: (q1, q2, q3) at t = 0 [rad]; the default puts the end effector
+            11 cm from y_d(0) = (2.8, 0.1, 0) m with cond(Ḡ) ~ 10. The base starts at rest at the
+            origin with identity orientation and the joints at rest: zero momentum.
+    """
+
+    model_file: str = field(default="", metadata={"file": True})
+    initial_joint_positions: list[float] = field(
+        default_factory=lambda: [0.6, -1.0, -0.3], metadata={"length": 3, "unit": "rad"}
+    )
+
+
+def default_simulator_config() -> SimulatorConfig:
+    """The integrator settings every scenario starts from (the one place they are set):
+    error-controlled RK3, accuracy 1e-8, max_step_size 2 ms, as fast as possible.
+
+    The 1 ms ticks (control and noise) end every step, so steps are at most 1 ms. The cap sits
+    above the tick on purpose: at exactly 1 ms, a tick that lies one rounding error beyond
+    t + 1 ms gets a full 1 ms step and then a 2e-16 s "sliver" step (three more derivative
+    evaluations, no progress) — 17 % of all steps of a sampled run (benchmarks/RESULTS.md).
+    Accuracy against a reference run (accuracy 1e-12, steps <= 0.1 ms), sampled controller,
+    100 s: end-effector position within 1.7e-11 m (scenarios 0 and 6), momentum drift 3.5e-11
+    and COM drift 6.8e-11 (scenario 6) — the same as with the 1 ms cap (within 6e-13 m), at
+    15 % fewer steps; continuous controller, 10 s: 1.5e-11 m, as before. A fixed-step RK3 at
+    1 ms would do as well for the sampled controller (the torque is constant over each tick:
+    2.0e-11 m) and cost 5 % less, but loses more than two orders of magnitude on the continuous
+    law (2.6e-9 m, momentum drift 9e-9 in 10 s), so error control stays.
+    """
+    return SimulatorConfig(
+        integration_scheme="runge_kutta3",
+        max_step_size=2e-3,
+        accuracy=1e-8,
+        use_error_control=True,
+        start_time=0.0,
+        target_realtime_rate=0.0,
+        publish_every_time_step=False,
+    )
+
+
+@dataclass(eq=False)
+class Scenario(_Normalised):
+    """One simulation run: the configuration type every layer above this one reads. Defaults:
+    the paper (section 7) and the README's table of what the paper leaves open; the noise
+    bounds and seeds of the nine paper scenarios are in ``models/paper_scenarios.yaml``.
+
+    Fields:
+        id: scenario number (integer >= 0); the paper's are 0-8 (Table 1).
+        description: a free-text label for tables and figures.
+        seed: noise seed, integer in [0, 2**32 - 1] (``noise.seed_context``); a scenario
+            loaded without one gets 1000 + id.
+        duration: simulated time [s] (100 s: 1.5 laps of the circle).
+        noise: the disturbances (:class:`UniformNoise`).
+        controller: the control law (:class:`IoDecoupling`, the paper's; YAML tag
+            ``!IoDecoupling``).
+        compensation: what sits between the noisy measurement and the controller:
+            ``!NoCompensation`` (the paper, default), ``!LowPass`` or ``!Kalman``.
+        trajectory: the desired circle (:class:`CircleTrajectory`).
+        robot: the model and its initial joint angles (:class:`Robot`).
+        log_period: period of the logged samples [s] (10 ms).
+        steady_fraction: the steady window is t >= steady_fraction * duration.
+        simulator_config: Drake's ``SimulatorConfig`` (integrator, accuracy, max step size [s],
+            error control, realtime rate, publish every step); start_time must stay 0.
+    """
+
+    id: int = field(default=0, metadata={"bound": ">= 0"})
+    description: str = ""
+    seed: int = field(default=SEED_BASE, metadata={"bound": "seed"})
+    duration: float = _number(100.0, bound="> 0", unit="s")
+    noise: UniformNoise = field(default_factory=UniformNoise)
+    controller: IoDecoupling = field(default_factory=IoDecoupling)
+    compensation: Compensation = field(default_factory=NoCompensation)
+    trajectory: CircleTrajectory = field(default_factory=CircleTrajectory)
+    robot: Robot = field(default_factory=Robot)
+    log_period: float = _number(1e-2, bound="> 0", unit="s")
+    steady_fraction: float = _number(0.6, bound="[0, 1)")
+    simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
+
+    # Equal iff the plain data is equal (ndarray and SimulatorConfig have no usable ==).
+    def __eq__(self, other):
+        if not isinstance(other, Scenario):
+            return NotImplemented
+        return scenario_to_dict(self) == scenario_to_dict(other)
+
+    __hash__ = None
+
+    # SimulatorConfig does not pickle; a Scenario must (process pools send it to workers).
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        config = self.simulator_config
+        state["simulator_config"] = {f.name: getattr(config, f.name) for f in config.__fields__}
+        return state
+
+    def __setstate__(self, state):
+        state = dict(state)
+        if isinstance(state["simulator_config"], dict):
+            state["simulator_config"] = SimulatorConfig(**state["simulator_config"])
+        self.__dict__.update(state)
+
+
+def scenario_to_dict(scenario: Scenario) -> dict:
+    """The scenario as plain data (dicts, lists, str, int, float, bool): JSON- and YAML-ready,
+    every field included, an alternative other than a Union's first marked by its tag under the
+    key ``_tag`` (pydrake's raw YAML form, e.g. ``{"_tag": "!LowPass", "cutoff": 200.0}``).
+    ``config.files.scenario_from_dict`` inverts it exactly."""
+    return yaml_load_data(yaml_dump_typed(scenario))
+
+
+def with_changes(
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    duration: float | None = None,
+    mode: str | None = None,
+    compensation: str | None = None,
+    kp=None,
+    kd=None,
+    noise_scale: float | None = None,
+) -> Scenario:
+    """``scenario`` with the command line's overrides applied (None leaves a field as it is):
+    ``mode`` of the controller, ``compensation`` by its command-line name (an alternative the
+    scenario already has keeps its settings), the gains, and ``noise_scale`` multiplying every
+    noise amplitude. Not validated: that is ``config.validate``'s job, after."""
+    changes = {k: v for k, v in (("seed", seed), ("duration", duration)) if v is not None}
+    controller = scenario.controller
+    if mode is not None:
+        controller = dataclasses.replace(controller, mode=mode)
+    if kp is not None:
+        controller = dataclasses.replace(controller, kp=np.array(kp, dtype=float))
+    if kd is not None:
+        controller = dataclasses.replace(controller, kd=np.array(kd, dtype=float))
+    changes["controller"] = controller
+    if compensation is not None:
+        kind = COMPENSATIONS.get(compensation)
+        if kind is None:
+            changes["compensation"] = compensation  # validate reports it
+        elif not isinstance(scenario.compensation, kind):
+            changes["compensation"] = kind()
+    if noise_scale is not None:
+        noise = scenario.noise
+        changes["noise"] = dataclasses.replace(
+            noise,
+            delta_q=noise.delta_q * noise_scale,
+            delta_v=noise.delta_v * noise_scale,
+            delta_u=noise.delta_u * noise_scale,
+        )
+    return dataclasses.replace(scenario, **changes)

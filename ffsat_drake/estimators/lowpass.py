@@ -1,0 +1,239 @@
+"""A first-order low-pass filter on the measured state, and the linear analysis of the sampled
+loop it sits in (phase margin, poles, noise gains, tracking lag).
+
+It adds a pole inside the loop; :func:`lowpass_loop_analysis` quantifies it and
+:func:`lowpass_is_stable` is the check the configuration uses for a cut-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Context, DiscreteValues, EventStatus, State
+from scipy.linalg import solve_discrete_lyapunov
+
+from ffsat_drake.estimators.base import Estimator
+from ffsat_drake.plant import joint_state_indices
+from ffsat_drake.util import check_number
+
+DEFAULT_LOWPASS_CUTOFF = 200.0
+"""ω_c [rad/s] of :class:`StateLowPassFilter`: 4·Kd for the paper's Kd = 50 1/s.
+
+With both e and ė filtered, the loop's characteristic polynomial is (continuous approximation,
+per axis) s³ + ω_c s² + ω_c Kd s + ω_c Kp ≈ (s + Kp/Kd)(s² + ω_c s + ω_c Kd): the slow pole
+(−0.2 1/s) stays and the fast one (−49.8 1/s, which sets the loop's 50 rad/s bandwidth) becomes a
+pair of damping ζ = √(ω_c / (4 Kd)). ω_c = 4 Kd is the smallest cut-off that keeps that pair
+real (ζ = 1, no ringing): phase margin 76° (88° without the filter), closed-loop poles −0.2,
+−96, −103, −200 1/s (sampled, 1 ms; :func:`lowpass_loop_analysis`). Stable for any
+ω_c > Kp/Kd (Routh). Lower cut-offs smooth the torque more but lag more: ω_c = 2 Kd gives
+ζ = 0.71 and a 65° margin, 20 rad/s rings at ζ = 0.2."""
+
+
+def lowpass_alpha(cutoff: float, period: float) -> float:
+    """The smoothing factor α = 1 − exp(−ω_c h) of the first-order filter
+    y_k = y_(k−1) + α (z_k − y_(k−1)): the exact zero-order-hold discretisation of
+    τ ẏ = z − y with τ = 1/ω_c, so its step response is 1 − exp(−(k + 1) ω_c h) at sample k."""
+    cutoff = check_number("cutoff", cutoff, minimum=0.0, inclusive=False, unit=" rad/s")
+    period = check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
+    return -math.expm1(-cutoff * period)
+
+
+class StateLowPassFilter(Estimator):
+    """A first-order discrete low-pass filter on the measured state: the joint angles and rates
+    and, with them, the base pose and twist.
+
+    .. pydrake_system::
+
+        name: StateLowPassFilter
+        input_ports:
+        - measured_state
+        output_ports:
+        - estimated_state
+
+    Both ports have the plant's state size x = [q; v]. On every filtered entry the output at
+    sample k is
+
+        y_k = y_(k−1) + α (z_k − y_(k−1)),   α = 1 − exp(−ω_c h)   (:func:`lowpass_alpha`),
+
+    time constant τ = 1/ω_c; the base quaternion of the output is renormalised. The discrete
+    state holds y_(k−1) and is updated every ``period`` from t = h on; the output uses the
+    current input z (direct feedthrough of the measurement, never of the torque: no algebraic
+    loop), hence a sampled controller ticking with the filter reads y_k, with no extra sample of
+    delay. An initialization event sets y_(−1) = z_0, the first measurement (no start-up
+    transient).
+
+    Why the base state is filtered too, although it is measured without noise (eq. 40): the
+    controller forms ė = J(q) v − ẏ_d from one velocity vector, and in free flight the base
+    twist and the joint rates are tied by momentum conservation (the base recoils against the
+    arm). Lagging the joint rates but not the base twist makes the measured ẏ feel the recoil
+    before the arm motion that causes it — a positive velocity feedback: with the joints alone
+    filtered at 200 rad/s the loop diverges within 0.1 s (``joints_only=True``, kept to show
+    it). Filtering the base twist as well is stable but, with the base pose unfiltered, lags
+    twice as much as filtering everything alike, which is what the linear analysis
+    (:func:`lowpass_loop_analysis`) describes: with the whole state filtered, the measured e is
+    the filtered e (to first order), and the measured steady-window error of the noiseless loop
+    matches the analysis' tracking lag within 2 %.
+
+    The velocity is the filtered *measured* rate, not a derivative of the filtered angles: the
+    measured rate's noise (δ1 = δ0/10 in Table 1) is far smaller than that of a derivative of
+    the angles — a first-order "dirty derivative" at ω_c of white angle noise has a standard
+    deviation ≈ ω_c σ_q ≈ 1.2 rad/s at ω_c = 200 rad/s, δ0 = 1e-2 rad, against
+    σ_v = 5.8e-4 rad/s measured.
+
+    See :data:`DEFAULT_LOWPASS_CUTOFF` for the choice of ω_c.
+    """
+
+    def __init__(
+        self,
+        *,
+        plant: MultibodyPlant,
+        cutoff: float = DEFAULT_LOWPASS_CUTOFF,
+        period: float = 1e-3,
+        joints_only: bool = False,
+    ):
+        """Args:
+        plant: a finalised MultibodyPlant, the model whose state layout the ports take.
+        cutoff: ω_c [rad/s] (finite, > 0).
+        period: the sample period h [s] (finite, > 0): the noise and control period.
+        joints_only: filter the joint angles and rates only, the base state passing through
+            (unstable in the closed loop, see above; for tests and analysis).
+
+        Raises:
+            ValueError: an argument is out of range (the message names it and its value).
+        """
+        super().__init__(plant=plant, period=period)
+        self._cutoff = check_number("cutoff", cutoff, minimum=0.0, inclusive=False, unit=" rad/s")
+        if not isinstance(joints_only, (bool, np.bool_)):
+            raise ValueError(f"joints_only = {joints_only!r}; expected True or False")
+        self._alpha = lowpass_alpha(self._cutoff, self._period)
+        nx = plant.num_multibody_states()
+        self._channels = joint_state_indices(plant) if joints_only else np.arange(nx)
+        self._quaternions = [
+            plant.get_body(index).floating_positions_start()
+            for index in plant.GetFloatingBaseBodies()
+            if plant.get_body(index).has_quaternion_dofs() and not joints_only
+        ]
+        self._state_index = self.DeclareDiscreteState(len(self._channels))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._update
+        )
+        self._declare_estimated_state(
+            self._calc_estimated_state, {self.discrete_state_ticket(self._state_index)}
+        )
+
+    @property
+    def cutoff(self) -> float:
+        """ω_c [rad/s]."""
+        return self._cutoff
+
+    @property
+    def alpha(self) -> float:
+        """α = 1 − exp(−ω_c h)."""
+        return self._alpha
+
+    def _filtered(self, context: Context) -> np.ndarray:
+        z = self._measured_input.Eval(context)[self._channels]
+        y = context.get_discrete_state(self._state_index).value()
+        return y + self._alpha * (z - y)
+
+    def _initialize(self, context: Context, state: State) -> EventStatus:
+        z = self._measured_input.Eval(context)[self._channels]
+        state.get_mutable_discrete_state(self._state_index).set_value(z)
+        return EventStatus.Succeeded()
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        discrete_state.set_value(self._state_index, self._filtered(context))
+
+    def _calc_estimated_state(self, context: Context, output) -> None:
+        x = self._measured_input.Eval(context).copy()
+        x[self._channels] = self._filtered(context)
+        for start in self._quaternions:
+            x[start : start + 4] /= np.linalg.norm(x[start : start + 4])
+        output.SetFromVector(x)
+
+
+def lowpass_loop_analysis(
+    *,
+    cutoff: float | None,
+    kp: float = 10.0,
+    kd: float = 50.0,
+    period: float = 1e-3,
+    omega: float = 0.03 * math.pi,
+) -> dict:
+    """The feedback-linearised loop ÿ = v (one axis, eq. 38) sampled every ``period`` with a
+    zero-order hold, v_k = ÿ_d − Kd (g_k − ẏ_d) − Kp (f_k − y_d), where f_k, g_k are the measured
+    y and ẏ through :class:`StateLowPassFilter` (``cutoff = None``: no filter, f = y, g = ẏ).
+    Exact for the linear loop; for the satellite it holds to first order in the filter's lag
+    (the map q → y is nearly linear over one time constant). Returns:
+
+    - ``alpha``: the filter's α;
+    - ``poles``: the closed-loop poles as continuous-time rates ln(λ)/h [1/s], sorted; stable
+      iff all have a negative real part (``stable``);
+    - ``crossover`` [rad/s], ``phase_margin`` [deg]: of the loop broken at v;
+    - ``position_noise_gain``, ``rate_noise_gain``: the variance of e per unit variance of white
+      noise on the measured y (resp. ẏ), one sample per period;
+    - ``torque_position_noise_gain``, ``torque_rate_noise_gain``: the same for v (∝ the torque);
+    - ``tracking_gain``: |e| / |y_d| for the sinusoid y_d = sin(ω t) (ω = ``omega``, the paper's
+      circle): the lag's steady tracking error per metre of circle radius.
+    """
+    h = check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
+    a = 1.0 if cutoff is None else lowpass_alpha(cutoff, h)
+    # State s_k = [y_k, ẏ_k, f_(k-1), g_(k-1)]; f_k = (1 - a) f_(k-1) + a (y_k + n_k).
+    filt = np.array([[a, 0.0, 1.0 - a, 0.0], [0.0, a, 0.0, 1.0 - a]])
+    v_row = -kp * filt[0] - kd * filt[1]
+    hold = np.array([0.5 * h * h, h])
+    A = np.zeros((4, 4))
+    A[:2, :2] = [[1.0, h], [0.0, 1.0]]
+    A[:2] += np.outer(hold, v_row)
+    A[2:] = filt
+    eigenvalues = np.linalg.eigvals(A).astype(complex)
+    # Without a filter (α = 1) its two states are dead (eigenvalues 0: no pole).
+    rates = np.log(eigenvalues[np.abs(eigenvalues) > 0]) / h
+    poles = rates[np.argsort(rates.real)[::-1]]
+    result = {"alpha": a, "poles": poles, "stable": bool(np.all(np.abs(eigenvalues) < 1))}
+    for name, column, gain in (("position", 0, kp), ("rate", 1, kd)):
+        noise = np.zeros(4)
+        noise[:2] = hold * (-gain * a)
+        noise[2 + column] = a
+        S = solve_discrete_lyapunov(A, np.outer(noise, noise))
+        result[f"{name}_noise_gain"] = float(S[0, 0])
+        result[f"torque_{name}_noise_gain"] = float(v_row @ S @ v_row + (gain * a) ** 2)
+    z = np.exp(1j * omega * h)
+    forcing = np.zeros(4, dtype=complex)
+    forcing[:2] = hold * (-omega * omega + kd * 1j * omega + kp)
+    s = np.linalg.solve(z * np.eye(4) - A, forcing)
+    result["tracking_gain"] = float(abs(s[0] - 1.0))
+    # The loop broken at v: L = (Kp P_y + Kd P_ẏ) F, P the ZOH double integrator.
+    w = np.logspace(-2, math.log10(0.999 * math.pi / h), 20000)
+    zw = np.exp(1j * w * h)
+    loop = (kp * 0.5 * h * h * (zw + 1) / (zw - 1) ** 2 + kd * h / (zw - 1)) * (
+        a * zw / (zw - (1 - a))
+    )
+    i = int(np.argmin(np.abs(np.log(np.abs(loop)))))
+    result["crossover"] = float(w[i])
+    result["phase_margin"] = float(180.0 + np.degrees(np.angle(loop[i])))
+    return result
+
+
+def lowpass_is_stable(*, cutoff: float, kp, kd, period: float) -> bool:
+    """Whether the sampled, feedback-linearised loop with gains ``kp``, ``kd`` (3x3 SPD
+    matrices, or anything ``np.broadcast_to`` makes diagonal) stays stable with
+    :class:`StateLowPassFilter` at ``cutoff`` (closed-loop eigenvalues inside the unit
+    circle). Used by ``config.checks.validate``."""
+    a = lowpass_alpha(cutoff, period)
+    h = period
+    Kp, Kd = (np.asarray(k, dtype=float) for k in (kp, kd))
+    Kp = np.diag(np.broadcast_to(Kp, (3,))) if Kp.ndim < 2 else Kp
+    Kd = np.diag(np.broadcast_to(Kd, (3,))) if Kd.ndim < 2 else Kd
+    eye, zero = np.eye(3), np.zeros((3, 3))
+    filt = np.block([[a * eye, zero, (1 - a) * eye, zero], [zero, a * eye, zero, (1 - a) * eye]])
+    v_rows = -Kp @ filt[:3] - Kd @ filt[3:]
+    A = np.zeros((12, 12))
+    A[:6, :6] = np.block([[eye, h * eye], [zero, eye]])
+    A[:3] += 0.5 * h * h * v_rows
+    A[3:6] += h * v_rows
+    A[6:] = filt
+    return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
