@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from ffsat_drake.config import load_scenarios
@@ -12,3 +14,27 @@ def paper():
     """The paper's nine scenarios (Table 1), by id. Scenarios are values: a test that needs a
     variant makes one (``config.with_changes``, ``dataclasses.replace``), never mutates these."""
     return load_scenarios()
+
+
+@pytest.fixture
+def wait_for():
+    """``wait_for(condition, process, what=..., timeout=600)``: returns once ``condition()``
+    holds while the subprocess ``process`` still runs; fails the test if the process ends first
+    or nothing happens within ``timeout`` s (generous: a loaded 2-core machine). The interrupt
+    tests wait on their condition with it, not on a count of polls."""
+
+    def wait(condition, process, *, what: str, timeout: float = 600.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if process.poll() is not None:
+                _, stderr = process.communicate()
+                pytest.fail(
+                    f"the process ended (code {process.returncode}) before {what}: {stderr}"
+                )
+            if time.monotonic() > deadline:
+                process.kill()
+                process.communicate()
+                pytest.fail(f"no {what} within {timeout:g} s")
+            time.sleep(0.02)
+
+    return wait

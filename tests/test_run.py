@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import paper_reference
@@ -35,21 +34,6 @@ CONTRACT = {  # key -> shape, with K log samples (the README's list of what each
     "cond_G": ("K",),
 }
 FIGURES = ["fig_xy_trajectory.png", "fig_euler_angles.png", "fig_scenarios_overview.png"]
-
-
-def wait_for(condition, process, *, what: str, timeout: float = 600.0) -> None:
-    """Returns once ``condition()`` holds while ``process`` still runs; fails if the process ends
-    first or nothing happens within ``timeout`` s (generous: a loaded 2-core machine)."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if process.poll() is not None:
-            _, stderr = process.communicate()
-            pytest.fail(f"the process ended (code {process.returncode}) before {what}: {stderr}")
-        if time.monotonic() > deadline:
-            process.kill()
-            process.communicate()
-            pytest.fail(f"no {what} within {timeout:g} s")
-        time.sleep(0.05)
 
 
 def _main(capsys, *args):
@@ -262,7 +246,7 @@ def test_failed_scenario_is_recorded_and_the_rest_kept(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_interrupted_run_keeps_what_finished(tmp_path):
+def test_interrupted_run_keeps_what_finished(tmp_path, wait_for):
     out = tmp_path / "out"
     process = subprocess.Popen(
         [sys.executable, "-m", "ffsat_drake.run", "--scenarios", "0", "1", "2"]

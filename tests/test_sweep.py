@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from concurrent.futures import Executor, Future
 from concurrent.futures.process import BrokenProcessPool
 
@@ -36,21 +35,6 @@ from ffsat_drake.config import ConfigError, default_simulator_config
 from ffsat_drake.results import load_results
 
 SWEEP = [sys.executable, "-m", "ffsat_drake.sweep"]
-
-
-def wait_for(condition, process, *, what: str, timeout: float = 600.0) -> None:
-    """Returns once ``condition()`` holds while ``process`` still runs; fails if the process ends
-    first or nothing happens within ``timeout`` s (generous: a loaded 2-core machine)."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if process.poll() is not None:
-            _, stderr = process.communicate()
-            pytest.fail(f"the process ended (code {process.returncode}) before {what}: {stderr}")
-        if time.monotonic() > deadline:
-            process.kill()
-            process.communicate()
-            pytest.fail(f"no {what} within {timeout:g} s")
-        time.sleep(0.02)
 
 
 def _main(capsys, *args):
@@ -392,7 +376,7 @@ def test_a_lost_run_is_recorded_and_redone_on_resume(tmp_path):
 
 
 @pytest.mark.slow
-def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys):
+def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys, wait_for):
     out = tmp_path / "out"
     args = ["--scenarios", "0", "7", "--seeds", "4", "--duration", "1", "--jobs", "1"]
     args += ["--no-figures", "--out", str(out)]
