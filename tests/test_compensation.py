@@ -94,12 +94,12 @@ def test_lowpass_step_response_is_the_first_order_closed_form(joints_only):
             simulator.AdvanceTo(k * H)
         y = lowpass.get_estimated_state_output_port().Eval(context)
         expected = 1.0 - math.exp(-DEFAULT_LOWPASS_CUTOFF * (k + 1) * H)
-        np.testing.assert_allclose(y[filtered] - x0[filtered], expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y[filtered] - x0[filtered], expected, rtol=0, atol=5e-15)
         np.testing.assert_array_equal(y[passed], (x0 + step)[passed])
         np.testing.assert_array_equal(y[:4], x0[:4])
         response.append(expected)
     k_tau = round(tau / H) - 1  # (k + 1) h = τ
-    assert response[k_tau] == pytest.approx(1 - math.exp(-1), abs=1e-12)
+    assert response[k_tau] == pytest.approx(1 - math.exp(-1), abs=2e-15)
     assert response[k_tau - 1] < 1 - math.exp(-1)
 
 
@@ -118,7 +118,8 @@ def test_lowpass_cutoff_design():
     assert none["phase_margin"] == pytest.approx(88.3, abs=0.2)
     assert chosen["phase_margin"] == pytest.approx(76.1, abs=0.2)
     poles = chosen["poles"]
-    assert np.all(np.abs(poles.imag) < 1e-6), poles
+    # simple real eigenvalues come out exactly real (measured 0); 1e-11 is ~200 ulp of |λ| <= 200
+    assert np.all(np.abs(poles.imag) < 1e-11), poles
     np.testing.assert_allclose(
         np.sort(poles.real)[::-1], [-0.2008, -96.47, -103.33, -200.0], rtol=1e-3
     )
@@ -129,11 +130,11 @@ def test_lowpass_cutoff_design():
         alpha = chosen["alpha"]
         ratio = chosen[f"torque_{name}_noise_gain"] / none[f"torque_{name}_noise_gain"]
         assert ratio == pytest.approx(alpha / (2 - alpha), rel=0.05)
-    assert 0.5 * chosen["tracking_gain"] == pytest.approx(2.13e-4, rel=0.01)
+    assert 0.5 * chosen["tracking_gain"] == pytest.approx(2.13e-4, rel=2e-3)
     assert none["tracking_gain"] < 1e-6
     half = lowpass_loop_analysis(cutoff=DEFAULT_LOWPASS_CUTOFF / 2)
     fast = half["poles"][np.abs(half["poles"].imag) > 1]
-    assert len(fast) == 2 and -fast[0].real / abs(fast[0]) == pytest.approx(0.707, abs=0.01)
+    assert len(fast) == 2 and -fast[0].real / abs(fast[0]) == pytest.approx(0.707, abs=1e-3)
     assert not lowpass_is_stable(cutoff=0.1, kp=KP, kd=KD, period=H)
     assert lowpass_is_stable(cutoff=1.0, kp=KP, kd=KD, period=H)
     assert lowpass_is_stable(cutoff=DEFAULT_LOWPASS_CUTOFF, kp=[5.0, 10.0, 20.0], kd=KD, period=H)
@@ -354,7 +355,7 @@ def test_kalman_passes_exact_sensors_through(paper):
     scenario = dataclasses.replace(paper[8], duration=1.0)
     none = simulation.simulate(scenario)
     kalman = simulation.simulate(dataclasses.replace(scenario, compensation=Kalman()))
-    np.testing.assert_allclose(kalman["e"], none["e"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(kalman["e"], none["e"], rtol=0, atol=5e-14)
     np.testing.assert_array_equal(kalman["noise_u"], none["noise_u"])
 
 

@@ -142,9 +142,9 @@ def _random_desired(rng, model):
 def test_linearisation_exact(gains):
     """Eq. (38): with the controller's u, the plant's true ÿ equals v_cmd, at 60 random states.
 
-    Tolerance 1e-9 m/s²: |v_cmd| <= 17 m/s² here; the two sides differ only by rounding in
+    Tolerance 2e-11 m/s²: |v_cmd| <= 17 m/s² here; the two sides differ only by rounding in
     M⁻¹ and Ḡ⁻¹, amplified by cond(Ḡ) (6 to 480 here, redrawn above 1e3): ~1e3 · 1e-16 · 17.
-    Measured 6.3e-13 (paper gains), 8.0e-13 (anisotropic).
+    Measured 6.3e-13 (paper gains), 8.0e-13 (anisotropic): a margin of 25.
     """
     Kp, Kd = (np.eye(3) * g if np.isscalar(g) else g for g in gains)
     rng = np.random.default_rng(1)
@@ -160,10 +160,10 @@ def test_linearisation_exact(gains):
         e, edot = y - desired[:3], ydot - desired[3:6]
         v_cmd = desired[6:9] - Kd @ edot - Kp @ e
         u, err, cond = _evaluate(controller, context, x, desired)
-        np.testing.assert_allclose(err, np.concatenate([e, edot]), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(err, np.concatenate([e, edot]), rtol=0, atol=1e-14)
         assert 1.0 <= cond <= 1e3
         worst = max(worst, np.abs(model.yddot(u) - v_cmd).max())
-    assert worst < 1e-9, worst
+    assert worst < 2e-11, worst
 
 
 def test_torque_matches_paper_reference():
@@ -171,9 +171,9 @@ def test_torque_matches_paper_reference():
     (pseudoinertias, Christoffel C, Euler XYZ coordinates), and cond(Ḡ) agrees, at 60 random
     states mapped to the paper's coordinates.
 
-    Tolerance 1e-8 relative: both are exact up to rounding; the Euler-angle coordinates add the
+    Tolerance 5e-13 relative: both are exact up to rounding; the Euler-angle coordinates add the
     conditioning of the Euler-rate matrix (states near gimbal lock, |cos β| < 0.1, would be
-    skipped; none are with this seed). Measured 2.1e-14 (u) and 2.0e-14 (cond).
+    skipped; none are with this seed). Measured 2.1e-14 (u) and 2.0e-14 (cond): a margin of 24.
     """
     rng = np.random.default_rng(2)
     model = _Model()
@@ -193,8 +193,8 @@ def test_torque_matches_paper_reference():
         worst_cond = max(worst_cond, abs(cond / np.linalg.cond(G_bar_ref) - 1.0))
         checked += 1
     assert checked >= 50
-    assert worst_u < 1e-8, worst_u
-    assert worst_cond < 1e-8, worst_cond
+    assert worst_u < 5e-13, worst_u
+    assert worst_cond < 5e-13, worst_cond
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,7 +277,7 @@ def test_closed_form_helper_matches_scalar_solution():
     c2 = (l1 * e0 - ed0) / (l1 - l2)
     expected = np.outer(c1, np.exp(l1 * t)) + np.outer(c2, np.exp(l2 * t))
     actual = _error_closed_form(KP * np.eye(3), KD * np.eye(3), e0, ed0, t)
-    np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(actual, expected, rtol=0, atol=2e-14)
 
 
 @pytest.mark.parametrize("gains", [(KP, KD), (KP_ANISO, KD_ANISO)], ids=["paper", "aniso"])
@@ -538,7 +538,7 @@ def test_sampled_contexts_do_not_share_the_workspace():
         controller.GetInputPort("desired_trajectory").FixValue(context, desired)
     updates = [controller.EvalUniquePeriodicDiscreteUpdate(c) for c in contexts]
     for update, u in zip(updates, expected, strict=True):
-        np.testing.assert_allclose(update.get_vector(0).value(), u, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(update.get_vector(0).value(), u, rtol=1e-14, atol=1e-12)
     # The workspace is internal; reading it is the only way to see that it is not shared.
     for context, x in zip(contexts, states, strict=True):
         workspace = controller._workspace_cache.Eval(context)
@@ -648,7 +648,10 @@ def test_singularity_surfaces_from_simulator(mode, max_cond):
     assert "dynamic singularity: cond(Gbar) = " in message and "q_r = [" in message
     assert f"exceeds max_condition_number = {max_cond:g}" in message
     if mode == "sampled":
-        assert round(t / 1e-3) * 1e-3 == pytest.approx(t, abs=1e-12)  # raised at a tick
+        # Raised at a tick: the message prints t to 9 digits, so a tick k ms parses to the
+        # double nearest k·1e-3, as does round(t / 1e-3) · 1e-3 (measured equal; 2e-15: an ulp
+        # is 1.1e-16 at 0.4 s, 4.4e-16 below 2 s; off a tick, t is >= 1e-9 away).
+        assert round(t / 1e-3) * 1e-3 == pytest.approx(t, abs=2e-15)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -60,20 +60,26 @@ def cauchy_derivatives(func, n_max=2, radius=0.5, n_points=32):
 
 
 def test_elementary_transforms():
-    np.testing.assert_allclose(pr.Rot("Z", np.pi / 2) @ [1, 0, 0, 1], [0, 1, 0, 1], atol=1e-15)
-    np.testing.assert_allclose(pr.Rot("X", np.pi / 2) @ [0, 1, 0, 1], [0, 0, 1, 1], atol=1e-15)
-    np.testing.assert_allclose(pr.Rot("Y", np.pi / 2) @ [0, 0, 1, 1], [1, 0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(
+        pr.Rot("Z", np.pi / 2) @ [1, 0, 0, 1], [0, 1, 0, 1], rtol=1e-14, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        pr.Rot("X", np.pi / 2) @ [0, 1, 0, 1], [0, 0, 1, 1], rtol=1e-14, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        pr.Rot("Y", np.pi / 2) @ [0, 0, 1, 1], [1, 0, 0, 1], rtol=1e-14, atol=1e-15
+    )
     np.testing.assert_allclose(pr.Trans("Y", 0.7) @ [1, 2, 3, 1], [1, 2.7, 3, 1])
     for axis in "XYZ":
         r = pr.Rot(axis, 0.83)[:3, :3]
-        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-15)
+        np.testing.assert_allclose(r @ r.T, np.eye(3), rtol=1e-14, atol=1e-15)
         assert np.linalg.det(r) == pytest.approx(1.0)
         # complex-safe: complex step reproduces the closed-form derivatives
         np.testing.assert_allclose(
-            pr.Rot(axis, 0.83 + 1j * H).imag / H, pr.dRot(axis, 0.83), atol=1e-15
+            pr.Rot(axis, 0.83 + 1j * H).imag / H, pr.dRot(axis, 0.83), rtol=1e-14, atol=1e-15
         )
         np.testing.assert_allclose(
-            pr.Trans(axis, 0.3 + 1j * H).imag / H, pr.dTrans(axis, 0.3), atol=1e-15
+            pr.Trans(axis, 0.3 + 1j * H).imag / H, pr.dTrans(axis, 0.3), rtol=1e-14, atol=1e-15
         )
 
 
@@ -84,18 +90,24 @@ def test_end_effector_hand_derived():
     # X_0; q3 = 0 would continue along Y_0, q3 = pi/2 turns link 3 to +Z_0.
     q = np.zeros(9)
     q[7] = np.pi / 2
-    np.testing.assert_allclose(pr.end_effector_position(q), [1.2, 2.2, 0.25], atol=1e-15)
+    np.testing.assert_allclose(
+        pr.end_effector_position(q), [1.2, 2.2, 0.25], rtol=1e-14, atol=1e-15
+    )
     q[8] = np.pi / 2
-    np.testing.assert_allclose(pr.end_effector_position(q), [1.2, 1.2, 1.25], atol=1e-15)
+    np.testing.assert_allclose(
+        pr.end_effector_position(q), [1.2, 1.2, 1.25], rtol=1e-14, atol=1e-15
+    )
     # base at (1, 2, 3) yawed by gamma = pi/2: k = p + Rz(pi/2) (3.2, 0.2, 0.25)
     q = np.zeros(9)
     q[:3] = [1.0, 2.0, 3.0]
     q[5] = np.pi / 2
-    np.testing.assert_allclose(pr.end_effector_position(q), [0.8, 5.2, 3.25], atol=1e-14)
+    np.testing.assert_allclose(
+        pr.end_effector_position(q), [0.8, 5.2, 3.25], rtol=1e-14, atol=1e-14
+    )
     # link frames at q = 0
     a = pr.body_transforms(np.zeros(9))
     np.testing.assert_allclose(a[1][:3, 3], [1.2, 0.2, 0.25])
-    np.testing.assert_allclose(a[2][:3, :3], pr.Rot("X", np.pi / 2)[:3, :3], atol=1e-15)
+    np.testing.assert_allclose(a[2][:3, :3], pr.Rot("X", np.pi / 2)[:3, :3], rtol=1e-14, atol=1e-15)
 
 
 def test_transform_jacobians_match_complex_step():
@@ -107,7 +119,7 @@ def test_transform_jacobians_match_complex_step():
             e = np.zeros(9)
             e[j] = 1.0
             cs = pr.body_transforms(q + 1j * H * e).imag / H
-            np.testing.assert_allclose(da[:, j], cs, rtol=0, atol=1e-13)
+            np.testing.assert_allclose(da[:, j], cs, rtol=0, atol=2e-14)
 
 
 def test_jacobian_and_bias_via_cauchy_integral():
@@ -118,22 +130,24 @@ def test_jacobian_and_bias_via_cauchy_integral():
         g0, g1, g2 = cauchy_derivatives(
             lambda s, q=q, qdot=qdot: pr.body_transforms(q + s * qdot)[3, :3, 3]
         )
-        np.testing.assert_allclose(g0, pr.end_effector_position(q), atol=1e-12)
-        np.testing.assert_allclose(g1, pr.end_effector_jacobian(q) @ qdot, atol=1e-12)
-        np.testing.assert_allclose(g2, pr.end_effector_bias_acceleration(q, qdot), atol=1e-11)
+        np.testing.assert_allclose(g0, pr.end_effector_position(q), rtol=0, atol=2e-14)
+        np.testing.assert_allclose(g1, pr.end_effector_jacobian(q) @ qdot, rtol=0, atol=2e-14)
+        np.testing.assert_allclose(
+            g2, pr.end_effector_bias_acceleration(q, qdot), rtol=0, atol=2e-14
+        )
 
 
 def test_jacobian_and_bias_hand_derived_at_zero():
     q = np.zeros(9)
     jac = pr.end_effector_jacobian(q)
-    np.testing.assert_allclose(jac[:, :3], np.eye(3), atol=1e-15)  # base translation
+    np.testing.assert_allclose(jac[:, :3], np.eye(3), rtol=1e-14, atol=1e-15)  # base translation
     # joint 1 (axis Z_0 through (0.2, 0.2)): EE lever arm (3, 0, 0) -> velocity (0, 3, 0)
-    np.testing.assert_allclose(jac[:, 6], [0.0, 3.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(jac[:, 6], [0.0, 3.0, 0.0], rtol=1e-14, atol=1e-15)
     # spinning joint 1 alone at rate w: centripetal acceleration -w^2 (3, 0, 0)
     qdot = np.zeros(9)
     qdot[6] = 0.7
     np.testing.assert_allclose(
-        pr.end_effector_bias_acceleration(q, qdot), [-3.0 * 0.49, 0.0, 0.0], atol=1e-14
+        pr.end_effector_bias_acceleration(q, qdot), [-3.0 * 0.49, 0.0, 0.0], rtol=0, atol=1e-14
     )
     # pure base translation: k is affine in (x, y, z), so P = 0
     qdot = np.array([0.3, -0.2, 0.5, 0, 0, 0, 0, 0, 0])
@@ -150,7 +164,7 @@ def test_pseudoinertias():
     # integral over x in [-l, 0] of (x, 1)(x, 1)^T (m/l) dx, by 2-point Gauss (exact)
     xg = -1.5 + 1.5 * np.array([-1, 1]) / np.sqrt(3)
     ref = sum(np.outer([x, 0, 0, 1], [x, 0, 0, 1]) for x in xg) * 2.0 / 2
-    np.testing.assert_allclose(rod, ref, atol=1e-14)
+    np.testing.assert_allclose(rod, ref, rtol=1e-14, atol=1e-14)
     np.testing.assert_allclose(np.diag(pr.pseudoinertias()[0]), [35 / 48] * 3 + [35])
 
 
@@ -161,7 +175,7 @@ def test_mass_matrix_symmetric_positive_definite():
         m = pr.mass_matrix(q)
         np.testing.assert_allclose(m, m.T, rtol=0, atol=1e-13)
         assert np.linalg.eigvalsh(m).min() > 1e-3
-        np.testing.assert_allclose(m[:3, :3], 38.0 * np.eye(3), atol=1e-13)
+        np.testing.assert_allclose(m[:3, :3], 38.0 * np.eye(3), rtol=0, atol=1e-13)
         # only link 3 moves with q3, rotating about its proximal end: m3 l3^2 / 3
         assert m[8, 8] == pytest.approx(1.0 / 3.0, abs=1e-14)
 
@@ -174,8 +188,8 @@ def test_kinetic_energy_trace_formula():
         adot = pr.body_transforms(q + 1j * H * qdot).imag / H
         e_trace = pr.kinetic_energy_from_rates(adot)
         e_m = 0.5 * qdot @ pr.mass_matrix(q) @ qdot
-        assert e_m == pytest.approx(e_trace, rel=1e-13)
-        assert pr.kinetic_energy(q, qdot) == pytest.approx(e_trace, rel=1e-13)
+        assert e_m == pytest.approx(e_trace, rel=2e-14)
+        assert pr.kinetic_energy(q, qdot) == pytest.approx(e_trace, rel=1e-14)
 
 
 def test_mdot_minus_2c_skew_symmetric():
@@ -184,7 +198,7 @@ def test_mdot_minus_2c_skew_symmetric():
         q, qdot = random_state(rng)
         mdot = np.einsum("kij,k->ij", pr.mass_matrix_derivatives(q), qdot)
         n = mdot - 2.0 * pr.coriolis_matrix(q, qdot)
-        np.testing.assert_allclose(n, -n.T, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(n, -n.T, rtol=0, atol=5e-14)
         assert np.abs(n).max() > 1e-3  # non-trivial
 
 
@@ -195,7 +209,7 @@ def test_mass_matrix_derivatives_via_cauchy_integral():
         lambda s: pr._mass_matrix_batched(q + s * qdot, pr.DEFAULT_PARAMS), n_max=1
     )
     mdot = np.einsum("kij,k->ij", pr.mass_matrix_derivatives(q), qdot)
-    np.testing.assert_allclose(mdot, g1, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(mdot, g1, rtol=0, atol=1e-13)
 
 
 def test_coriolis_matches_lagrange_equations():
@@ -206,7 +220,7 @@ def test_coriolis_matches_lagrange_equations():
         dm = pr.mass_matrix_derivatives(q)
         mdot = np.einsum("kij,k->ij", dm, qdot)
         lagrange = mdot @ qdot - 0.5 * np.einsum("ijk,j,k->i", dm, qdot, qdot)
-        np.testing.assert_allclose(pr.coriolis_matrix(q, qdot) @ qdot, lagrange, atol=1e-11)
+        np.testing.assert_allclose(pr.coriolis_matrix(q, qdot) @ qdot, lagrange, rtol=0, atol=5e-14)
 
 
 def test_base_inertia_closed_form_with_massless_arm():
@@ -219,8 +233,10 @@ def test_base_inertia_closed_form_with_massless_arm():
         m = pr.mass_matrix(q, p)
         rot = pr.rotation_from_euler_xyz(*q[3:6])
         emat = pr.euler_rate_matrix(q[3], q[4])
-        np.testing.assert_allclose(m[3:6, 3:6], emat.T @ rot @ i_b @ rot.T @ emat, atol=1e-13)
-        np.testing.assert_allclose(m[:3, :3], p.m_b * np.eye(3), atol=1e-13)
+        np.testing.assert_allclose(
+            m[3:6, 3:6], emat.T @ rot @ i_b @ rot.T @ emat, rtol=0, atol=2e-14
+        )
+        np.testing.assert_allclose(m[:3, :3], p.m_b * np.eye(3), rtol=0, atol=1e-13)
         np.testing.assert_allclose(m[:3, 3:], 0.0, atol=1e-13)
         np.testing.assert_allclose(m[6:, :], 0.0, atol=1e-13)
 
@@ -250,13 +266,13 @@ def test_paper_coordinates_round_trip():
         q_r, v_r = rng.uniform(-3, 3, 3), rng.normal(size=3)
         q, qdot = pr.paper_coordinates(p, rot, w, v, q_r, v_r)
         assert abs(q[3]) <= np.pi and abs(q[4]) <= np.pi / 2 and abs(q[5]) <= np.pi
-        np.testing.assert_allclose(pr.A0b(q)[:3, :3], rot, atol=1e-14)
+        np.testing.assert_allclose(pr.A0b(q)[:3, :3], rot, rtol=0, atol=1e-14)
         back = pr.drake_coordinates(q, qdot)
         for got, want in zip(back, (p, rot, w, v, q_r, v_r), strict=True):
-            np.testing.assert_allclose(got, want, atol=1e-12)
+            np.testing.assert_allclose(got, want, rtol=0, atol=2e-14)
         # Euler rates reproduce w: Rdot R^T = skew(w_W), Rdot by complex step
         rdot = pr.rotation_from_euler_xyz(*(q[3:6] + 1j * H * qdot[3:6])).imag / H
-        np.testing.assert_allclose(rdot @ rot.T, skew(w), atol=1e-12)
+        np.testing.assert_allclose(rdot @ rot.T, skew(w), rtol=0, atol=5e-14)
     with pytest.raises(ValueError):
         pr.paper_coordinates(
             np.zeros(3),
@@ -282,12 +298,12 @@ def test_decoupling_torque_gives_commanded_acceleration():
         assert np.linalg.cond(gbar) < 1e4
         qddot = pr.forward_dynamics(q, qdot, u)
         ydd = pr.end_effector_jacobian(q) @ qddot + pr.end_effector_bias_acceleration(q, qdot)
-        np.testing.assert_allclose(ydd, v, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ydd, v, rtol=0, atol=5e-13)
         g = pr.end_effector_jacobian(q) @ np.linalg.inv(pr.mass_matrix(q))
-        np.testing.assert_allclose(gbar, g[:, 6:], atol=1e-12)
+        np.testing.assert_allclose(gbar, g[:, 6:], rtol=0, atol=2e-14)
         # eq. (20): the base rows carry no input
         resid = pr.mass_matrix(q) @ qddot + pr.coriolis_matrix(q, qdot) @ qdot
-        np.testing.assert_allclose(resid, np.concatenate([np.zeros(6), u]), atol=1e-10)
+        np.testing.assert_allclose(resid, np.concatenate([np.zeros(6), u]), rtol=0, atol=2e-12)
 
 
 def test_linear_momentum_equals_first_rows_of_m_qdot():
@@ -295,16 +311,16 @@ def test_linear_momentum_equals_first_rows_of_m_qdot():
     for _ in range(10):
         q, qdot = random_state(rng)
         lin = pr.linear_momentum(q, qdot)
-        np.testing.assert_allclose(lin, pr.mass_matrix(q)[:3] @ qdot, atol=1e-12)
+        np.testing.assert_allclose(lin, pr.mass_matrix(q)[:3] @ qdot, rtol=0, atol=2e-13)
         # = total mass times COM velocity (COM rate by complex step)
         vcom = pr.center_of_mass(q + 1j * H * qdot).imag / H
-        np.testing.assert_allclose(lin, 38.0 * vcom, atol=1e-12)
+        np.testing.assert_allclose(lin, 38.0 * vcom, rtol=0, atol=1e-12)
 
 
 def test_center_of_mass_at_zero():
     # rods' COMs at x = 0.7, 1.7, 2.7 (y = 0.2, z = 0.25), base at origin, total mass 38
     want = np.array([(0.7 + 1.7 + 2.7), 3 * 0.2, 3 * 0.25]) / 38.0
-    np.testing.assert_allclose(pr.center_of_mass(np.zeros(9)), want, atol=1e-15)
+    np.testing.assert_allclose(pr.center_of_mass(np.zeros(9)), want, rtol=0, atol=1e-15)
 
 
 def test_angular_momentum_against_rigid_body_quadrature():
@@ -324,7 +340,7 @@ def test_angular_momentum_against_rigid_body_quadrature():
             for s in -length / 2 + length / 2 * xg:
                 r = np.array([s, 0.0, 0.0, 1.0])
                 ref = ref + (m / 2) * np.cross((a[i] @ r)[:3] - com, (adot[i] @ r)[:3])
-        np.testing.assert_allclose(pr.angular_momentum_about_com(q, qdot), ref, atol=1e-12)
+        np.testing.assert_allclose(pr.angular_momentum_about_com(q, qdot), ref, rtol=0, atol=2e-13)
 
 
 def test_momenta_conserved_and_power_balance_under_forward_dynamics():
@@ -341,9 +357,9 @@ def test_momenta_conserved_and_power_balance_under_forward_dynamics():
         dlin = pr.linear_momentum(qc, vc).imag / H
         dang = pr.angular_momentum_about_com(qc, vc).imag / H
         dkin = pr.kinetic_energy_from_rates(pr.transform_rates(qc, vc)).imag / H
-        np.testing.assert_allclose(dlin, 0.0, atol=1e-10)
-        np.testing.assert_allclose(dang, 0.0, atol=1e-10)
-        assert dkin == pytest.approx(qdot[6:] @ u, abs=1e-10)
+        np.testing.assert_allclose(dlin, 0.0, rtol=0, atol=5e-14)
+        np.testing.assert_allclose(dang, 0.0, rtol=0, atol=2e-13)
+        assert dkin == pytest.approx(qdot[6:] @ u, abs=1e-13)
         assert np.abs(pr.angular_momentum_about_com(q, qdot)).max() > 1e-2
 
 
@@ -391,7 +407,7 @@ def test_closed_loop_rk4_follows_linear_error_dynamics():
     e_ref = c1 * np.exp(lam1 * t) + c2 * np.exp(lam2 * t)
     edot_ref = lam1 * c1 * np.exp(lam1 * t) + lam2 * c2 * np.exp(lam2 * t)
     np.testing.assert_allclose(e, e_ref, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(edot, edot_ref, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(edot, edot_ref, rtol=0, atol=2e-10)
     # conserved up to RK4 truncation (O(dt^4), ~1e-8 here)
     np.testing.assert_allclose(pr.linear_momentum(q, qdot), lin0, rtol=0, atol=1e-7)
     np.testing.assert_allclose(pr.angular_momentum_about_com(q, qdot), ang0, rtol=0, atol=1e-7)

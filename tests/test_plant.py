@@ -72,11 +72,12 @@ def test_inertia_matches_table_2(plant):
     for name in ("link1", "link2", "link3"):
         M_LLo = plant.GetBodyByName(name).CalcSpatialInertiaInBodyFrame(context)
         assert M_LLo.get_mass() == 1.0
-        np.testing.assert_allclose(M_LLo.get_com(), [0.5, 0, 0], atol=1e-15)
+        np.testing.assert_allclose(M_LLo.get_com(), [0.5, 0, 0], rtol=1e-14, atol=1e-15)
         # About the proximal end (the body origin): 0 along the rod, m l^2 / 3 across it.
         np.testing.assert_allclose(
             M_LLo.CalcRotationalInertia().CopyToFullMatrix3(),
             np.diag([0, 1 / 3, 1 / 3]),
+            rtol=0,
             atol=1e-15,
         )
 
@@ -95,7 +96,7 @@ def test_euler_xyz_convention():
     for _ in range(100):
         angles = rng.uniform([-np.pi, -np.pi / 2 + 0.01, -np.pi], [np.pi, np.pi / 2 - 0.01, np.pi])
         R = rot(0, angles[0]) @ rot(1, angles[1]) @ rot(2, angles[2])
-        np.testing.assert_allclose(P.euler_xyz(R), angles, atol=1e-12)
+        np.testing.assert_allclose(P.euler_xyz(R), angles, rtol=0, atol=5e-14)
 
 
 def _simulate_free_flight(duration):
@@ -129,7 +130,7 @@ def test_free_floating_conserves_com_and_momentum():
     np.testing.assert_array_equal(h0, np.zeros(6))
     assert np.linalg.norm(dp_WB) > 0.05  # the base translates ...
     assert np.linalg.norm(euler - euler0) > 0.5  # ... and rotates, by a clear margin
-    assert np.linalg.norm(com - com0) <= 1e-9
+    assert np.linalg.norm(com - com0) <= 5e-11  # measured 2.9e-12
     assert np.abs(h).max() <= 1e-9
 
 
@@ -242,26 +243,27 @@ def test_matches_the_papers_model(plant):
     for _ in range(100):
         _random_state(plant, context, rng)
         q, qdot = _to_paper(plant, context)
-        # 1e-12 m: positions are O(1) m built from a dozen products; round-off is ~1e-15.
+        # 5e-14 m: positions are O(1) m built from a dozen products; round-off is ~1e-15
+        # (measured 1.3e-15).
         np.testing.assert_allclose(
             frame_E.CalcPoseInWorld(context).translation(),
             paper_reference.end_effector_position(q),
             rtol=0,
-            atol=1e-12,
+            atol=5e-14,
         )
-        # 1e-10 relative: the energies are sums of O(1..100) terms; round-off is ~1e-14.
+        # 2e-14 relative: the energies are sums of O(1..100) terms (measured 9e-16).
         np.testing.assert_allclose(
             plant.CalcKineticEnergy(context),
             paper_reference.kinetic_energy(q, qdot),
-            rtol=1e-10,
+            rtol=2e-14,
         )
         p_WScm, h = P.com_and_momentum(plant, context)
-        np.testing.assert_allclose(p_WScm, paper_reference.center_of_mass(q), atol=1e-12)
+        np.testing.assert_allclose(p_WScm, paper_reference.center_of_mass(q), rtol=0, atol=1e-14)
         np.testing.assert_allclose(
-            h[3:], paper_reference.linear_momentum(q, qdot), rtol=1e-10, atol=1e-12
+            h[3:], paper_reference.linear_momentum(q, qdot), rtol=0, atol=2e-13
         )
         np.testing.assert_allclose(
-            h[:3], paper_reference.angular_momentum_about_com(q, qdot), rtol=1e-10, atol=1e-12
+            h[:3], paper_reference.angular_momentum_about_com(q, qdot), rtol=0, atol=1e-12
         )
 
 
@@ -280,4 +282,4 @@ def test_mass_matrix_matches_the_papers_energy(plant):
             plant.SetVelocities(context, np.eye(9)[i])
             T[:, i] = _to_paper(plant, context)[1]
         q, _ = _to_paper(plant, context)
-        np.testing.assert_allclose(T.T @ paper_reference.mass_matrix(q) @ T, M, atol=1e-10)
+        np.testing.assert_allclose(T.T @ paper_reference.mass_matrix(q) @ T, M, rtol=0, atol=2e-13)

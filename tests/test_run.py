@@ -84,7 +84,7 @@ def test_contract_files(short_run):
         results = load_results(short_run / f"scenario_{scenario_id}.npz")
         K = len(results["t"])
         assert K == 201  # 2 s logged every 10 ms, both ends included
-        np.testing.assert_allclose(results["t"], np.arange(K) * 0.01, atol=1e-12)
+        np.testing.assert_allclose(results["t"], np.arange(K) * 0.01, rtol=0, atol=1e-14)
         for key, shape in CONTRACT.items():
             expected = tuple(K if n == "K" else n for n in shape)
             assert results[key].shape == expected, key
@@ -134,10 +134,10 @@ def test_euler_and_conservation(short_run):
             ]
         )
         rebuilt = paper_reference.rotation_from_euler_xyz(*r["euler_xyz"][k])
-        np.testing.assert_allclose(rebuilt, R_WB, atol=1e-9)
+        np.testing.assert_allclose(rebuilt, R_WB, rtol=0, atol=2e-10)
     assert np.abs(r["euler_xyz"]).max() > 1e-4  # the base does turn
-    assert np.linalg.norm(r["com"] - r["com"][0], axis=1).max() < 1e-8
-    assert np.abs(r["momentum"] - r["momentum"][0]).max() < 1e-8
+    assert np.linalg.norm(r["com"] - r["com"][0], axis=1).max() < 5e-11  # measured 1.9e-12
+    assert np.abs(r["momentum"] - r["momentum"][0]).max() < 2e-10  # measured 6.9e-12
 
 
 def _arrays(path):

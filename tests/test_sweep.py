@@ -145,9 +145,9 @@ def test_conclusions_from_known_rows(tmp_path):
     assert set(found) == {"state_vs_torque", "torque_large_vs_small", "torque_on_state"}
     main = found["state_vs_torque"]
     assert main["a"] == [4, 5] and main["b"] == [7, 8] and (main["n_a"], main["n_b"]) == (6, 6)
-    assert main["ratio"] == pytest.approx(10.0, rel=1e-12)
+    assert main["ratio"] == pytest.approx(10.0, rel=2e-14)
     assert main["ci_low"] > 1.0
-    assert found["torque_large_vs_small"]["ratio"] == pytest.approx(1.0, rel=1e-12)
+    assert found["torque_large_vs_small"]["ratio"] == pytest.approx(1.0, rel=1e-14)
     text = write_conclusion(tmp_path, runs, rows)
     lines = text.splitlines()
     assert lines[0].startswith(
@@ -208,8 +208,8 @@ def test_campaign_files(local_campaign):
         (s,) = [r for r in stats if r["scenario"] == scenario and r["metric"] == "rms_e_steady"]
         d = statistics.describe(values)
         assert int(s["count"]) == 2 and float(s["mean"]) == pytest.approx(np.mean(values))
-        assert float(s["std"]) == pytest.approx(np.std(values, ddof=1), rel=1e-12)
-        assert float(s["ci_high"]) == pytest.approx(d["ci_high"], rel=1e-12)
+        assert float(s["std"]) == pytest.approx(np.std(values, ddof=1), rel=1e-14)
+        assert float(s["ci_high"]) == pytest.approx(d["ci_high"], rel=1e-14)
         assert float(s["ci_low"]) < float(s["mean"]) < float(s["ci_high"])
     conclusion = (local_campaign / "conclusion.md").read_text()
     assert "- large state noise (scenario 4) " in conclusion

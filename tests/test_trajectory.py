@@ -19,8 +19,12 @@ def test_circle_and_its_derivatives():
     t = np.linspace(0, 100, 401)
     out = source.evaluate(t)
     # Section 7: x = r cos ωt + d_x, y = r sin ωt + d_y, z = 0.
-    np.testing.assert_allclose(out[:, 0], 0.5 * np.cos(0.03 * np.pi * t) + 2.3, atol=1e-15)
-    np.testing.assert_allclose(out[:, 1], 0.5 * np.sin(0.03 * np.pi * t) + 0.1, atol=1e-15)
+    np.testing.assert_allclose(
+        out[:, 0], 0.5 * np.cos(0.03 * np.pi * t) + 2.3, rtol=1e-14, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        out[:, 1], 0.5 * np.sin(0.03 * np.pi * t) + 0.1, rtol=1e-14, atol=1e-15
+    )
     np.testing.assert_array_equal(out[:, [2, 5, 8]], 0.0)
     # Derivatives against a 4th-order central difference of the position (truncation ~h^4 r ω^5
     # ~ 1e-14 at h = 1e-2; round-off ~ 1e-16 / h ~ 1e-14): 1e-10 is far above both.
@@ -28,8 +32,8 @@ def test_circle_and_its_derivatives():
     y = [source.evaluate(t + k * h)[:, :3] for k in (-2, -1, 0, 1, 2)]
     ydot = (y[0] - 8 * y[1] + 8 * y[3] - y[4]) / (12 * h)
     yddot = (-y[0] + 16 * y[1] - 30 * y[2] + 16 * y[3] - y[4]) / (12 * h * h)
-    np.testing.assert_allclose(out[:, 3:6], ydot, atol=1e-10)
-    np.testing.assert_allclose(out[:, 6:9], yddot, atol=1e-9)
+    np.testing.assert_allclose(out[:, 3:6], ydot, rtol=0, atol=2e-12)
+    np.testing.assert_allclose(out[:, 6:9], yddot, rtol=0, atol=1e-9)
 
 
 def test_port_equals_evaluate():
