@@ -150,35 +150,3 @@ def _duration(seconds: float) -> str:
         return f"{minutes} min {seconds:02d} s"
     hours, minutes = divmod(minutes, 60)
     return f"{hours} h {minutes:02d} min"
-
-
-class SimulatedTimes:
-    """The simulated time of each running simulation, for :class:`Progress`: a mapping that the
-    simulations write (``simulation.run_one``'s ``times``) — shared with worker processes
-    through a ``multiprocessing.Manager`` when there are any, else a dict that redraws the
-    status at each write."""
-
-    def __init__(self, redraw, *, shared: bool):
-        self._redraw = redraw
-        self._manager = None
-        if shared:
-            import multiprocessing
-
-            self._manager = multiprocessing.Manager()
-            self.times = self._manager.dict()
-        else:
-            self.times = _Notifying(redraw)
-
-    def close(self) -> None:
-        if self._manager is not None:
-            self._manager.shutdown()
-
-
-class _Notifying(dict):
-    def __init__(self, callback):
-        super().__init__()
-        self._callback = callback
-
-    def __setitem__(self, key, value):
-        super().__setitem__(key, value)
-        self._callback()

@@ -18,7 +18,12 @@ from pathlib import Path
 from ffsat_drake import cli
 from ffsat_drake.analysis.conclusions import compare, statement, transient_note
 from ffsat_drake.analysis.metrics import METRICS, summarize
-from ffsat_drake.campaigns.executors import interrupt_deferred, local_pool, map_unordered
+from ffsat_drake.campaigns.executors import (
+    SimulatedTimes,
+    interrupt_deferred,
+    local_pool,
+    map_unordered,
+)
 from ffsat_drake.config import (
     ConfigError,
     Scenario,
@@ -29,6 +34,7 @@ from ffsat_drake.config import (
 )
 from ffsat_drake.io_decoupling import MODES
 from ffsat_drake.results import matching_results, meta, save_results
+from ffsat_drake.simulation import run_one
 from ffsat_drake.util import write_atomically
 
 
@@ -82,13 +88,6 @@ def write_summary(out: Path, rows: Sequence[dict], *, window_start: float = 60.0
     write_atomically(out / "summary.csv", write_csv, mode="w")
     write_atomically(out / "summary.md", lambda f: f.write(text), mode="w")
     return markdown
-
-
-def run_one(scenario: Scenario, times=None) -> dict:
-    """``simulation.run_one``, imported in the worker (this module stays light to import)."""
-    from ffsat_drake.simulation import run_one as simulate_one
-
-    return simulate_one(scenario, times)
 
 
 def run(
@@ -165,7 +164,7 @@ def run(
         )
         display.status(len(rows), len(by_id), extra, fraction=simulated / total)
 
-    times = cli.SimulatedTimes(redraw, shared=jobs > 1) if live else None
+    times = SimulatedTimes(redraw, shared=jobs > 1) if live else None
     try:
         calls = [(scenario, times.times if times else None) for scenario in todo]
         with local_pool(jobs) as executor:

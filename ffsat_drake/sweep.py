@@ -176,10 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 simulated = done + sum(t / r.scenario.duration for r, t in running)
                 display.status(done, todo, extra, fraction=simulated / max(todo, 1))
 
-            times = cli.SimulatedTimes(lambda: None, shared=executor is not None) if live else None
-            if times is not None:
+            if live:
                 stack.callback(display.close)
-                stack.callback(times.close)
             result = run_campaign(
                 runs=runs,
                 out=args.out,
@@ -190,7 +188,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 campaign=campaign,
                 progress=display.line,
                 status=status if live else None,
-                times=times.times if times else None,
             )
         except KeyboardInterrupt:
             print(

@@ -114,6 +114,36 @@ def local_pool(jobs: int):
         executor.shutdown(wait=False, cancel_futures=True)
 
 
+class SimulatedTimes:
+    """The simulated time of each running simulation, for a progress display: ``times``, the
+    mapping the simulations write (``simulation.run_one``'s ``times``), shared with local worker
+    processes through a ``multiprocessing.Manager`` when there are any, else a dict that calls
+    ``redraw()`` at each write (in this process nothing else runs while a simulation does)."""
+
+    def __init__(self, redraw, *, shared: bool):
+        self._redraw = redraw
+        self._manager = None
+        if shared:
+            self._manager = multiprocessing.Manager()
+            self.times = self._manager.dict()
+        else:
+            self.times = _Notifying(redraw)
+
+    def close(self) -> None:
+        if self._manager is not None:
+            self._manager.shutdown()
+
+
+class _Notifying(dict):
+    def __init__(self, callback):
+        super().__init__()
+        self._callback = callback
+
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        self._callback()
+
+
 # ---------------------------------------------------------------------------------------------
 # The task.
 

@@ -5,11 +5,17 @@ it finishes, then the report.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, MutableMapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
 
-from ffsat_drake.campaigns.executors import evaluate, interrupt_deferred, lost, map_unordered
+from ffsat_drake.campaigns.executors import (
+    SimulatedTimes,
+    evaluate,
+    interrupt_deferred,
+    lost,
+    map_unordered,
+)
 from ffsat_drake.campaigns.plan import Campaign, Run, campaign_yaml
 from ffsat_drake.campaigns.report import varying, write_outputs
 from ffsat_drake.campaigns.store import (
@@ -35,7 +41,6 @@ def run_campaign(
     campaign: Campaign | None = None,
     progress: Callable[[str], None] = print,
     status: Callable[[int, int, list], None] | None = None,
-    times: MutableMapping | None = None,
 ) -> dict:
     """Runs the ``runs`` not yet in ``out/campaign.csv`` on ``executor`` (None: in this
     process; see ``executors.map_unordered``), appending each row as it finishes, then writes
@@ -43,10 +48,9 @@ def run_campaign(
     "conclusion", "wall_time"}. A KeyboardInterrupt is re-raised after the finished rows and
     the statistics so far are written. ``campaign``, if given, is saved as campaign.yaml.
 
-    ``progress`` gets a line per finished run. For a live display: ``times`` (a mapping shared
-    with the workers) follows each running run's simulated time by run key, and
-    ``status(done, todo, running)`` is called while the executor works, ``running`` a list of
-    (run, simulated time) of the runs under way."""
+    ``progress`` gets a line per finished run. For a live display, ``status(done, todo,
+    running)`` is called while the runs go on, ``running`` a list of (run, simulated time) of
+    the runs under way (local processes or this one: a Dask worker cannot write back)."""
     start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     path = out / CAMPAIGN_FILE
@@ -63,17 +67,21 @@ def run_campaign(
     varying_names = varying(runs)
     ran = 0
     writer = CampaignWriter(path)
+    times = None
     try:
-        calls = [(run.scenario, run.scenario.seed, save_runs, times, run.key) for run in todo]
         by_key, finished = {run.key: run for run in todo}, set()
 
         def on_wait() -> None:
             running = [
                 (by_key[key], t)
-                for key, t in list((times or {}).items())
+                for key, t in list(times.times.items())
                 if key in by_key and key not in finished
             ]
             status(ran, len(todo), running)
+
+        times = SimulatedTimes(on_wait, shared=executor is not None) if status else None
+        shared = times.times if times else None
+        calls = [(run.scenario, run.scenario.seed, save_runs, shared, run.key) for run in todo]
 
         for i, report, error in map_unordered(
             evaluate, calls, executor=executor, on_wait=on_wait if status else None
@@ -105,6 +113,8 @@ def run_campaign(
                 f"{report['status']} ({report['wall_time']:.1f} s) {detail}"
             )
     finally:
+        if times is not None:
+            times.close()
         writer.close()
         written = write_outputs(out, runs, rows, figures=figures)
         if campaign is not None:
