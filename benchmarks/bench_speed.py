@@ -166,14 +166,18 @@ def _scenario(duration: float, controller: str = "sampled", scenario_id: int = S
     return dataclasses.replace(scenario, duration=duration, controller=mode)
 
 
+#: The controller's output ports and their sizes (the paper's robot: n = m = 3).
+OUTPUTS = {"actuation": 3, "tracking_error": 6, "condition_number": 1, "min_singular_value": 1}
+
+
 def record_commands(scenario):
     """Runs the project once and returns the controller's outputs at every tick: (times, values),
-    values = [u; e; ė; cond] (10 x K), for the floor's replay."""
+    values = [u; e; ė; cond; σ_min] (11 x K), for the floor's replay."""
     from pydrake.systems.primitives import LogVectorOutput
 
     from ffsat_drake.simulation import build_diagram, make_simulator
 
-    names = ("actuation", "tracking_error", "condition_number")
+    names = tuple(OUTPUTS)
     loggers = {}
 
     def add_loggers(builder, handles):
@@ -197,10 +201,10 @@ def record_commands(scenario):
 
 
 def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: float):
-    """A Diagram with the controller's ports, all C++: replayed [u; e; ė; cond] (+ 0 · the
+    """A Diagram with the controller's ports, all C++: replayed [u; e; ė; cond; σ_min] (+ 0 · the
     estimated state + 0 · the desired trajectory, so that both inputs are evaluated at every
-    tick, as the controller does) through a ZeroOrderHold at ``period``, split into the three
-    outputs."""
+    tick, as the controller does) through a ZeroOrderHold at ``period``, split into the four
+    outputs (so that the diagram logs the same signals as with the controller)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (
         Adder,
@@ -218,7 +222,7 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     reads_desired = builder.AddSystem(MatrixGain(np.zeros((n, 9))))
     adder = builder.AddSystem(Adder(3, n))
     hold = builder.AddSystem(ZeroOrderHold(period, n))
-    split = builder.AddSystem(Demultiplexer([3, 6, 1]))
+    split = builder.AddSystem(Demultiplexer(list(OUTPUTS.values())))
     builder.Connect(replay.get_output_port(), adder.get_input_port(0))
     builder.Connect(reads_state.get_output_port(), adder.get_input_port(1))
     builder.Connect(reads_desired.get_output_port(), adder.get_input_port(2))
@@ -226,7 +230,7 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     builder.Connect(hold.get_output_port(), split.get_input_port())
     builder.ExportInput(reads_state.get_input_port(), "estimated_state")
     builder.ExportInput(reads_desired.get_input_port(), "desired_trajectory")
-    for i, name in enumerate(("actuation", "tracking_error", "condition_number")):
+    for i, name in enumerate(OUTPUTS):
         builder.ExportOutput(split.get_output_port(i), name)
     return builder.Build()
 
@@ -234,7 +238,7 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
 def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-3):
     """A Python LeafSystem with the controller's ports that makes, at every tick, the pydrake
     calls the decoupling law cannot do without (both inputs, SetPositionsAndVelocities into its
-    own plant context, the five plant queries, three discrete groups written) and no
+    own plant context, the five plant queries, four discrete groups written) and no
     arithmetic; it holds the replayed torques. What any Python controller of this law costs."""
     from pydrake.multibody.tree import JacobianWrtVariable
     from pydrake.systems.framework import LeafSystem
@@ -249,17 +253,17 @@ def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-
             self._E, self._W = end_effector_frame(self._plant), self._plant.world_frame()
             self._x = self.DeclareVectorInputPort("estimated_state", 19)
             self._d = self.DeclareVectorInputPort("desired_trajectory", 9)
-            self._held = [self.DeclareDiscreteState(n) for n in (3, 6, 1)]
-            # The replayed (u, [e; ė], cond) of every tick, split once here, so that the
+            self._held = [self.DeclareDiscreteState(n) for n in OUTPUTS.values()]
+            # The replayed (u, [e; ė], cond, σ_min) of every tick, split once here, so that the
             # update's own Python is one index (the stand-in should cost only its calls).
             self._replay = [
-                (values[:3, k].copy(), values[3:9, k].copy(), values[9:, k].copy())
+                (values[:3, k].copy(), values[3:9, k].copy(), values[9:10, k].copy(),
+                 values[10:, k].copy())
                 for k in range(values.shape[1])
-            ]
+            ]  # fmt: skip
             self._last = values.shape[1] - 1
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-            names = ("actuation", "tracking_error", "condition_number")
-            for name, index in zip(names, self._held, strict=True):
+            for name, index in zip(OUTPUTS, self._held, strict=True):
                 self.DeclareStateOutputPort(name, index)
 
         def _update(self, context, discrete_state):
@@ -272,11 +276,12 @@ def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-
             plant.CalcBiasTranslationalAcceleration(pc, JacobianWrtVariable.kV, E, p, W, W)
             plant.CalcMassMatrix(pc)
             plant.CalcBiasTerm(pc)
-            u, err, cond = self._replay[min(round(context.get_time() / period), self._last)]
-            held_u, held_err, held_cond = self._held
+            u, err, cond, sigma = self._replay[min(round(context.get_time() / period), self._last)]
+            held_u, held_err, held_cond, held_sigma = self._held
             discrete_state.set_value(held_u, u)
             discrete_state.set_value(held_err, err)
             discrete_state.set_value(held_cond, cond)
+            discrete_state.set_value(held_sigma, sigma)
 
     return PythonMinimum()
 
@@ -360,12 +365,15 @@ def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
     sys.path.insert(0, str(ROOT / "tests"))
     import paper_reference as pr
 
+    from ffsat_drake.plant import JOINT_NAMES
     from ffsat_drake.simulation import simulate
 
     scenario = _scenario(duration, mode, scenario_id=0)
     kp, kd = float(scenario.controller.kp), float(scenario.controller.kd)
-    r, w = scenario.trajectory.radius, scenario.trajectory.omega
-    center = np.asarray(scenario.trajectory.center)
+    circle = scenario.robot.end_effectors[0].trajectory  # the paper's one end effector
+    assert circle.normal == [0.0, 0.0, 1.0]  # v_cmd below: the circle in the XY plane
+    r, w = circle.radius, circle.omega
+    center = np.asarray(circle.center)
     h = scenario.controller.period
     rng = np.random.default_rng(scenario.seed)
 
@@ -407,7 +415,8 @@ def scipy_baseline(*, mode: str, duration: float, repeat: int) -> dict:
         return np.array(path), nfev
 
     z0 = np.zeros(18)
-    z0[6:9] = scenario.robot.initial_joint_positions
+    positions = scenario.robot.initial_joint_positions  # by joint name; not named: 0
+    z0[6:9] = [positions.get(name, 0.0) for name in JOINT_NAMES]
     t_log = np.arange(0.0, duration - 1e-12, scenario.log_period)
     walls = []
     for _ in range(repeat):
@@ -810,7 +819,7 @@ def main(argv=None) -> int:
         for mode in ("continuous", "sampled")
     }
     m["controller_us"]["drake_calls"] = drake_calls_us(n=n, repeat=repeat + 2)
-    stand_in = python_minimum(times=np.zeros(1), values=np.zeros((10, 1)))
+    stand_in = python_minimum(times=np.zeros(1), values=np.zeros((sum(OUTPUTS.values()), 1)))
     m["controller_us"]["python_minimum"] = controller_evaluation_us(
         "sampled", n=n, repeat=repeat + 2, controller=stand_in
     )

@@ -25,8 +25,10 @@ def _npz_differences(a: Path, b: Path) -> list[str]:
         keys = (set(x.files) | set(y.files)) - {"meta"}
         out = []
         for key in sorted(keys):
-            if key not in x.files or key not in y.files:
-                out.append(f"{a.name}: {key} only in one of them")
+            if key not in x.files:
+                print(f"{a.name}: {key} is new in AFTER (not compared)")
+            elif key not in y.files:
+                out.append(f"{a.name}: {key} is missing from AFTER")
             elif x[key].shape != y[key].shape or not np.array_equal(x[key], y[key]):
                 out.append(f"{a.name}: {key} differs")
         return out

@@ -84,24 +84,17 @@ def start_meshcat(*, port: int | None = None) -> Meshcat:
 
 
 def framing_points(scenario: Scenario) -> np.ndarray:
-    """Points (N, 3) [m] the view must hold: one lap of the desired circle, and the base, joint
-    and end-effector origins at the scenario's initial pose."""
-    from ffsat_drake.plant import (
-        BASE_BODY,
-        JOINT_NAMES,
-        end_effector_frame,
-        make_satellite_plant,
-        set_default_joint_angles,
-    )
+    """Points (N, 3) [m] the view must hold: one lap of every desired path, and the origins of
+    every body and end-effector frame at the scenario's initial pose."""
+    from ffsat_drake.plant import robot_bodies
+    from ffsat_drake.simulation import make_robot_plant
 
-    plant = make_satellite_plant(model_file=scenario.robot.model_file or None)
-    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
+    plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
-    frames = [plant.GetBodyByName(BASE_BODY).body_frame()]
-    frames += [plant.GetJointByName(name).frame_on_child() for name in JOINT_NAMES]
-    frames.append(end_effector_frame(plant))
+    frames = [body.body_frame() for body in robot_bodies(plant)]
+    frames += [plant.GetFrameByName(e.frame) for e in scenario.robot.end_effectors]
     bodies = np.array([f.CalcPoseInWorld(context).translation() for f in frames])
-    return np.vstack([bodies, desired_path_points(scenario).T])
+    return np.vstack([bodies, *(path.T for path in desired_paths(scenario))])
 
 
 def camera_pose(
@@ -129,18 +122,22 @@ def camera_pose(
     return p_WT + distance * back, p_WT
 
 
-def desired_path_points(scenario: Scenario, *, num_points: int = 361) -> np.ndarray:
-    """One lap of the desired circle (3, num_points) [m], closed (first point = last point)."""
-    from ffsat_drake.simulation import trajectory_source
+def desired_paths(scenario: Scenario, *, num_points: int = 361) -> list[np.ndarray]:
+    """One lap of each end effector's desired circle, (3, num_points) [m] each, closed (first
+    point = last point)."""
+    from ffsat_drake.simulation import circle_source
 
-    return trajectory_source(scenario).lap_positions(num_points).T
+    return [
+        circle_source(e.trajectory).lap_positions(num_points).T
+        for e in scenario.robot.end_effectors
+    ]
 
 
 def draw_scene_extras(meshcat: Meshcat, scenario: Scenario) -> None:
-    """The desired path as a red line, and the camera framed on the satellite and the path."""
-    meshcat.SetLine(
-        DESIRED_PATH, desired_path_points(scenario), line_width=3.0, rgba=Rgba(0.85, 0.1, 0.1, 1)
-    )
+    """Every desired path as a red line, and the camera framed on the robot and the paths."""
+    for i, points in enumerate(desired_paths(scenario)):
+        path = DESIRED_PATH if i == 0 else f"{DESIRED_PATH}_{i}"
+        meshcat.SetLine(path, points, line_width=3.0, rgba=Rgba(0.85, 0.1, 0.1, 1))
     p_WC, p_WT = camera_pose(framing_points(scenario))
     meshcat.SetCameraPose(p_WC, p_WT)
 
@@ -170,7 +167,7 @@ def record_animation(
     if not (math.isfinite(frame_rate) and frame_rate > 0):
         raise ValueError(f"frame_rate = {frame_rate!r}; must be a finite number > 0 [1/s]")
     meshcat = meshcat or start_meshcat()
-    meshcat.Delete(DESIRED_PATH)  # the visualiser replaces its own /drake/visualizer
+    meshcat.Delete(DESIRED_PATH.rsplit("/", 1)[0])  # our paths; the visualiser replaces its own
     meshcat.DeleteRecording()
     params = MeshcatVisualizerParams(publish_period=1 / frame_rate)
     added = {}

@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ffsat_drake.config import COMPENSATIONS
+from ffsat_drake.config import COMPENSATIONS, ROBOTS
 
 #: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT).
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -57,10 +57,17 @@ def _common_options(*, out: str) -> argparse.ArgumentParser:
         "scenario's, none as in the paper)",
     )
     parser.add_argument(
+        "--robot",
+        choices=list(ROBOTS),
+        help="a shipped robot to run the scenarios on (default: paper, the paper's 3R "
+        "satellite); a --config file applies over it",
+    )
+    parser.add_argument(
         "--config",
         type=Path,
         metavar="FILE.yaml",
-        help="YAML file whose scenarios extend or override the paper's (see README)",
+        help="YAML file whose scenarios extend or override the paper's (see README); give "
+        "your own robot here",
     )
     parser.add_argument(
         "--out", type=Path, default=Path(out), metavar="DIR", help=f"output folder ({out})"

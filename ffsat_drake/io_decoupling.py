@@ -1,16 +1,28 @@
-"""The paper's input-output decoupling (feedback-linearising) controller, eqs. (28)-(39).
+"""The paper's input-output decoupling (feedback-linearising) controller, eqs. (28)-(39), for any
+free-floating robot and any stack of end-effector tasks (``tasks``).
 
-The end-effector position y = p_WE obeys ÿ = F + Ḡ u (eqs. 34-36); the law u = Ḡ⁻¹(v - F)
-(eq. 37) turns it into ÿ = v (eq. 38), and v = ÿ_d - Kd ė - Kp e (eq. 39) makes the error obey
-ë + Kd ė + Kp e = 0. All terms come from the controller's own copy of the plant, in Drake's
-generalized velocities v (base angular and translational velocity in world, then joint rates).
+The outputs y (m of them: end-effector positions, or poses) obey ÿ = F + Ḡ u with
+Ḡ = J M⁻¹ B (m x n, n actuated joints; eqs. 34-36). The law makes ÿ = v (eq. 38), and
+v = ÿ_d - Kd ė - Kp e (eq. 39) makes the error obey ë + Kd ė + Kp e = 0:
+
+- n = m (the paper): u = Ḡ⁻¹(v - F) (eq. 37);
+- n > m: u = Ḡ#(v - F) + (I - Ḡ#Ḡ) u₀ with the dynamically consistent inverse
+  Ḡ# = W⁻¹Ḡᵀ(ḠW⁻¹Ḡᵀ)⁻¹, W = BᵀM⁻¹B (the least acceleration energy; Khatib's for B = I), and a
+  null-space torque u₀ = -k W⁻¹(q̇_r - q̇_ref) that leaves ÿ unchanged: ``"damp_joints"``
+  (q̇_ref = 0) damps the internal motion at the rate k; ``"base_rate"`` servos the joints
+  towards the rate q̇_ref that gives the same task velocity with the least base angular
+  velocity (zero momentum assumed; :func:`decoupling_law.general_law`);
+- n < m: refused (the task needs more outputs than the robot has joints).
+
+All terms come from the controller's own copy of the plant, in Drake's generalized velocities
+(base angular and translational velocity in world, then the joint rates).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
-import numba
 import numpy as np
 import numpy.typing as npt
 from pydrake.common.value import AbstractValue
@@ -18,15 +30,22 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
-from ffsat_drake.plant import check_plant, end_effector_frame, joint_position_indices
+from ffsat_drake.decoupling_law import general_law, rotation_error_into, square_law_3
+from ffsat_drake.plant import (
+    ModelError,
+    base_velocity_indices,
+    check_plant,
+    joint_position_indices,
+)
+from ffsat_drake.tasks import PAPER_TASKS, Task, desired_size, num_outputs
 from ffsat_drake.util import check_number
 
 PAPER_KP = 10.0
 PAPER_KD = 50.0
 MODES = ("continuous", "sampled")
-DESIRED_TRAJECTORY_SIZE = 9  # y_d, ẏ_d, ÿ_d, world frame.
-TRACKING_ERROR_SIZE = 6  # e, ė.
-_NY = 3  # The output y = p_WE.
+NULL_SPACE_MODES = ("damp_joints", "base_rate")
+DESIRED_TRAJECTORY_SIZE = 9  # the paper's: y_d, ẏ_d, ÿ_d, world frame.
+TRACKING_ERROR_SIZE = 6  # the paper's: e, ė.
 _KV = JacobianWrtVariable.kV
 
 
@@ -35,13 +54,14 @@ class SingularityError(RuntimeError):
     singularity), or the law produced a non-finite value: the torque would be meaningless."""
 
 
-def gain_matrix(value: npt.ArrayLike, *, name: str = "gain") -> np.ndarray:
-    """A gain as its 3x3 symmetric positive-definite matrix, from a positive number, 3 positive
-    numbers (the diagonal) or a 3x3 SPD matrix; ValueError naming ``name`` and the value
-    otherwise. The one check of gains: the controller's arguments and the scenario files."""
+def gain_matrix(value: npt.ArrayLike, *, name: str = "gain", size: int = 3) -> np.ndarray:
+    """A gain as its ``size`` x ``size`` symmetric positive-definite matrix (one row per task
+    output), from a positive number, ``size`` positive numbers (the diagonal) or a
+    ``size`` x ``size`` SPD matrix; ValueError naming ``name`` and the value otherwise. The one
+    check of gains: the controller's arguments and the scenario files."""
     allowed = (
-        "expected a positive number, a list of 3 positive numbers (the diagonal), or a 3x3 "
-        "symmetric positive-definite matrix"
+        f"expected a positive number, a list of {size} positive numbers (the diagonal, one per "
+        f"task output), or a {size}x{size} symmetric positive-definite matrix"
     )
     shown = value.tolist() if isinstance(value, np.ndarray) else value
 
@@ -54,14 +74,14 @@ def gain_matrix(value: npt.ArrayLike, *, name: str = "gain") -> np.ndarray:
         K = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise fail("is not numeric") from None
-    if K.shape not in ((), (_NY,), (_NY, _NY)):
+    if K.shape not in ((), (size,), (size, size)):
         raise fail(f"has shape {K.shape}")
     if not np.all(np.isfinite(K)):
         raise fail("is not finite")
     if K.ndim < 2:
         if np.any(K <= 0):
             raise fail("is not positive")
-        return np.diag(np.broadcast_to(K, (_NY,))).astype(float)
+        return np.diag(np.broadcast_to(K, (size,))).astype(float)
     if not np.allclose(K, K.T, rtol=0.0, atol=1e-12 * np.abs(K).max()):
         raise fail("is not symmetric")
     K = 0.5 * (K + K.T)
@@ -71,8 +91,18 @@ def gain_matrix(value: npt.ArrayLike, *, name: str = "gain") -> np.ndarray:
     return K
 
 
+def check_task_count(num_outputs: int, num_actuators: int) -> None:
+    """ModelError (a ValueError) when the robot has fewer actuated joints than the task has
+    outputs."""
+    if num_actuators < num_outputs:
+        raise ModelError(
+            f"the task needs {num_outputs} outputs, the robot has {num_actuators} actuated "
+            "joints; input-output decoupling needs at least as many joints as outputs"
+        )
+
+
 class InputOutputDecouplingController(LeafSystem):
-    """Input-output decoupling of the end-effector position (eqs. 28-39 of the paper).
+    """Input-output decoupling of the stacked end-effector outputs (eqs. 28-39 of the paper).
 
     .. pydrake_system::
 
@@ -84,51 +114,60 @@ class InputOutputDecouplingController(LeafSystem):
         - actuation
         - tracking_error
         - condition_number
+        - min_singular_value
 
     ``estimated_state`` is the plant state x = [q; v] the controller believes (size
-    ``plant.num_multibody_states()``); ``desired_trajectory`` is [y_d; ẏ_d; ÿ_d] (9, world frame).
-    ``actuation`` is u (``plant.num_actuators()``); ``tracking_error`` is [e; ė] with
-    e = y - y_d as seen from ``estimated_state`` (6); ``condition_number`` is cond₂(Ḡ) (1).
+    ``plant.num_multibody_states()``); ``desired_trajectory`` is each task's block in turn
+    (``tasks.DESIRED_SIZES``; the paper's one position task: [y_d; ẏ_d; ÿ_d], 9, world frame).
+    ``actuation`` is u (``plant.num_actuators()``); ``tracking_error`` is [e; ė] (2m) as seen
+    from ``estimated_state``; ``condition_number`` is cond₂(Ḡ) = σ_max/σ_min and
+    ``min_singular_value`` σ_min(Ḡ) (1 each).
 
-    With y = p_WE, ẏ = J v, ÿ = J v̇ + J̇v and v̇ = M⁻¹(B u - C v) (zero gravity),
-    ÿ = F + Ḡ u with F = J̇v - J M⁻¹ C v and Ḡ = J M⁻¹ B (eq. 36); the law is
-    u = Ḡ⁻¹(ÿ_d - Kd ė - Kp e - F) (eqs. 37, 39).
+    With y the stacked outputs, ẏ = J v, ÿ = J v̇ + J̇v and v̇ = M⁻¹(B u - C v) (zero gravity),
+    ÿ = F + Ḡ u with F = J̇v - J M⁻¹ C v and Ḡ = J M⁻¹ B (eq. 36).
 
     Modes: ``"continuous"`` (the paper's ideal: outputs follow the current inputs, computed once
     per change of either input, not when only time changes) or ``"sampled"`` (zero-order hold:
-    u, [e; ė] and cond are three discrete state groups, refreshed from the inputs at
+    u, [e; ė], cond and σ_min are four discrete state groups, refreshed from the inputs at
     initialization and every ``control_period`` seconds, offset 0, and output as they are).
 
-    cond₂(Ḡ) = σ_max/σ_min is computed in closed form (:func:`_decoupling_law`), to the accuracy of
-    an SVD except where two singular values of Ḡ nearly coincide (then ≲ 1e-8 relative).
+    For the paper's shape (n = m = 3) the law is the closed form of :func:`square_law_3`; any
+    other shape uses :func:`general_law` (LAPACK).
 
     Raises SingularityError (from the output evaluation or the discrete update, hence from
-    Simulator.AdvanceTo) when cond(Ḡ) exceeds ``max_condition_number`` or anything is not
-    finite, rather than output a meaningless torque. Sampled mode checks only at the ticks:
-    close to a singularity the held torque can carry the arm across the ill-conditioned band
-    within one period, so use a lower ``max_condition_number`` there if the path may come near
-    one. A sampled controller's outputs read zeros until its initialization event has run
-    (Simulator.Initialize does that).
+    Simulator.AdvanceTo) when cond(Ḡ) exceeds ``max_condition_number``, σ_min(Ḡ) falls below
+    ``min_singular_value``, or anything is not finite, rather than output a meaningless
+    torque. Sampled mode checks only at the ticks. A sampled controller's outputs read zeros
+    until its initialization event has run (Simulator.Initialize does that).
     """
 
     def __init__(
         self,
         *,
         plant: MultibodyPlant,
+        tasks: Sequence[Task] = PAPER_TASKS,
         kp: npt.ArrayLike = PAPER_KP,
         kd: npt.ArrayLike = PAPER_KD,
         mode: str = "continuous",
         control_period: float = 1e-3,
         max_condition_number: float = 1e4,
+        min_singular_value: float = 0.0,
+        null_space: str = "damp_joints",
+        null_space_gain: float = 1.0,
     ):
         """Args:
         plant: a finalised continuous MultibodyPlant, the controller's own model (keep it
             alive; do not share the one being simulated if you change either).
-        kp, kd: position and velocity gains (eq. 39): a positive scalar, 3 positive diagonal
-            entries, or a 3x3 symmetric positive-definite matrix.
+        tasks: what to track, stacked in this order (default: the paper's end-effector
+            position).
+        kp, kd: position and velocity gains (eq. 39), per task output: a positive scalar, m
+            positive diagonal entries, or an m x m symmetric positive-definite matrix.
         mode: "continuous" or "sampled".
         control_period: the zero-order-hold period [s] in sampled mode (> 0).
         max_condition_number: the largest cond(Ḡ) accepted (> 1).
+        min_singular_value: the smallest σ_min(Ḡ) accepted (>= 0; 0 = no such check).
+        null_space: for n > m, "damp_joints" or "base_rate" (the module docstring).
+        null_space_gain: k [1/s] (>= 0), the rate of the null-space servo.
         """
         super().__init__()
         check_plant(plant)
@@ -137,45 +176,71 @@ class InputOutputDecouplingController(LeafSystem):
                 f"plant has time_step = {plant.time_step()}; expected a continuous plant "
                 "(time_step = 0) as the controller's model"
             )
-        if plant.num_actuators() != _NY:
-            raise ValueError(
-                f"plant has {plant.num_actuators()} actuators; input-output decoupling of the "
-                f"{_NY}-dimensional end-effector position needs exactly {_NY}"
-            )
+        tasks = tuple(tasks)
+        if not tasks or not all(isinstance(task, Task) for task in tasks):
+            raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
+        m, nu = num_outputs(tasks), plant.num_actuators()
+        check_task_count(m, nu)
         if mode not in MODES:
             raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
+        if null_space not in NULL_SPACE_MODES:
+            raise ValueError(f"null_space = {null_space!r}; expected one of {NULL_SPACE_MODES}")
         check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
         check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
+        check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
+        check_number("null_space_gain", null_space_gain, minimum=0.0, inclusive=True, unit=" 1/s")
         self._plant = plant
-        self._Kp = gain_matrix(kp, name="kp")
-        self._Kd = gain_matrix(kd, name="kd")
+        self._tasks = tasks
+        self._Kp = gain_matrix(kp, name="kp", size=m)
+        self._Kd = gain_matrix(kd, name="kd", size=m)
         self._K = np.hstack([self._Kp, self._Kd])  # v_cmd = ÿ_d - K [e; ė].
         self._mode = mode
         self._control_period = float(control_period)
         self._max_condition_number = float(max_condition_number)
+        self._min_singular_value = float(min_singular_value)
+        self._null_space = null_space
+        # [k, base_rate?] for general_law.
+        self._null_gains = np.array([null_space_gain, float(null_space == "base_rate")])
 
         self._B = plant.MakeActuationMatrix()
-        self._frame_E = end_effector_frame(plant)
+        self._frames = [plant.GetFrameByName(task.frame) for task in tasks]
         self._frame_W = plant.world_frame()
         self._p_EoE = np.zeros((3, 1))
         self._q_r_indices = joint_position_indices(plant)
+        self._base_v = base_velocity_indices(plant)
+        self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
+        # Where each task's rows and desired block are: (row, block start, frame, pose?), and
+        # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
+        self._layout, gather, zero_rows, row, start = [], np.zeros((3, m), dtype=int), [], 0, 0
+        for task, frame in zip(tasks, self._frames, strict=True):
+            pose = task.kind == "pose"
+            self._layout.append((row, start, frame, pose))
+            for part in range(3):  # y_d, ẏ_d, ÿ_d
+                gather[part, row : row + 3] = start + 3 * part + np.arange(3)
+                if pose:  # (0, ω_d, α_d)
+                    gather[part, row + 3 : row + 6] = start + 15 + 3 * part + np.arange(3)
+            if pose:
+                zero_rows += range(row + 3, row + 6)
+            row, start = row + task.size, start + (24 if pose else 9)
+        self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
         nx = plant.num_multibody_states()
-        nu = plant.num_actuators()
+        error_size = 2 * m
+        self._sizes = (nu, error_size, 1, 1)
 
         self._estimated_state_input = self.DeclareVectorInputPort("estimated_state", nx)
         self._desired_trajectory_input = self.DeclareVectorInputPort(
-            "desired_trajectory", DESIRED_TRAJECTORY_SIZE
+            "desired_trajectory", desired_size(tasks)
         )
 
-        # The controller's own plant context and its [u, e, ė, cond] result, one pair per root
-        # context (as Drake's C++ InverseDynamics keeps its plant context). Continuous mode
-        # computes it here, once per change of either input (not when only time changes);
+        # The controller's own plant context and its [u, e, ė, cond, σ_min] result, one pair
+        # per root context (as Drake's C++ InverseDynamics keeps its plant context). Continuous
+        # mode computes it here, once per change of either input (not when only time changes);
         # sampled mode computes into it from the update event, so it is scratch there.
         self._workspace_cache = self.DeclareCacheEntry(
-            "the plant context at the estimated state and u, e, edot, cond(Gbar)",
+            "the plant context at the estimated state and u, e, edot, cond, sigma_min of Gbar",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(
-                    _Workspace(plant.CreateDefaultContext(), nu + TRACKING_ERROR_SIZE + 1)
+                    _Workspace(plant.CreateDefaultContext(), self._sizes, m)
                 ),
                 calc=self._calc_result if mode == "continuous" else lambda context, value: None,
             ),
@@ -186,35 +251,34 @@ class InputOutputDecouplingController(LeafSystem):
             ),
         )
 
+        names = ("actuation", "tracking_error", "condition_number", "min_singular_value")
         if mode == "continuous":
             source = {self._workspace_cache.ticket()}
-            self._actuation_output = self.DeclareVectorOutputPort(
-                "actuation", nu, self._calc_actuation, prerequisites_of_calc=source
-            )
-            self._tracking_error_output = self.DeclareVectorOutputPort(
-                "tracking_error",
-                TRACKING_ERROR_SIZE,
-                self._calc_error,
-                prerequisites_of_calc=source,
-            )
-            self._condition_number_output = self.DeclareVectorOutputPort(
-                "condition_number", 1, self._calc_cond, prerequisites_of_calc=source
-            )
+            ports = [
+                self.DeclareVectorOutputPort(
+                    name, size, self._output_calc(part), prerequisites_of_calc=source
+                )
+                for part, (name, size) in enumerate(zip(names, self._sizes, strict=True))
+            ]
         else:
-            # The hold: u, [e; ė] and cond are three discrete state groups, sampled by one
-            # update at initialization and every period; the outputs are the groups themselves
-            # (state output ports: no Python runs when the plant reads the torque).
-            self._held = [self.DeclareDiscreteState(size) for size in (nu, TRACKING_ERROR_SIZE, 1)]
+            # The hold: the four parts are discrete state groups, sampled by one update at
+            # initialization and every period; the outputs are the groups themselves (state
+            # output ports: no Python runs when the plant reads the torque).
+            self._held = [self.DeclareDiscreteState(size) for size in self._sizes]
             self.DeclareInitializationDiscreteUpdateEvent(self._calc_held_update)
             self.DeclarePeriodicDiscreteUpdateEvent(
                 period_sec=self._control_period, offset_sec=0.0, update=self._calc_held_update
             )
-            self._actuation_output, self._tracking_error_output, self._condition_number_output = (
+            ports = [
                 self.DeclareStateOutputPort(name, index)
-                for name, index in zip(
-                    ("actuation", "tracking_error", "condition_number"), self._held, strict=True
-                )
-            )
+                for name, index in zip(names, self._held, strict=True)
+            ]
+        (
+            self._actuation_output,
+            self._tracking_error_output,
+            self._condition_number_output,
+            self._min_singular_value_output,
+        ) = ports
 
     # Accessors.
     def get_estimated_state_input_port(self):
@@ -232,14 +296,21 @@ class InputOutputDecouplingController(LeafSystem):
     def get_condition_number_output_port(self):
         return self._condition_number_output
 
+    def get_min_singular_value_output_port(self):
+        return self._min_singular_value_output
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        return self._tasks
+
     @property
     def kp(self) -> np.ndarray:
-        """Kp as a 3x3 matrix (a copy)."""
+        """Kp as an m x m matrix (a copy)."""
         return self._Kp.copy()
 
     @property
     def kd(self) -> np.ndarray:
-        """Kd as a 3x3 matrix (a copy)."""
+        """Kd as an m x m matrix (a copy)."""
         return self._Kd.copy()
 
     @property
@@ -254,13 +325,65 @@ class InputOutputDecouplingController(LeafSystem):
     def max_condition_number(self) -> float:
         return self._max_condition_number
 
+    def calc_law(self, estimated_state: npt.ArrayLike, desired_trajectory: npt.ArrayLike) -> dict:
+        """The law at one input pair, outside a simulation (for analysis and tests):
+        {"u", "e", "e_dot", "G" (Ḡ, m x n), "cond", "sigma_min"}, copies. Raises
+        SingularityError as the ports would."""
+        context = self.CreateDefaultContext()
+        self._estimated_state_input.FixValue(context, np.asarray(estimated_state, dtype=float))
+        self._desired_trajectory_input.FixValue(
+            context, np.asarray(desired_trajectory, dtype=float)
+        )
+        workspace = _Workspace(self._plant.CreateDefaultContext(), self._sizes, self._Kp.shape[0])
+        self._compute(context, workspace)
+        m = self._Kp.shape[0]
+        return {
+            "u": workspace.u.copy(),
+            "e": workspace.error[:m].copy(),
+            "e_dot": workspace.error[m:].copy(),
+            "G": workspace.G.copy(),
+            "cond": float(workspace.cond[0]),
+            "sigma_min": float(workspace.sigma_min[0]),
+        }
+
     # Calculations.
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
         """The continuous mode's cache entry calculation."""
         self._compute(context, value.get_mutable_value())
 
+    def _task_terms(self, plant_context: Context, desired: np.ndarray, workspace: _Workspace):
+        """Fills the workspace's y, [y_d; ẏ_d; ÿ_d], J and J̇v, stacked over the tasks, for
+        :func:`general_law`; a pose task's orientation rows hold e_R as y with y_d = 0,
+        ẏ_d = ω_d, ÿ_d = α_d."""
+        plant, W, p, p3, kV = self._plant, self._frame_W, self._p_EoE, self._p_EoE[:, 0], _KV
+        y, J, Jdot_v = workspace.y, workspace.J, workspace.Jdot_v
+        np.take(desired, self._gather, out=workspace.stacked_desired)
+        workspace.stacked_desired[self._zero_rows] = 0.0
+        for row, start, frame, pose in self._layout:
+            if not pose:
+                y[row : row + 3] = plant.CalcPointsPositions(plant_context, frame, p, W)[:, 0]
+                J[row : row + 3] = plant.CalcJacobianTranslationalVelocity(
+                    plant_context, kV, frame, p, W, W
+                )
+                Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
+                    plant_context, kV, frame, p, W, W
+                )[:, 0]
+                continue
+            X_WE = plant.CalcRelativeTransform(plant_context, W, frame)
+            y[row : row + 3] = X_WE.translation()
+            rotation_error_into(
+                X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
+            )
+            J_s = plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, p3, W, W)
+            J[row : row + 3] = J_s[3:]
+            J[row + 3 : row + 6] = J_s[:3]
+            A = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, p3, W, W)
+            Jdot_v[row : row + 3] = A.translational()
+            Jdot_v[row + 3 : row + 6] = A.rotational()
+
     def _compute(self, context: Context, workspace: _Workspace) -> None:
-        """Computes [u, e, ė, cond(Ḡ)] (eqs. 28-39) from the two inputs into ``workspace``."""
+        """Computes [u, e, ė, cond(Ḡ), σ_min(Ḡ)] (eqs. 28-39) from the two inputs into
+        ``workspace``."""
         x = self._estimated_state_input.Eval(context)
         # Drake aborts on a non-finite state; a sum is non-finite iff an entry is (sum of a list:
         # cheaper than numpy's reductions at this size).
@@ -268,38 +391,62 @@ class InputOutputDecouplingController(LeafSystem):
             self._raise(context, x, f"non-finite estimated state {x.tolist()}")
         desired = self._desired_trajectory_input.Eval(context)
         plant, plant_context = self._plant, workspace.plant_context
-        frame_E, frame_W, p_EoE, kV = self._frame_E, self._frame_W, self._p_EoE, _KV
         plant.SetPositionsAndVelocities(plant_context, x)
-        checked = _decoupling_law(
-            x,
-            desired,
-            plant.CalcPointsPositions(plant_context, frame_E, p_EoE, frame_W),
-            plant.CalcJacobianTranslationalVelocity(
-                plant_context, kV, frame_E, p_EoE, frame_W, frame_W
-            ),
-            plant.CalcBiasTranslationalAcceleration(
-                plant_context, kV, frame_E, p_EoE, frame_W, frame_W
-            ),
-            plant.CalcMassMatrix(plant_context),
-            plant.CalcBiasTerm(plant_context),
-            self._K,
-            self._B,
-            workspace.result,
-            workspace.G,
-        )
-        if not checked <= self._max_condition_number:  # too large, or something is NaN
+        if self._paper_shape:
+            frame_E, frame_W, p_EoE, kV = self._frames[0], self._frame_W, self._p_EoE, _KV
+            checked = square_law_3(
+                x,
+                desired,
+                plant.CalcPointsPositions(plant_context, frame_E, p_EoE, frame_W),
+                plant.CalcJacobianTranslationalVelocity(
+                    plant_context, kV, frame_E, p_EoE, frame_W, frame_W
+                ),
+                plant.CalcBiasTranslationalAcceleration(
+                    plant_context, kV, frame_E, p_EoE, frame_W, frame_W
+                ),
+                plant.CalcMassMatrix(plant_context),
+                plant.CalcBiasTerm(plant_context),
+                self._K,
+                self._B,
+                workspace.result,
+                workspace.G,
+            )
+        else:
+            self._task_terms(plant_context, desired, workspace)
+            checked = general_law(
+                x,
+                workspace.y,
+                workspace.stacked_desired,
+                workspace.J,
+                workspace.Jdot_v,
+                plant.CalcMassMatrix(plant_context),
+                plant.CalcBiasTerm(plant_context),
+                self._K,
+                self._B,
+                self._base_v,
+                self._null_gains,
+                workspace.result,
+                workspace.G,
+            )
+        sigma_min = workspace.sigma_min[0]
+        if not (checked <= self._max_condition_number and sigma_min >= self._min_singular_value):
             cond = workspace.cond[0]
             if cond > self._max_condition_number:
                 what = (
                     f"dynamic singularity: cond(Gbar) = {cond:.6g} exceeds "
                     f"max_condition_number = {self._max_condition_number:.6g}"
                 )
+            elif sigma_min < self._min_singular_value:
+                what = (
+                    f"dynamic singularity: sigma_min(Gbar) = {sigma_min:.6g} is below "
+                    f"min_singular_value = {self._min_singular_value:.6g}"
+                )
             elif not np.isfinite(workspace.G).all():
                 what = f"non-finite Gbar = {workspace.G.tolist()}"
             else:
                 what = (
-                    f"non-finite result [u, e, edot, cond(Gbar)] = {workspace.result.tolist()} "
-                    f"(desired trajectory {desired.tolist()})"
+                    f"non-finite result [u, e, edot, cond, sigma_min] = "
+                    f"{workspace.result.tolist()} (desired trajectory {desired.tolist()})"
                 )
             self._raise(context, x, what)
 
@@ -307,164 +454,40 @@ class InputOutputDecouplingController(LeafSystem):
         q_r = x[self._q_r_indices]
         raise SingularityError(
             f"InputOutputDecouplingController at t = {context.get_time():.9g} s: {what}; "
-            f"estimated joint angles q_r = [{', '.join(f'{angle:.6f}' for angle in q_r)}] rad"
+            f"estimated joint positions q_r = [{', '.join(f'{p:.6f}' for p in q_r)}]"
         )
 
-    def _calc_actuation(self, context, output) -> None:
-        output.SetFromVector(self._workspace_cache.Eval(context).u)
+    def _output_calc(self, part: int):
+        def calc(context, output) -> None:
+            output.SetFromVector(self._workspace_cache.Eval(context).parts[part])
 
-    def _calc_error(self, context, output) -> None:
-        output.SetFromVector(self._workspace_cache.Eval(context).error)
-
-    def _calc_cond(self, context, output) -> None:
-        output.SetFromVector(self._workspace_cache.Eval(context).cond)
+        return calc
 
     def _calc_held_update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        """The zero-order hold: samples u, [e; ė] and cond from the current inputs."""
+        """The zero-order hold: samples the four parts from the current inputs."""
         workspace = self._workspace_cache.Eval(context)  # scratch: no prerequisites
         self._compute(context, workspace)
-        u, err, cond = self._held
-        discrete_state.set_value(u, workspace.u)
-        discrete_state.set_value(err, workspace.error)
-        discrete_state.set_value(cond, workspace.cond)
+        for index, part in zip(self._held, workspace.parts, strict=True):
+            discrete_state.set_value(index, part)
 
 
 class _Workspace:
-    """A controller's per-context cache value: its plant context, the result [u, e, ė, cond]
-    with a view of each part, and Ḡ (for the error message)."""
+    """A controller's per-context cache value: its plant context, the result
+    [u, e, ė, cond, σ_min] with a view of each part, and Ḡ (for the error message)."""
 
-    def __init__(self, plant_context: Context, size: int):
+    def __init__(self, plant_context: Context, sizes: tuple[int, ...], m: int):
         self.plant_context = plant_context
-        self.result = np.zeros(size)
-        self.u, self.error, self.cond = np.split(self.result, [_NY, _NY + TRACKING_ERROR_SIZE])
-        self.G = np.zeros((_NY, _NY))
+        self.sizes = sizes
+        self.result = np.zeros(sum(sizes))
+        self.parts = np.split(self.result, np.cumsum(sizes)[:-1])
+        self.u, self.error, self.cond, self.sigma_min = self.parts
+        self.G = np.zeros((m, sizes[0]))
+        nv = plant_context.get_continuous_state().num_v()
+        self.y, self.Jdot_v, self.stacked_desired = np.zeros(m), np.zeros(m), np.zeros(3 * m)
+        self.J = np.zeros((m, nv))
 
     def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
-        clone = _Workspace(self.plant_context.Clone(), self.result.size)
+        clone = _Workspace(self.plant_context.Clone(), self.sizes, self.G.shape[0])
         clone.result[:] = self.result
         clone.G[:] = self.G
         return clone
-
-
-# The law's arithmetic, compiled by numba: in Python (numpy calls on 3- and 9-vectors, or
-# Python floats) it cost ~15 us per evaluation, more than the Drake calls it follows; compiled
-# it is ~1.5 us, call included (benchmarks/RESULTS.md). Compiled on first use and cached on disk.
-
-
-@numba.njit(cache=True)
-def _lambda_max(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float) -> float:
-    """The largest eigenvalue of the symmetric 3x3 matrix [[s00, s01, s02], [., s11, s12],
-    [., ., s22]], in closed form (the trigonometric solution of its characteristic cubic, in
-    the well-scaled form B = (S - qI)/p)."""
-    q = (s00 + s11 + s22) / 3.0
-    a, b, c = s00 - q, s11 - q, s22 - q
-    p = math.sqrt((a * a + b * b + c * c + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12)) / 6.0)
-    if p == 0.0:  # S = qI
-        return q
-    a, b, c, s01, s02, s12 = a / p, b / p, c / p, s01 / p, s02 / p, s12 / p
-    r = 0.5 * (a * (b * c - s12 * s12) - s01 * (s01 * c - s12 * s02) + s02 * (s01 * s12 - b * s02))
-    return q + 2.0 * p * math.cos(math.acos(min(1.0, max(-1.0, r))) / 3.0)
-
-
-@numba.njit(cache=True)
-def _decoupling_law(x, desired, p_WE, J, Jdot_v, M, Cv, K, B, result, G) -> float:
-    """Writes result = [u, e, ė, cond₂(Ḡ)] and G = Ḡ, from the estimated state x = [q; v], the
-    desired [y_d; ẏ_d; ÿ_d], the plant's p_WE (3x1), J (3 x nv), J̇v (3x1), M, C v and B at x,
-    and K = [Kp, Kd]:
-
-        e = [p_WE - y_d; J v - ẏ_d],   w = ÿ_d - K e - J̇v + J M⁻¹ C v,
-        Ḡ = J M⁻¹ B,   u = Ḡ⁻¹ w.
-
-    J M⁻¹ by Cholesky of M (symmetric positive definite); u = adj(Ḡ) w / det(Ḡ) with the
-    cofactors; cond₂(Ḡ) = ‖Ḡ‖₂ ‖Ḡ⁻¹‖₂ from the largest eigenvalues of ḠᵀḠ and of adj adjᵀ
-    (:func:`_lambda_max`): the accuracy of an SVD, O(ε cond), except where the two largest
-    singular values of Ḡ or of Ḡ⁻¹ nearly coincide, where the trigonometric formula loses up
-    to half the digits (measured: at most 4.5e-9 relative). A singular Ḡ gives u = NaN and
-    cond = inf; an M that is not positive definite, NaN everywhere. Returns cond₂(Ḡ), or NaN if
-    any entry of the result is not finite: one comparison checks everything.
-    """
-    n = M.shape[0]
-    nq = x.shape[0] - n
-    L = np.empty((n, n))  # M = L Lᵀ
-    for j in range(n):
-        s = M[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            result[:] = np.nan
-            G[:] = np.nan
-            return np.nan
-        L[j, j] = math.sqrt(s)
-        for i in range(j + 1, n):
-            s = M[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
-    X = np.empty((3, n))  # J M⁻¹, row r by solving L Lᵀ xᵣ = Jᵣᵀ
-    z = np.empty(n)
-    for r in range(3):
-        for i in range(n):
-            s = J[r, i]
-            for k in range(i):
-                s -= L[i, k] * z[k]
-            z[i] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = z[i]
-            for k in range(i + 1, n):
-                s -= L[k, i] * X[r, k]
-            X[r, i] = s / L[i, i]
-    e = result[3:9]
-    w = np.empty(3)
-    for r in range(3):
-        y_dot = 0.0
-        X_Cv = 0.0
-        for i in range(n):
-            y_dot += J[r, i] * x[nq + i]
-            X_Cv += X[r, i] * Cv[i]
-        e[r] = p_WE[r, 0] - desired[r]
-        e[3 + r] = y_dot - desired[3 + r]
-        w[r] = desired[6 + r] - Jdot_v[r, 0] + X_Cv
-        for c in range(3):
-            s = 0.0
-            for i in range(n):
-                s += X[r, i] * B[i, c]
-            G[r, c] = s
-    for r in range(3):
-        for c in range(6):
-            w[r] -= K[r, c] * e[c]
-    a, b, c = G[0, 0], G[0, 1], G[0, 2]
-    d, e_, f = G[1, 0], G[1, 1], G[1, 2]
-    g, h, i = G[2, 0], G[2, 1], G[2, 2]
-    # Cofactors: adj(Ḡ) = Cᵀ.
-    c00, c01, c02 = e_ * i - f * h, f * g - d * i, d * h - e_ * g
-    c10, c11, c12 = c * h - b * i, a * i - c * g, b * g - a * h
-    c20, c21, c22 = b * f - c * e_, c * d - a * f, a * e_ - b * d
-    det = a * c00 + b * c01 + c * c02
-    if det == 0.0:
-        result[0:3] = np.nan
-        result[9] = np.inf
-        return np.nan
-    result[0] = (c00 * w[0] + c10 * w[1] + c20 * w[2]) / det
-    result[1] = (c01 * w[0] + c11 * w[1] + c21 * w[2]) / det
-    result[2] = (c02 * w[0] + c12 * w[1] + c22 * w[2]) / det
-    norm2_G = _lambda_max(
-        a * a + d * d + g * g,
-        a * b + d * e_ + g * h,
-        a * c + d * f + g * i,
-        b * b + e_ * e_ + h * h,
-        b * c + e_ * f + h * i,
-        c * c + f * f + i * i,
-    )
-    norm2_adj = _lambda_max(
-        c00 * c00 + c01 * c01 + c02 * c02,
-        c00 * c10 + c01 * c11 + c02 * c12,
-        c00 * c20 + c01 * c21 + c02 * c22,
-        c10 * c10 + c11 * c11 + c12 * c12,
-        c10 * c20 + c11 * c21 + c12 * c22,
-        c20 * c20 + c21 * c21 + c22 * c22,
-    )
-    result[9] = math.sqrt(norm2_G * norm2_adj) / abs(det)
-    for value in result:
-        if not math.isfinite(value):
-            return np.nan
-    return result[9]

@@ -1,30 +1,45 @@
-"""The free-floating satellite plant: model loading, zero gravity, names, and the state helpers
-(Euler angles, centre of mass, momentum) that every other module uses.
+"""The free-floating robot plant: model loading (SDFormat or URDF), zero gravity, the checks a
+model must pass, the robot's joints and end-effector frames, and the state helpers (Euler
+angles, centre of mass, momentum) that every other module uses.
 
-The model lives in ``models/ffsat_3r.sdf`` only; nothing here re-types the paper's Table 2.
+The paper's model lives in ``models/ffsat_3r.sdf`` only; nothing here re-types its Table 2.
+Any other model qualifies when it has exactly one free body (the base) and every other joint is
+an actuated revolute or prismatic joint (see :func:`check_robot`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 from pydrake.math import RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.multibody.tree import Frame
+from pydrake.multibody.tree import (
+    BodyIndex,
+    Frame,
+    FrameIndex,
+    Joint,
+    PrismaticJoint,
+    RevoluteJoint,
+    RigidBody,
+)
 from pydrake.systems.framework import Context, DiagramBuilder
 
 PACKAGE_NAME = "ffsat_drake"
 MODEL_FILE_NAME = "ffsat_3r.sdf"
+#: The paper's model's names (the defaults of a scenario's ``robot:`` entry).
 BASE_BODY = "base"
 LINK_BODIES = ("link1", "link2", "link3")
 JOINT_NAMES = ("joint1", "joint2", "joint3")
 END_EFFECTOR_FRAME = "end_effector"
+MODEL_SUFFIXES = (".sdf", ".urdf")
 
 
 class ModelError(ValueError):
-    """The model file is missing, malformed, or lacks a body, joint or frame we rely on."""
+    """The model file is missing or malformed, or the robot in it does not fit: no such body,
+    joint or frame, a base that is not free, a joint that is not actuated."""
 
 
 def models_dir() -> Path:
@@ -47,52 +62,116 @@ def default_model_file() -> Path:
     return models_dir() / MODEL_FILE_NAME
 
 
-def _load_model(plant: MultibodyPlant, model_file: str | Path | None) -> None:
-    path = Path(model_file) if model_file is not None else default_model_file()
+def _load_model(
+    plant: MultibodyPlant, model_file: str | Path | None, frames: Sequence[str]
+) -> None:
+    path = Path(model_file) if model_file else default_model_file()
     if not path.is_file():
-        raise ModelError(f"model file {str(path)!r} does not exist (expected an SDFormat file)")
+        raise ModelError(f"model file {str(path)!r} does not exist (expected SDFormat or URDF)")
+    if path.suffix.lower() not in MODEL_SUFFIXES:
+        raise ModelError(
+            f"model file {str(path)!r} has the suffix {path.suffix!r}; expected .sdf or .urdf"
+        )
     parser = Parser(plant)
     parser.package_map().Add(PACKAGE_NAME, str(models_dir()))
+    if (path.parent / "package.xml").is_file() and path.parent != models_dir():
+        parser.package_map().AddPackageXml(str(path.parent / "package.xml"))
     try:
         parser.AddModels(file_name=str(path))
     except Exception as e:  # Drake reports parse errors as RuntimeError with the details.
-        raise ModelError(f"cannot parse model file {str(path)!r}: {e}") from None
-    missing = [name for name in (BASE_BODY, *LINK_BODIES) if not plant.HasBodyNamed(name)]
-    missing += [name for name in JOINT_NAMES if not plant.HasJointNamed(name)]
-    missing += [] if plant.HasFrameNamed(END_EFFECTOR_FRAME) else [END_EFFECTOR_FRAME]
+        message = " ".join(str(e).split())
+        raise ModelError(f"cannot parse model file {str(path)!r}: {message}") from None
+    missing = [name for name in frames if not plant.HasFrameNamed(name)]
     if missing:
-        raise ModelError(f"model file {str(path)!r} lacks {', '.join(missing)}")
-    actuated = [plant.get_joint_actuator(i).joint().name() for i in plant.GetJointActuatorIndices()]
-    if actuated != list(JOINT_NAMES):
         raise ModelError(
-            f"model file {str(path)!r} actuates {actuated}; expected one actuator per joint, "
-            f"in the order {list(JOINT_NAMES)}"
+            f"model file {str(path)!r} has no frame {', '.join(map(repr, missing))}; its frames: "
+            + ", ".join(sorted({plant.get_frame(i).name() for i in _frame_indices(plant)}))
         )
     # Space: gravity is exactly zero (section 3.5).
     plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
 
 
+def _frame_indices(plant: MultibodyPlant):
+    frames = (plant.get_frame(FrameIndex(i)) for i in range(plant.num_frames()))
+    return [frame.index() for frame in frames if not frame.name().startswith("_")]
+
+
 def add_satellite(
-    builder: DiagramBuilder, *, time_step: float = 0.0, model_file: str | Path | None = None
+    builder: DiagramBuilder,
+    *,
+    time_step: float = 0.0,
+    model_file: str | Path | None = None,
+    base_body: str = BASE_BODY,
+    frames: Sequence[str] = (END_EFFECTOR_FRAME,),
 ):
-    """Adds the finalised satellite plant and a SceneGraph (so visualisers can attach) to
-    ``builder``; returns ``(plant, scene_graph)``. ``time_step = 0`` is continuous time."""
+    """Adds the finalised, checked robot plant (:func:`check_robot`) and a SceneGraph (so
+    visualisers can attach) to ``builder``; returns ``(plant, scene_graph)``. ``time_step = 0``
+    is continuous time. ``model_file`` None or "" is the paper's model."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     plant.set_name("plant")
-    _load_model(plant, model_file)
+    _load_model(plant, model_file, frames)
     plant.Finalize()
+    check_robot(plant, base_body=base_body, model_file=model_file)
     return plant, scene_graph
 
 
 def make_satellite_plant(
-    *, time_step: float = 0.0, model_file: str | Path | None = None
+    *,
+    time_step: float = 0.0,
+    model_file: str | Path | None = None,
+    base_body: str = BASE_BODY,
+    frames: Sequence[str] = (END_EFFECTOR_FRAME,),
 ) -> MultibodyPlant:
-    """A standalone finalised satellite plant (no SceneGraph), e.g. a controller's internal
-    model."""
+    """A standalone finalised, checked robot plant (no SceneGraph), e.g. a controller's
+    internal model."""
     plant = MultibodyPlant(time_step)
-    _load_model(plant, model_file)
+    _load_model(plant, model_file, frames)
     plant.Finalize()
+    check_robot(plant, base_body=base_body, model_file=model_file)
     return plant
+
+
+def check_robot(
+    plant: MultibodyPlant, *, base_body: str = BASE_BODY, model_file: str | Path | None = None
+) -> None:
+    """ModelError unless the finalised ``plant`` is a free-floating robot: ``base_body`` is its
+    one free body (Drake gave it a floating joint), and every other joint is an actuated
+    revolute or prismatic joint (the joints the controller drives, in actuator order), or a
+    weld."""
+    where = f"model file {str(model_file or default_model_file())!r}"
+    if not plant.HasBodyNamed(base_body):
+        bodies = sorted(body.name() for body in robot_bodies(plant))
+        raise ModelError(f"{where} has no body {base_body!r} (base_body); its bodies: {bodies}")
+    floating = sorted(plant.get_body(i).name() for i in plant.GetFloatingBaseBodies())
+    if not floating:
+        raise ModelError(
+            f"{where} has no free body: it is welded to the world (a fixed-base robot); a "
+            "free-floating robot's base must have no joint to the world"
+        )
+    if floating != [base_body]:
+        raise ModelError(
+            f"{where}: base_body = {base_body!r} is not the model's one free body; free bodies: "
+            f"{floating} (give base_body the free one; every other body must hang from it)"
+        )
+    actuated = {
+        plant.get_joint_actuator(i).joint().index() for i in plant.GetJointActuatorIndices()
+    }
+    for i in plant.GetJointIndices():
+        joint = plant.get_joint(i)
+        if joint.num_velocities() == 0 or joint.child_body().is_floating_base_body():
+            continue  # a weld, or the base's own floating joint
+        if not isinstance(joint, (RevoluteJoint, PrismaticJoint)):
+            raise ModelError(
+                f"{where}: joint {joint.name()!r} is a {joint.type_name()} joint; only revolute "
+                "and prismatic joints (and welds) are supported"
+            )
+        if joint.index() not in actuated:
+            raise ModelError(
+                f"{where}: joint {joint.name()!r} has no actuator; every joint must be actuated "
+                "(in URDF, add a <transmission> for it)"
+            )
+    if plant.num_actuators() == 0:
+        raise ModelError(f"{where} has no actuated joint")
 
 
 def check_plant(plant) -> MultibodyPlant:
@@ -105,34 +184,70 @@ def check_plant(plant) -> MultibodyPlant:
     return plant
 
 
-def set_default_joint_angles(plant: MultibodyPlant, angles) -> None:
-    """Makes ``angles`` (q1, q2, q3) [rad] the plant's default joint angles: every new context
-    starts from them, and so does seeding, which resets the state to the defaults."""
-    for name, angle in zip(JOINT_NAMES, angles, strict=True):
-        plant.GetJointByName(name).set_default_angle(angle)
+def robot_bodies(plant: MultibodyPlant) -> list[RigidBody]:
+    """Every body of the plant but the world."""
+    return [plant.get_body(BodyIndex(i)) for i in range(1, plant.num_bodies())]
 
 
-def end_effector_frame(plant: MultibodyPlant) -> Frame:
-    """The frame E at the tip of link 3 (eq. 5)."""
-    return plant.GetFrameByName(END_EFFECTOR_FRAME)
+def base_body_of(plant: MultibodyPlant) -> RigidBody:
+    """The robot's free-floating base: the plant's one floating body."""
+    (index,) = plant.GetFloatingBaseBodies()  # check_robot made sure there is one
+    return plant.get_body(index)
+
+
+def actuated_joints(plant: MultibodyPlant) -> list[Joint]:
+    """The driven joints, in actuator order (the order of u, and of the joints in q_r)."""
+    return [plant.get_joint_actuator(i).joint() for i in plant.GetJointActuatorIndices()]
+
+
+def joint_names(plant: MultibodyPlant) -> list[str]:
+    """The driven joints' names, in actuator order."""
+    return [joint.name() for joint in actuated_joints(plant)]
+
+
+def set_default_joint_positions(plant: MultibodyPlant, positions: Mapping[str, float]) -> None:
+    """Makes ``positions`` (joint name -> angle [rad] or displacement [m]) the plant's default
+    joint positions; joints not named keep 0 (the model's zero). Every new context starts from
+    them, and so does seeding, which resets the state to the defaults. ModelError for a name
+    that is not a driven joint of the plant."""
+    names = joint_names(plant)
+    unknown = [name for name in positions if name not in names]
+    if unknown:
+        raise ModelError(
+            f"initial_joint_positions names {', '.join(map(repr, unknown))}, not a joint of the "
+            f"model; its joints: {names}"
+        )
+    for joint in actuated_joints(plant):
+        joint.set_default_positions([float(positions.get(joint.name(), 0.0))])
+
+
+def end_effector_frame(plant: MultibodyPlant, name: str = END_EFFECTOR_FRAME) -> Frame:
+    """The frame ``name`` (default: the paper's E at the tip of link 3, eq. 5)."""
+    return plant.GetFrameByName(name)
 
 
 def joint_position_indices(plant: MultibodyPlant) -> np.ndarray:
-    """Indices of q1, q2, q3 in the plant's position vector."""
-    return np.array([plant.GetJointByName(n).position_start() for n in JOINT_NAMES])
+    """Indices of the driven joints' positions q_r in the plant's position vector."""
+    return np.array([joint.position_start() for joint in actuated_joints(plant)])
 
 
 def joint_velocity_indices(plant: MultibodyPlant) -> np.ndarray:
-    """Indices of q̇1, q̇2, q̇3 in the plant's velocity vector."""
-    return np.array([plant.GetJointByName(n).velocity_start() for n in JOINT_NAMES])
+    """Indices of the driven joints' rates q̇_r in the plant's velocity vector."""
+    return np.array([joint.velocity_start() for joint in actuated_joints(plant)])
 
 
 def joint_state_indices(plant: MultibodyPlant) -> np.ndarray:
-    """Indices of (q_r, q̇_r) in the plant's state vector x = [q; v]: three positions, then
-    three velocities."""
+    """Indices of (q_r, q̇_r) in the plant's state vector x = [q; v]: n positions, then n
+    velocities."""
     return np.concatenate(
         [joint_position_indices(plant), plant.num_positions() + joint_velocity_indices(plant)]
     )
+
+
+def base_velocity_indices(plant: MultibodyPlant) -> np.ndarray:
+    """Indices of the base's (ω_WB, v_WB) in the velocity vector (6; both in world)."""
+    start = base_body_of(plant).floating_velocities_start_in_v()
+    return np.arange(start, start + 6)
 
 
 def euler_xyz(R: RotationMatrix | np.ndarray) -> np.ndarray:
@@ -150,7 +265,7 @@ def euler_xyz(R: RotationMatrix | np.ndarray) -> np.ndarray:
 
 def base_euler_xyz(plant: MultibodyPlant, context: Context) -> np.ndarray:
     """The base orientation R_WB as the paper's XYZ Euler angles."""
-    X_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(BASE_BODY))
+    X_WB = plant.EvalBodyPoseInWorld(context, base_body_of(plant))
     return euler_xyz(X_WB.rotation())
 
 

@@ -127,11 +127,7 @@ def run(
             if outcome["status"] == "ok":
                 save_results(out / f"scenario_{scenario.id}.npz", outcome["results"])
             if figures:
-                plots.plot_errors(
-                    scenario.id,
-                    outcome["results"],
-                    out / f"fig_errors_scenario_{scenario.id}.png",
-                )
+                plots.plot_all_errors(scenario.id, outcome["results"], out)
         rows[scenario.id] = _summary_row(scenario, outcome, metrics)
         write_summary(out, list(rows.values()), window_start=window_start)
         detail = (
@@ -242,7 +238,7 @@ def _parser() -> argparse.ArgumentParser:
 def _configure(args: argparse.Namespace) -> list[Scenario]:
     """The scenarios the command line asks for, validated; raises ConfigError/UsageError."""
     cli.check_jobs(args.jobs)
-    scenarios = load_scenarios(args.config)
+    scenarios = load_scenarios(args.config, robot=args.robot or "paper")
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
     return [
         validate(

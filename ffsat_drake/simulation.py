@@ -27,18 +27,25 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from ffsat_drake.config import Kalman, LowPass, NoCompensation, Scenario, scenario_to_dict
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
-from ffsat_drake.io_decoupling import InputOutputDecouplingController
+from ffsat_drake.io_decoupling import InputOutputDecouplingController, check_task_count
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
 from ffsat_drake.plant import (
     add_satellite,
+    base_body_of,
     com_and_momentum,
-    end_effector_frame,
     euler_xyz,
+    joint_names,
     joint_state_indices,
     make_satellite_plant,
-    set_default_joint_angles,
+    set_default_joint_positions,
 )
-from ffsat_drake.trajectory import CircleTrajectorySource, check_reachable
+from ffsat_drake.tasks import num_outputs, output_names, rotation_error, rotation_vector
+from ffsat_drake.trajectory import (
+    CircleTrajectorySource,
+    DesiredTrajectorySource,
+    OrientationTrajectorySource,
+    check_reachable,
+)
 from ffsat_drake.util import package_version
 
 #: The reach check's margin [m]: the path must stay this far inside the arm's reach.
@@ -54,24 +61,41 @@ class ScenarioDiagram:
     plant: MultibodyPlant
     scene_graph: SceneGraph
     controller: System  # an InputOutputDecouplingController unless build_diagram got another
-    trajectory: CircleTrajectorySource
+    trajectory: DesiredTrajectorySource
     loggers: dict[str, VectorLogSink]
 
 
-def _model_file(scenario: Scenario):
-    return scenario.robot.model_file or None
+def robot_args(scenario: Scenario) -> dict:
+    """The scenario's robot as the keyword arguments of ``plant.make_satellite_plant``."""
+    robot = scenario.robot
+    return {
+        "model_file": robot.model_file or None,
+        "base_body": robot.base_body,
+        "frames": [e.frame for e in robot.end_effectors],
+    }
+
+
+def make_robot_plant(scenario: Scenario) -> MultibodyPlant:
+    """A standalone plant of the scenario's robot at its initial joint positions (defaults)."""
+    plant = make_satellite_plant(**robot_args(scenario))
+    set_default_joint_positions(plant, scenario.robot.initial_joint_positions)
+    return plant
 
 
 def make_controller(scenario: Scenario) -> System:
     """The scenario's control law as a system, with its own model of the robot."""
     c = scenario.controller
     return InputOutputDecouplingController(
-        plant=make_satellite_plant(model_file=_model_file(scenario)),
+        plant=make_satellite_plant(**robot_args(scenario)),
+        tasks=scenario.robot.tasks(),
         kp=c.kp,
         kd=c.kd,
         mode=c.mode,
         control_period=c.period,
         max_condition_number=c.max_condition_number,
+        min_singular_value=c.min_singular_value,
+        null_space=c.null_space,
+        null_space_gain=c.null_space_gain,
     )
 
 
@@ -81,7 +105,7 @@ def make_compensation(scenario: Scenario) -> System | None:
     compensation, noise = scenario.compensation, scenario.noise
     if isinstance(compensation, NoCompensation):
         return None
-    plant = make_satellite_plant(model_file=_model_file(scenario))
+    plant = make_satellite_plant(**robot_args(scenario))
     if isinstance(compensation, LowPass):
         return StateLowPassFilter(plant=plant, cutoff=compensation.cutoff, period=noise.period)
     if isinstance(compensation, Kalman):
@@ -97,10 +121,36 @@ def make_compensation(scenario: Scenario) -> System | None:
     raise ValueError(f"compensation = {compensation!r}; not a compensation type")
 
 
-def trajectory_source(scenario: Scenario) -> CircleTrajectorySource:
-    """The scenario's desired path as a system."""
-    t = scenario.trajectory
-    return CircleTrajectorySource(radius=t.radius, omega=t.omega, center=t.center)
+def circle_source(trajectory) -> CircleTrajectorySource:
+    """One end effector's desired circle (a ``config.CircleTrajectory``) as a system."""
+    t = trajectory
+    return CircleTrajectorySource(radius=t.radius, omega=t.omega, center=t.center, normal=t.normal)
+
+
+def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
+    """The scenario's desired trajectory, every end effector's, as one system; a pose task's
+    orientation starts from the frame's orientation at the initial joint positions."""
+    end_effectors = scenario.robot.end_effectors
+    plant = context = None
+    orientations = []
+    for e in end_effectors:
+        if e.task != "pose":
+            orientations.append(None)
+            continue
+        if plant is None:
+            plant = make_robot_plant(scenario)
+            context = plant.CreateDefaultContext()
+        R_WE0 = plant.GetFrameByName(e.frame).CalcPoseInWorld(context).rotation().matrix()
+        orientations.append(
+            OrientationTrajectorySource(
+                R_WE0=R_WE0, rate=e.orientation.rate, axis=e.orientation.axis
+            )
+        )
+    return DesiredTrajectorySource(
+        tasks=scenario.robot.tasks(),
+        circles=[circle_source(e.trajectory) for e in end_effectors],
+        orientations=orientations,
+    )
 
 
 def build_diagram(
@@ -117,9 +167,9 @@ def build_diagram(
     ``tracking_error``, ``condition_number``. ``add_extras(builder, handles)`` is called before
     the build, to add more (a visualiser, a logger) to the same diagram."""
     builder = DiagramBuilder()
-    plant, scene_graph = add_satellite(builder, model_file=_model_file(scenario))
+    plant, scene_graph = add_satellite(builder, **robot_args(scenario))
     # The base starts at rest at the origin, identity orientation.
-    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
+    set_default_joint_positions(plant, scenario.robot.initial_joint_positions)
     controller = builder.AddNamedSystem("controller", controller or make_controller(scenario))
     noise = scenario.noise
     measurement_noise = builder.AddSystem(
@@ -159,6 +209,8 @@ def build_diagram(
         "noise_u": torque_noise.GetOutputPort("noise"),
         "cond_G": controller.GetOutputPort("condition_number"),
     }
+    if controller.HasOutputPort("min_singular_value"):
+        logged["sigma_min_G"] = controller.GetOutputPort("min_singular_value")
     loggers = {}
     for key, port in logged.items():
         loggers[key] = LogVectorOutput(port, builder, publish_period=scenario.log_period)
@@ -181,13 +233,17 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
 
 
 def check_scenario(scenario: Scenario) -> None:
-    """The checks done before any simulation: the model loads and the path is reachable from
-    the initial pose. Raises ModelError or UnreachableTrajectoryError."""
-    plant = make_satellite_plant(model_file=_model_file(scenario))
-    set_default_joint_angles(plant, scenario.robot.initial_joint_positions)
-    check_reachable(
-        plant, plant.CreateDefaultContext(), trajectory_source(scenario), margin=REACH_MARGIN
-    )
+    """The checks done before any simulation: the model loads and is a free-floating robot with
+    the named joints and frames, it has as many actuated joints as the tasks have outputs, and
+    every end effector's path is reachable from the initial pose. Raises ModelError,
+    ValueError or UnreachableTrajectoryError."""
+    plant = make_robot_plant(scenario)
+    check_task_count(num_outputs(scenario.robot.tasks()), plant.num_actuators())
+    context = plant.CreateDefaultContext()
+    for e in scenario.robot.end_effectors:
+        check_reachable(
+            plant, context, circle_source(e.trajectory), margin=REACH_MARGIN, frame_name=e.frame
+        )
 
 
 #: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.
@@ -222,7 +278,7 @@ def simulate(
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
-    results = _post_process(built, logs)
+    results = _post_process(built, logs, scenario)
     results["meta"] = np.array(json.dumps(_meta(scenario, time.perf_counter() - start)))
     return results
 
@@ -258,7 +314,7 @@ def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -
     }
 
 
-def _post_process(built: ScenarioDiagram, logs) -> dict[str, np.ndarray]:
+def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str, np.ndarray]:
     """The true tracking error, base orientation, COM and momentum from the logged true state."""
     plant = built.plant
     nq = plant.num_positions()
@@ -266,42 +322,72 @@ def _post_process(built: ScenarioDiagram, logs) -> dict[str, np.ndarray]:
     x = logs["state"].data().T
     q, v = x[:, :nq], x[:, nq:]
     context = plant.CreateDefaultContext()
-    frame_E = end_effector_frame(plant)
-    base = plant.GetBodyByName("base")
-    K = len(t)
-    y, y_dot, R_WB = np.empty((K, 3)), np.empty((K, 3)), np.empty((K, 3, 3))
+    tasks = scenario.robot.tasks()
+    frames = [plant.GetFrameByName(task.frame) for task in tasks]
+    poses = [task.kind == "pose" for task in tasks]
+    base = base_body_of(plant)
+    K, m = len(t), num_outputs(tasks)
+    desired = built.trajectory.evaluate(t)
+    y_d, yd_dot = built.trajectory.outputs(t)
+    y, y_dot, R_WB = np.empty((K, m)), np.empty((K, m)), np.empty((K, 3, 3))
+    e_rotation = {}
     com, momentum = np.empty((K, 3)), np.empty((K, 6))
     for k in range(K):  # the fewest pydrake calls per sample: this loop is most of the cost
         plant.SetPositionsAndVelocities(context, x[k])
-        y[k] = frame_E.CalcPoseInWorld(context).translation()
-        y_dot[k] = frame_E.CalcSpatialVelocityInWorld(context).translational()
+        column = 0
+        for frame, pose in zip(frames, poses, strict=True):
+            X_WE = frame.CalcPoseInWorld(context)
+            V_WE = frame.CalcSpatialVelocityInWorld(context)
+            y[k, column : column + 3] = X_WE.translation()
+            y_dot[k, column : column + 3] = V_WE.translational()
+            if pose:
+                R_WE = X_WE.rotation().matrix()
+                y[k, column + 3 : column + 6] = rotation_vector(R_WE)
+                y_dot[k, column + 3 : column + 6] = V_WE.rotational()
+                start = _desired_start(tasks, frames.index(frame))
+                R_d = desired[k, start + 9 : start + 18].reshape(3, 3)
+                e_rotation[(k, column + 3)] = rotation_error(R_WE, R_d)
+            column += 6 if pose else 3
         R_WB[k] = plant.EvalBodyPoseInWorld(context, base).rotation().matrix()
         com[k], momentum[k] = com_and_momentum(plant, context)
+    e = y - y_d
+    for (k, column), value in e_rotation.items():
+        e[k, column : column + 3] = value
     euler = euler_xyz(np.moveaxis(R_WB, 0, -1)).T  # elementwise: all K samples at once
-    desired = built.trajectory.evaluate(t)
     joints = joint_state_indices(plant)
+    n = len(joints) // 2
     measurement_noise = logs["measurement_noise"].data().T[:, joints]
-    return {
+    results = {
         "t": t,
         "y": y,
-        "y_d": desired[:, :3],
-        "e": y - desired[:, :3],
-        "e_dot": y_dot - desired[:, 3:6],
+        "y_d": y_d,
+        "e": e,
+        "e_dot": y_dot - yd_dot,
         "e_controller": logs["e_controller"].data().T,
+        "task_names": np.array(output_names(tasks)),
         "q": q,
         "v": v,
         "q_names": np.array(plant.GetPositionNames(add_model_instance_prefix=False)),
         "v_names": np.array(plant.GetVelocityNames(add_model_instance_prefix=False)),
+        "joint_names": np.array(joint_names(plant)),
         "euler_xyz": np.unwrap(euler, axis=0),
         "u_cmd": logs["u_cmd"].data().T,
         "u": logs["u"].data().T,
-        "noise_q": measurement_noise[:, :3],
-        "noise_v": measurement_noise[:, 3:],
+        "noise_q": measurement_noise[:, :n],
+        "noise_v": measurement_noise[:, n:],
         "noise_u": logs["noise_u"].data().T,
         "com": com,
         "momentum": momentum,
         "cond_G": logs["cond_G"].data()[0],
     }
+    if "sigma_min_G" in logs:
+        results["sigma_min_G"] = logs["sigma_min_G"].data()[0]
+    return results
+
+
+def _desired_start(tasks, index: int) -> int:
+    """Where task ``index``'s block starts in the desired-trajectory vector."""
+    return sum(9 if task.kind == "position" else 24 for task in tasks[:index])
 
 
 def _meta(scenario: Scenario, wall_time: float) -> dict:

@@ -103,7 +103,17 @@ def _parser() -> argparse.ArgumentParser:
 
 def _campaign_from_args(args: argparse.Namespace) -> Campaign:
     campaign = load_campaign(args.campaign) if args.campaign else Campaign()
-    names = ("scenarios", "seeds", "seed", "scale_noise", "kp", "kd", "duration", "compensation")
+    names = (
+        "scenarios",
+        "seeds",
+        "seed",
+        "scale_noise",
+        "kp",
+        "kd",
+        "duration",
+        "compensation",
+        "robot",
+    )
     for name in names:
         value = getattr(args, name)
         if value is not None:

@@ -16,6 +16,8 @@ PACKAGE = Path(ffsat_drake.__file__).parent
 LAYERS = {
     "ffsat_drake.util": 0,
     "ffsat_drake.plant": 1,
+    "ffsat_drake.tasks": 1,
+    "ffsat_drake.decoupling_law": 1,
     "ffsat_drake.io_decoupling": 1,
     "ffsat_drake.noise": 1,
     "ffsat_drake.trajectory": 1,

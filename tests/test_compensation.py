@@ -161,7 +161,8 @@ def test_lowpass_lag_in_the_closed_loop_matches_the_analysis(paper, tmp_path):
     lag = noise_induced_error(runs, reference="none")["lowpass"]
     cutoff = lowpass.compensation.cutoff
     assert cutoff == DEFAULT_LOWPASS_CUTOFF
-    expected = base.trajectory.radius * lowpass_loop_analysis(cutoff=cutoff)["tracking_gain"]
+    radius = base.robot.end_effectors[0].trajectory.radius
+    expected = radius * lowpass_loop_analysis(cutoff=cutoff)["tracking_gain"]
     assert lag == pytest.approx(expected, rel=0.03)
 
 

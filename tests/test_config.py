@@ -9,6 +9,7 @@ import dataclasses
 import json
 import math
 import pickle
+import re
 import textwrap
 from dataclasses import replace
 
@@ -25,10 +26,12 @@ from ffsat_drake.config import (
     SEED_BASE,
     CircleTrajectory,
     ConfigError,
+    EndEffector,
     IoDecoupling,
     Kalman,
     LowPass,
     NoCompensation,
+    OrientationTrajectory,
     Robot,
     Scenario,
     UniformNoise,
@@ -40,6 +43,7 @@ from ffsat_drake.config import (
     select,
     validate,
     with_changes,
+    with_trajectory,
 )
 from ffsat_drake.config import files as config_files
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
@@ -101,26 +105,47 @@ def test_defaults():
     c = s.controller
     assert isinstance(c, IoDecoupling)
     assert (c.mode, c.period, c.max_condition_number) == ("sampled", 1e-3, 1e4)
+    assert (c.min_singular_value, c.null_space, c.null_space_gain) == (0.0, "damp_joints", 1.0)
     np.testing.assert_array_equal(gain_matrix(c.kp), 10.0 * np.eye(3))  # section 7
     np.testing.assert_array_equal(gain_matrix(c.kd), 50.0 * np.eye(3))
     assert s.compensation == NoCompensation()
     assert LowPass() == LowPass(cutoff=DEFAULT_LOWPASS_CUTOFF) == LowPass(cutoff=200.0)
     assert Kalman() == Kalman(accel_std=DEFAULT_KALMAN_ACCEL_STD) == Kalman(accel_std=1e-5)
-    assert s.robot == Robot(model_file="", initial_joint_positions=[0.6, -1.0, -0.3])
-    assert s.trajectory == CircleTrajectory(radius=0.5, omega=0.03 * math.pi, center=[2.3, 0.1, 0])
+    circle = CircleTrajectory(
+        radius=0.5, omega=0.03 * math.pi, center=[2.3, 0.1, 0], normal=[0, 0, 1]
+    )
+    assert s.robot == Robot(
+        model_file="",
+        base_body="base",
+        initial_joint_positions={"joint1": 0.6, "joint2": -1.0, "joint3": -0.3},
+        end_effectors=[
+            EndEffector(
+                frame="end_effector",
+                task="position",
+                trajectory=circle,
+                orientation=OrientationTrajectory(rate=0.0, axis=[0, 0, 1]),
+            )
+        ],
+    )
+    assert s.robot.end_effectors[0].trajectory == circle
     sim = s.simulator_config
     assert (sim.integration_scheme, sim.accuracy, sim.max_step_size) == ("runge_kutta3", 1e-8, 2e-3)
     assert sim.use_error_control and not sim.publish_every_time_step
     assert (sim.target_realtime_rate, sim.start_time) == (0.0, 0.0)
     # Mutable defaults are not shared.
     t = Scenario()
-    t.robot.initial_joint_positions[0] = 9.0
-    t.trajectory.center[0] = 9.0
+    t.robot.initial_joint_positions["joint1"] = 9.0
+    t.robot.end_effectors[0].trajectory.center[0] = 9.0
+    t.robot.end_effectors[0].orientation.axis[0] = 9.0
     t.simulator_config.accuracy = 1.0
     t.controller.kp[()] = 9.0
     t.noise.delta_q = 1.0
     assert t != s and Scenario() == s
     assert validate(s) is s
+    # with_trajectory replaces one end effector's path, in a new scenario.
+    u = with_trajectory(s, CircleTrajectory(radius=0.25))
+    assert u.robot.end_effectors == [EndEffector(trajectory=CircleTrajectory(radius=0.25))]
+    assert s.robot.end_effectors[0].trajectory == circle and u != s
 
 
 def test_compensation_names():
@@ -152,12 +177,15 @@ def test_user_file_extends_and_overrides(tmp_path, paper):
             kp: [20, 20, 30]
             kd: [[50, 1, 0], [1, 50, 0], [0, 0, 60]]
             mode: continuous
-          trajectory:
-            radius: 0.25
           robot:
             model_file: models/my.sdf
+            end_effectors:
+              - trajectory:
+                  radius: 0.25
         scenario_10:
           seed: 77
+          robot:
+            initial_joint_positions: {joint2: -0.5}
         """,
     )
     loaded = load_scenarios(path)
@@ -183,10 +211,15 @@ def test_user_file_extends_and_overrides(tmp_path, paper):
     np.testing.assert_array_equal(
         gain_matrix(s9.controller.kd), [[50.0, 1.0, 0.0], [1.0, 50.0, 0.0], [0.0, 0.0, 60.0]]
     )
-    assert s9.trajectory == CircleTrajectory(radius=0.25)  # omega and center kept
+    # A list of end effectors replaces the one before; each starts from the defaults.
+    assert s9.robot.end_effectors == [EndEffector(trajectory=CircleTrajectory(radius=0.25))]
+    assert s9.robot.end_effectors[0].trajectory.omega == 0.03 * math.pi  # omega, center kept
     # A relative model_file is relative to the YAML file's folder.
     assert s9.robot.model_file == str((tmp_path / "models" / "my.sdf").resolve())
-    assert s9.robot.initial_joint_positions == [0.6, -1.0, -0.3]
+    # Another model's joints start at 0 unless named (not at the paper's angles).
+    assert s9.robot.initial_joint_positions == {}
+    # A mapping of joint positions replaces the default one whole (joints not named: 0).
+    assert loaded[10].robot.initial_joint_positions == {"joint2": -0.5}
     assert loaded[10].seed == 77 and loaded[10].noise.delta_u == 0.0
     assert loaded[10].controller.mode == "sampled"
     # The paper's scenarios are untouched by loading a user file.
@@ -209,9 +242,12 @@ def test_python_overrides_are_normalised():
     s = replace(Scenario(), duration=5, controller=controller, noise=UniformNoise(delta_u=1))
     assert s.duration == 5.0 and isinstance(s.duration, float)
     assert isinstance(s.noise.delta_u, float)
-    robot = Robot(initial_joint_positions=(1, 2, 3))
-    assert robot.initial_joint_positions == [1.0, 2.0, 3.0]
-    assert all(isinstance(x, float) for x in robot.initial_joint_positions)
+    robot = Robot(initial_joint_positions={"joint1": 1, "joint2": 2, "joint3": 3})
+    assert robot.initial_joint_positions == {"joint1": 1.0, "joint2": 2.0, "joint3": 3.0}
+    assert all(isinstance(x, float) for x in robot.initial_joint_positions.values())
+    circle = CircleTrajectory(center=(1, 2, 3), normal=(0, 1, 0))
+    assert circle.center == [1.0, 2.0, 3.0] and circle.normal == [0.0, 1.0, 0.0]
+    assert all(isinstance(x, float) for x in circle.center + circle.normal)
     assert validate(s) is s
 
 
@@ -385,7 +421,8 @@ def test_moved_keys_are_the_old_flat_fields():
     assert {"controller", "compensation"} <= current
 
 
-# old key -> (a value in YAML, the loaded scenario's new place of that value)
+# old key -> (a value in YAML, the loaded scenario's new place of that value, what it holds
+# there[, the value in the hint's new form if it differs])
 OLD_VALUES = {
     "delta_q": ("1.0e-3", lambda s: s.noise.delta_q, 1e-3),
     "delta_v": ("1.0e-4", lambda s: s.noise.delta_v, 1e-4),
@@ -401,9 +438,17 @@ OLD_VALUES = {
     "initial_joint_positions": (
         "[0.5, -1.0, -0.2]",
         lambda s: s.robot.initial_joint_positions,
-        [0.5, -1.0, -0.2],
+        {"joint1": 0.5, "joint2": -1.0, "joint3": -0.2},
+        "{joint1: 0.5, joint2: -1.0, joint3: -0.2}",  # by joint name now
+    ),
+    "trajectory": (
+        "{radius: 0.25}",
+        lambda s: s.robot.end_effectors[0].trajectory,
+        CircleTrajectory(radius=0.25),
     ),
 }
+# The placeholder of each hint in MOVED_KEYS: a list, a mapping of joints, a mapping, a value.
+HINT_PLACEHOLDER = re.compile(r"\[\.\.\.\]|\{joint1: \.\.\., \.\.\.\}|\{\.\.\.\}|\.\.\.")
 
 
 @pytest.mark.parametrize("key", sorted(MOVED_KEYS))
@@ -424,9 +469,10 @@ def test_old_flat_key_says_where_it_moved(tmp_path, key):
     sorted(MOVED_KEYS),
 )
 def test_old_flat_key_hint_can_be_followed(tmp_path, key):
-    value, new_place, expected = OLD_VALUES[key]
+    value, new_place, expected, *new_form = OLD_VALUES[key]
     (tmp_path / "arm.sdf").write_text("<sdf/>")
-    hint = MOVED_KEYS[key].replace("[...]", value).replace("...", value)
+    assert len(HINT_PLACEHOLDER.findall(MOVED_KEYS[key])) == 1, MOVED_KEYS[key]
+    hint = HINT_PLACEHOLDER.sub(lambda _: (new_form or [value])[0], MOVED_KEYS[key])
     s = load_scenarios(write(tmp_path, f"scenario_1:\n  {hint}\n"))[1]
     if key == "model_file":
         expected = str((tmp_path / "arm.sdf").resolve())
@@ -473,7 +519,18 @@ def custom_scenario(base: Scenario, **changes) -> Scenario:
         kd=[4.0, 5.0, 6.0],
         mode="continuous",
     )
-    return replace(base, controller=controller, **changes)
+    # A mapping of joints without joint2, a tilted circle and a turning orientation.
+    robot = replace(
+        base.robot,
+        initial_joint_positions={"joint1": 0.5, "joint3": -0.2},
+        end_effectors=[
+            EndEffector(
+                trajectory=CircleTrajectory(radius=0.3, normal=[0.0, 1.0, 1.0]),
+                orientation=OrientationTrajectory(rate=0.1, axis=[1.0, 0.0, 0.0]),
+            )
+        ],
+    )
+    return replace(base, controller=controller, robot=robot, **changes)
 
 
 @pytest.mark.parametrize(
@@ -488,6 +545,9 @@ def test_plain_data_round_trips(paper, compensation):
     assert data["controller"]["kd"] == [4.0, 5.0, 6.0]
     assert data["noise"]["delta_q"] == 1e-2  # what results' meta["scenario"] holds
     assert data["simulator_config"]["integration_scheme"] == "runge_kutta3"
+    assert data["robot"]["initial_joint_positions"] == {"joint1": 0.5, "joint3": -0.2}
+    assert data["robot"]["end_effectors"][0]["trajectory"]["normal"] == [0.0, 1.0, 1.0]
+    assert data["robot"]["end_effectors"][0]["orientation"] == {"rate": 0.1, "axis": [1, 0, 0]}
     # pydrake's raw form: a non-first alternative carries its tag.
     if isinstance(compensation, NoCompensation):
         assert data["compensation"] == {}
@@ -539,9 +599,12 @@ def test_dump_scenarios_is_drakes_yaml(paper):
     assert text.startswith("scenario_0:\n")
     assert text.index("\nscenario_6:\n") < text.index("\nscenario_12:\n")
     assert "compensation: !LowPass" in text and "compensation: !Kalman" in text
-    # Drake's own loader reads every entry back, equal.
+    # Drake's own loader reads every entry back, equal (with maps not merged into the
+    # defaults, as load_scenarios reads them: a mapping of joints is given whole).
     for i, s in everything.items():
-        back = yaml_load_typed(schema=Scenario, data=text, child_name=f"scenario_{i}")
+        back = yaml_load_typed(
+            schema=Scenario, data=text, child_name=f"scenario_{i}", retain_map_defaults=False
+        )
         assert back == s and type(back.compensation) is type(s.compensation)
 
 
@@ -614,7 +677,10 @@ CONFIG_ERRORS = [
     ("scenario_1: {delta_qq: 1.0}", "delta_qq", "1.0", "allowed keys: id, description, seed"),
     ("scenario_1: {noise: {delta_qq: 1.0}}", "noise.delta_qq", "1.0",
      "allowed keys: delta_q, delta_v, delta_u, period"),
-    ("scenario_1: {trajectory: {radius_m: 1}}", "trajectory.radius_m", "1", "radius"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: {radius_m: 1}}]}}",
+     "robot.end_effectors[0].trajectory.radius_m", "1", "allowed keys: radius, omega, center"),
+    ("scenario_1: {robot: {end_effectors: [{frame: tool, tsk: pose}]}}",
+     "robot.end_effectors[0].tsk", "pose", "allowed keys: frame, task, trajectory, orientation"),
     ("scenario_1: {controller: {gain: 1}}", "controller.gain", "1", "kp, kd, mode"),
     ("scenario_1: {robot: {model: a.sdf}}", "robot.model", "a.sdf", "model_file"),
     ("scenario_1: {simulator_config: {acuracy: 1}}", "simulator_config.acuracy", "1",
@@ -627,9 +693,10 @@ CONFIG_ERRORS = [
     ("scenario_1: {noise: {delta_q: .nan}}", "noise.delta_q", "nan", "finite"),
     ("scenario_1: {noise: {delta_u: .inf}}", "noise.delta_u", "inf", "finite"),
     ("scenario_1: {duration: .inf}", "duration", "inf", "finite"),
-    ("scenario_1: {trajectory: {omega: .nan}}", "trajectory.omega", "nan", "finite"),
-    ("scenario_1: {robot: {initial_joint_positions: [0, .nan, 0]}}",
-     "robot.initial_joint_positions", "[0.0, nan, 0.0]", "3 finite numbers [rad]"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: {omega: .nan}}]}}",
+     "robot.end_effectors[0].trajectory.omega", "nan", "finite"),
+    ("scenario_1: {robot: {initial_joint_positions: {joint1: 0, joint2: .nan}}}",
+     "robot.initial_joint_positions.joint2", "nan", "a finite number [rad]"),
     # non-positive periods and duration
     ("scenario_1: {duration: 0}", "duration", "0.0", "> 0 [s]"),
     ("scenario_1: {duration: -5}", "duration", "-5.0", "> 0 [s]"),
@@ -672,6 +739,10 @@ CONFIG_ERRORS = [
     # the controller's condition-number limit
     ("scenario_1: {controller: {max_condition_number: 1}}", "controller.max_condition_number",
      "1.0", "> 1"),
+    ("scenario_1: {controller: {min_singular_value: -1}}", "controller.min_singular_value",
+     "-1.0", ">= 0"),
+    ("scenario_1: {controller: {null_space: pinv}}", "controller.null_space", "'pinv'",
+     "'damp_joints', 'base_rate'"),
     # wrong types
     ("scenario_1: {noise: {delta_q: small}}", "noise.delta_q", "'small'", "must be a number"),
     ("scenario_1: {noise: 1.0e-3}", "noise", "0.001", "delta_q, delta_v, delta_u, period"),
@@ -679,20 +750,38 @@ CONFIG_ERRORS = [
     ("scenario_1: {seed: 1.5}", "seed", "1.5", "must be an integer"),
     ("scenario_1: {seed: -1}", "seed", "-1", "[0, 4294967295]"),
     ("scenario_1: {seed: 4294967296}", "seed", "4294967296", "[0, 4294967295]"),
-    ("scenario_1: {trajectory: 3}", "trajectory", "3", "radius, omega, center"),
-    ("scenario_1: {robot: 3}", "robot", "3", "model_file, initial_joint_positions"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: 3}]}}",
+     "robot.end_effectors[0].trajectory", "3", "radius, omega, center, normal"),
+    ("scenario_1: {robot: 3}", "robot", "3",
+     "model_file, base_body, initial_joint_positions, end_effectors"),
+    ("scenario_1: {robot: {end_effectors: 3}}", "robot.end_effectors", "3",
+     "a list of mappings of frame, task, trajectory, orientation"),
+    ("scenario_1: {robot: {end_effectors: [3]}}", "robot.end_effectors[0]", "3",
+     "a mapping of frame, task, trajectory, orientation"),
+    ("scenario_1: {robot: {end_effectors: []}}", "robot.end_effectors", "[]",
+     "a list of at least 1 mapping(s)"),
+    ("scenario_1: {robot: {end_effectors: [{task: joint}]}}", "robot.end_effectors[0].task",
+     "'joint'", "'position', 'pose'"),
+    # initial joint positions: by joint name (the old list form says so)
     ("scenario_1: {robot: {initial_joint_positions: 0.5}}", "robot.initial_joint_positions",
-     "0.5", "a list of numbers"),
+     "0.5", "must be a mapping of joint names to numbers"),
     ("scenario_1: {robot: {initial_joint_positions: [0, a, 0]}}",
-     "robot.initial_joint_positions", "[0, 'a', 0]", "a list of numbers"),
-    ("scenario_1: {robot: {initial_joint_positions: [1, 2]}}", "robot.initial_joint_positions",
-     "[1.0, 2.0]", "3 finite"),
+     "robot.initial_joint_positions", "[0, 'a', 0]", "given by joint name now"),
+    ("scenario_1: {robot: {initial_joint_positions: [0.5, -1.0, -0.2]}}",
+     "robot.initial_joint_positions", "[0.5, -1.0, -0.2]",
+     "given by joint name now: write initial_joint_positions: {joint1: 0.6, joint2: -1.0, "
+     "joint3: -0.3}; joints not named start at 0"),
     # other ranges
     ("scenario_1: {steady_fraction: 1.0}", "steady_fraction", "1.0", "[0, 1)"),
     ("scenario_1: {steady_fraction: -0.1}", "steady_fraction", "-0.1", "[0, 1)"),
-    ("scenario_1: {trajectory: {radius: -0.5}}", "trajectory.radius", "-0.5", ">= 0 [m]"),
-    ("scenario_1: {trajectory: {center: [1, 2]}}", "trajectory.center", "[1.0, 2.0]",
-     "3 finite numbers [m]"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: {radius: -0.5}}]}}",
+     "robot.end_effectors[0].trajectory.radius", "-0.5", ">= 0 [m]"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: {center: [1, 2]}}]}}",
+     "robot.end_effectors[0].trajectory.center", "[1.0, 2.0]", "3 finite numbers [m]"),
+    ("scenario_1: {robot: {end_effectors: [{trajectory: {normal: [0, 0, 0]}}]}}",
+     "robot.end_effectors[0].trajectory.normal", "[0.0, 0.0, 0.0]", "not be the zero vector"),
+    ("scenario_1: {robot: {end_effectors: [{orientation: {axis: [0, 0, 0]}}]}}",
+     "robot.end_effectors[0].orientation.axis", "[0.0, 0.0, 0.0]", "not be the zero vector"),
     ("scenario_1: {robot: {model_file: nowhere.sdf}}", "robot.model_file", "nowhere.sdf",
      "existing"),
     ("scenario_1: {simulator_config: {integration_scheme: rk99}}",
@@ -737,6 +826,29 @@ def test_config_errors_name_key_and_value(tmp_path, text, key, shown, allowed):
     assert error.key == key and error.entry == text.split(":")[0]
 
 
+def with_value(key: str, value, base: Scenario | None = None) -> Scenario:
+    """``base`` (default: ``Scenario()``) with the field at the dotted ``key`` (a list item as
+    ``name[i]``) set to ``value``, as Python code would (``dataclasses.replace`` on each part
+    down to it; ``config.with_trajectory`` for an end effector's path)."""
+    s = Scenario() if base is None else base
+    head, _, sub = key.partition(".")
+    match = re.fullmatch(r"(\w+)\[(\d+)\]", head)
+    if match is not None:  # a list item: a copy of the list with that item replaced
+        name, index = match.group(1), int(match.group(2))
+        items = list(getattr(s, name))
+        items[index] = with_value(sub, value, items[index]) if sub else value
+        return replace(s, **{name: items})
+    if not sub:
+        return replace(s, **{head: value})
+    if head == "robot" and re.fullmatch(r"end_effectors\[(\d+)\]\.trajectory", sub):
+        return with_trajectory(s, value, index=int(sub.split("[")[1].split("]")[0]))
+    part = getattr(s, head)
+    if isinstance(part, SimulatorConfig):
+        fields = {f.name: getattr(part, f.name) for f in SimulatorConfig.__fields__}
+        return replace(s, **{head: SimulatorConfig(**(fields | {sub: value}))})
+    return replace(s, **{head: with_value(sub, value, part)})
+
+
 # What is out of range for each declared bound (types.py's field metadata).
 BAD_FOR_BOUND = {"": math.nan, "> 0": 0.0, ">= 0": -1.0, "> 1": 1.0, "[0, 1)": 1.0}
 
@@ -745,25 +857,26 @@ def bounded_fields():
     """(dotted key, the scenario with that field out of its declared bound, the bad value) for
     every float field of the Scenario and its parts (each compensation alternative included)."""
     parts = [
-        ("", None, Scenario),
-        ("noise", "noise", UniformNoise),
-        ("controller", "controller", IoDecoupling),
-        ("trajectory", "trajectory", CircleTrajectory),
-        ("robot", "robot", Robot),
-        ("compensation", "compensation", LowPass),
-        ("compensation", "compensation", Kalman),
+        ("", Scenario),
+        ("noise", UniformNoise),
+        ("controller", IoDecoupling),
+        ("robot.end_effectors[0].trajectory", CircleTrajectory),
+        ("robot.end_effectors[0].orientation", OrientationTrajectory),
+        ("robot.end_effectors[0]", EndEffector),
+        ("robot", Robot),
+        ("compensation", LowPass),
+        ("compensation", Kalman),
     ]
     cases = []
-    for prefix, attribute, kind in parts:
+    for prefix, kind in parts:
         for f in dataclasses.fields(kind):
             if f.type is not float:
                 continue
             bad = BAD_FOR_BOUND[f.metadata["bound"]]
-            if attribute is None:
+            if not prefix:
                 scenario = replace(Scenario(), **{f.name: bad})
             else:
-                part = replace(kind(), **{f.name: bad})
-                scenario = replace(Scenario(), **{attribute: part})
+                scenario = with_value(prefix, replace(kind(), **{f.name: bad}))
             key = f"{prefix}.{f.name}" if prefix else f.name
             cases.append(pytest.param(key, scenario, bad, id=key))
     return cases
@@ -774,7 +887,10 @@ def test_every_part_has_bounded_fields():
     assert keys >= {
         "duration", "log_period", "steady_fraction", "noise.delta_q", "noise.delta_v",
         "noise.delta_u", "noise.period", "controller.period", "controller.max_condition_number",
-        "trajectory.radius", "trajectory.omega", "compensation.cutoff", "compensation.accel_std",
+        "controller.min_singular_value", "controller.null_space_gain",
+        "robot.end_effectors[0].trajectory.radius",
+        "robot.end_effectors[0].trajectory.omega", "robot.end_effectors[0].orientation.rate",
+        "compensation.cutoff", "compensation.accel_std",
     }  # fmt: skip
 
 
@@ -786,20 +902,6 @@ def test_validation_is_driven_by_the_declared_bounds(key, scenario, bad):
     assert error.key == key and repr(error.value) == repr(bad)
     assert str(error).startswith(f"f.yaml, scenario_0: {key} = {bad!r}: must be "), str(error)
     assert (error.file, error.entry) == ("f.yaml", "scenario_0")
-
-
-def with_value(key: str, value, base: Scenario | None = None) -> Scenario:
-    """``base`` (default: ``Scenario()``) with the field at the dotted ``key`` set to ``value``,
-    as Python code would (``dataclasses.replace`` on the part)."""
-    s = Scenario() if base is None else base
-    name, _, sub = key.partition(".")
-    if not sub:
-        return replace(s, **{name: value})
-    part = getattr(s, name)
-    if isinstance(part, SimulatorConfig):
-        fields = {f.name: getattr(part, f.name) for f in SimulatorConfig.__fields__}
-        return replace(s, **{name: SimulatorConfig(**(fields | {sub: value}))})
-    return replace(s, **{name: replace(part, **{sub: value})})
 
 
 SPD_NOT = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
@@ -823,9 +925,15 @@ PYTHON_ERRORS = [
     ("simulator_config.accuracy", 0.0, "> 0"),
     ("simulator_config.start_time", 1.0, "must be 0"),
     ("simulator_config.integration_scheme", "rk99", "runge_kutta3"),
-    ("trajectory.center", [1.0, 2.0], "3 finite numbers [m]"),
-    ("robot.initial_joint_positions", [0.0, "a", 0.0], "3 finite numbers [rad]"),
-    ("robot.initial_joint_positions", "abc", "3 finite numbers"),
+    ("robot.end_effectors[0].trajectory.center", [1.0, 2.0], "3 finite numbers [m]"),
+    ("robot.end_effectors[0].trajectory.normal", [0.0, 0.0, 0.0], "not be the zero vector"),
+    ("robot.end_effectors[0].task", "joint", "one of 'position', 'pose'"),
+    ("robot.end_effectors[0]", "tool", "must be a mapping of EndEffector fields"),
+    ("robot.end_effectors", [], "a list of at least 1 mapping(s)"),
+    ("controller.null_space", "pinv", "one of 'damp_joints', 'base_rate'"),
+    ("robot.initial_joint_positions", [0.0, "a", 0.0], "a mapping of joint names to numbers"),
+    ("robot.initial_joint_positions", [0.6, -1.0, -0.3], "a mapping of joint names to numbers"),
+    ("robot.initial_joint_positions", "abc", "a mapping of joint names to numbers"),
     ("robot.model_file", "nowhere.sdf", "existing file"),
     ("id", -1, "an integer >= 0"),
 ]

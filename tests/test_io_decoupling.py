@@ -423,7 +423,10 @@ def test_sampled_holds_from_initialization():
     root = simulator.get_context()
     x0 = plant.GetMyContextFromRoot(root).get_continuous_state_vector().CopyToVector()
     reference = InputOutputDecouplingController(plant=make_satellite_plant())
-    u0, e0, cond0 = _evaluate(reference, reference.CreateDefaultContext(), x0, desired)
+    reference_context = reference.CreateDefaultContext()
+    u0, e0, cond0 = _evaluate(reference, reference_context, x0, desired)
+    sigma0 = reference.GetOutputPort("min_singular_value").Eval(reference_context)[0]
+    assert 0.0 < sigma0 < np.inf
     u_held = controller.GetOutputPort("actuation").Eval(controller.GetMyContextFromRoot(root))
     assert np.linalg.norm(u0) > 1.0
     np.testing.assert_array_equal(u_held, u0)
@@ -442,6 +445,9 @@ def test_sampled_holds_from_initialization():
     np.testing.assert_array_equal(
         controller.GetOutputPort("condition_number").Eval(controller_context), [cond0]
     )
+    np.testing.assert_array_equal(
+        controller.GetOutputPort("min_singular_value").Eval(controller_context), [sigma0]
+    )
 
 
 def test_ports_sized_from_plant():
@@ -449,7 +455,7 @@ def test_ports_sized_from_plant():
     # The tests index x = [q; v] directly: quaternion, p_WB, q_r, then w_WB, v_WB, q̇_r.
     assert joint_position_indices(plant).tolist() == [7, 8, 9]
     controller = InputOutputDecouplingController(plant=plant)
-    assert controller.num_input_ports() == 2 and controller.num_output_ports() == 3
+    assert controller.num_input_ports() == 2 and controller.num_output_ports() == 4
     sizes = {
         "estimated_state": plant.num_multibody_states(),
         "desired_trajectory": 9,
@@ -460,8 +466,10 @@ def test_ports_sized_from_plant():
     assert controller.GetOutputPort("actuation").size() == plant.num_actuators() == 3
     assert controller.GetOutputPort("tracking_error").size() == 6
     assert controller.GetOutputPort("condition_number").size() == 1
+    assert controller.GetOutputPort("min_singular_value").size() == 1
     assert controller.get_estimated_state_input_port().get_name() == "estimated_state"
     assert controller.get_actuation_output_port().get_name() == "actuation"
+    assert controller.get_min_singular_value_output_port().get_name() == "min_singular_value"
 
 
 def test_wrong_sized_inputs_are_refused():
@@ -498,7 +506,7 @@ def test_computed_once_per_input_change_not_per_time():
     _evaluate(controller, context, x, desired)
     assert controller.calls == 1  # three outputs, one computation
     context.SetTime(1.0)
-    _ = [controller.get_output_port(i).Eval(context) for i in range(3)]
+    _ = [controller.get_output_port(i).Eval(context) for i in range(controller.num_output_ports())]
     assert controller.calls == 1  # time alone does not invalidate it
     controller.GetInputPort("desired_trajectory").FixValue(context, desired + 0.01)
     controller.GetOutputPort("actuation").Eval(context)
@@ -588,7 +596,7 @@ def test_singularity_guard_at_constructed_configuration():
     message = str(info.value)
     assert isinstance(info.value, RuntimeError)
     assert message.startswith("InputOutputDecouplingController at t = 2.5 s: dynamic singularity")
-    assert f"q_r = [0.000000, 0.000000, {q3:.6f}] rad" in message
+    assert message.endswith(f"; estimated joint positions q_r = [0.000000, 0.000000, {q3:.6f}]")
     cond = float(message.split("cond(Gbar) = ")[1].split()[0])
     assert cond > 1e10  # exactly singular up to rounding of the bisected angle
     assert "max_condition_number = 10000" in message

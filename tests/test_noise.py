@@ -27,11 +27,13 @@ from ffsat_drake.plant import (
     add_satellite,
     joint_state_indices,
     make_satellite_plant,
+    set_default_joint_positions,
 )
 
 N = 20000  # samples per channel
 K = 5.0  # standard deviations for every statistical tolerance
-INITIAL_JOINT_POSITIONS = [0.6, -1.0, -0.3]  # the Scenario default (robot.initial_joint_positions)
+# The Scenario default (robot.initial_joint_positions).
+INITIAL_JOINT_POSITIONS = {"joint1": 0.6, "joint2": -1.0, "joint3": -0.3}
 
 
 def simulate_noise(noise: UniformNoise, signal, *, seed, n_samples=N, log_period=None):
@@ -202,8 +204,7 @@ def closed_loop_like_diagram(*, delta_q=1e-2, delta_v=1e-3, delta_u=1e-2):
     runner (torque command held at zero), initial joint angles set as plant defaults."""
     builder = DiagramBuilder()
     plant, _ = add_satellite(builder)
-    for name, angle in zip(JOINT_NAMES, INITIAL_JOINT_POSITIONS, strict=True):
-        plant.GetJointByName(name).set_default_angle(angle)
+    set_default_joint_positions(plant, INITIAL_JOINT_POSITIONS)
     measurement = builder.AddSystem(make_measurement_noise(plant, delta_q=delta_q, delta_v=delta_v))
     torque = builder.AddSystem(make_torque_noise(plant, delta_u=delta_u))
     command = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
@@ -220,7 +221,8 @@ def closed_loop_like_diagram(*, delta_q=1e-2, delta_v=1e-3, delta_u=1e-2):
 def expected_initial_state(plant):
     q = np.zeros(plant.num_positions())
     q[0] = 1.0  # identity quaternion (w, x, y, z), base at the origin
-    q[[plant.GetJointByName(n).position_start() for n in JOINT_NAMES]] = INITIAL_JOINT_POSITIONS
+    for name, position in INITIAL_JOINT_POSITIONS.items():
+        q[plant.GetJointByName(name).position_start()] = position
     return np.concatenate([q, np.zeros(plant.num_velocities())])  # at rest
 
 

@@ -65,6 +65,11 @@ def test_notebook_executes(name, tmp_path):
     if name == "explore.ipynb":
         assert "refused:" in text  # the unreachable circle is reported, not simulated
         assert "failed" not in text
+    if name == "own_robot.ipynb":
+        out = tmp_path / "out"
+        assert len(list(out.glob("scenario_*.npz"))) == 9
+        assert (out / "own_robot_scenario_0.html").stat().st_size > 100_000
+        assert text.count("ModelError: ") == 2  # the two bad models are refused
 
 
 # ---------------------------------------------------------------------------------------------

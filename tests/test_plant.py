@@ -148,12 +148,18 @@ def test_malformed_model_file(tmp_path):
 
 
 def test_model_file_without_the_arm(tmp_path):
+    """A model of a base alone is refused, naming what is missing: the end-effector frame the
+    task needs, or (with no frame asked for) any actuated joint."""
     path = tmp_path / "box.sdf"
     path.write_text(
         "<?xml version='1.0'?><sdf version='1.9'><model name='box'>"
         "<link name='base'><inertial><mass>1</mass></inertial></link></model></sdf>"
     )
-    with pytest.raises(P.ModelError, match=r"box\.sdf.* lacks link1, link2, link3, joint1"):
+    with pytest.raises(P.ModelError, match=r"box\.sdf' has no actuated joint$"):
+        P.make_satellite_plant(model_file=path, frames=())
+    with pytest.raises(
+        P.ModelError, match=r"box\.sdf' has no frame 'end_effector'; its frames: base, world$"
+    ):
         P.make_satellite_plant(model_file=path)
 
 

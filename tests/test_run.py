@@ -32,6 +32,9 @@ CONTRACT = {  # key -> shape, with K log samples (the README's list of what each
     "com": ("K", 3),
     "momentum": ("K", 6),
     "cond_G": ("K",),
+    "sigma_min_G": ("K",),
+    "task_names": (3,),  # m outputs: the paper's one position task
+    "joint_names": (3,),
 }
 FIGURES = ["fig_xy_trajectory.png", "fig_euler_angles.png", "fig_scenarios_overview.png"]
 
@@ -90,6 +93,8 @@ def test_contract_files(short_run):
             assert results[key].shape == expected, key
         assert list(results["q_names"][:4]) == ["base_qw", "base_qx", "base_qy", "base_qz"]
         assert list(results["v_names"][-3:]) == ["joint1_w", "joint2_w", "joint3_w"]
+        assert list(results["task_names"]) == ["end_effector/x", "end_effector/y", "end_effector/z"]
+        assert list(results["joint_names"]) == ["joint1", "joint2", "joint3"]
         meta = json.loads(str(results["meta"]))
         assert meta["scenario"] == scenario_of(results)
         assert meta["scenario"]["id"] == scenario_id
@@ -209,10 +214,15 @@ def test_bad_yaml_and_unreachable_path(tmp_path, capsys):
     unknown.write_text("scenario_0: {gain: 3}\n")
     code, _, err = _main(capsys, "--config", unknown, "--out", tmp_path / "out")
     assert code == 2 and "unknown key 'gain'" in err
+    old = tmp_path / "old.yaml"  # the top-level trajectory of before the end effectors
+    old.write_text("scenario_0: {trajectory: {radius: 0.25}}\n")
+    code, _, err = _main(capsys, "--config", old, "--out", tmp_path / "out")
+    assert code == 2 and "it moved: write robot: {end_effectors: [{frame: end_effector" in err
     far = tmp_path / "far.yaml"
-    far.write_text("scenario_0: {trajectory: {radius: 1.5}}\n")
+    far.write_text("scenario_0: {robot: {end_effectors: [{trajectory: {radius: 1.5}}]}}\n")
     code, _, err = _main(capsys, "--config", far, "--scenarios", 0, "--out", tmp_path / "out")
-    assert code == 2 and "beyond its reach 3.000 m" in err
+    assert code == 2 and "the desired path of 'end_effector' reaches" in err, err
+    assert "beyond its reach 3.000 m" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
 
 

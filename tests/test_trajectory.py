@@ -53,12 +53,17 @@ def test_port_equals_evaluate():
 def test_reach_check():
     plant = make_satellite_plant()
     context = plant.CreateDefaultContext()
-    p_WJ1, reach = arm_reach(plant, context)
+    p_WJ1, reach = arm_reach(plant, context, "end_effector")
     np.testing.assert_allclose(p_WJ1, [0.2, 0.2, 0.25])  # Table 2: (a, b, c)
     assert reach == pytest.approx(3.0)  # three 1 m links
-    check_reachable(plant, context, CircleTrajectorySource(**PAPER), margin=0.05)
+    check_reachable(
+        plant, context, CircleTrajectorySource(**PAPER), margin=0.05, frame_name="end_effector"
+    )
     # The paper's path comes within 2.62 m of the mount; a circle of radius 0.9 m reaches
     # 3.02 m, beyond the 3 m arm.
     far = CircleTrajectorySource(radius=0.9, omega=0.1, center=[2.3, 0.1, 0.0])
-    with pytest.raises(UnreachableTrajectoryError, match=r"reaches 3\.0\d* m .* reach 3\.000 m"):
-        check_reachable(plant, context, far, margin=0.05)
+    with pytest.raises(
+        UnreachableTrajectoryError,
+        match=r"^the desired path of 'end_effector' reaches 3\.0\d* m .* reach 3\.000 m",
+    ):
+        check_reachable(plant, context, far, margin=0.05, frame_name="end_effector")

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ffsat_drake.analysis import statistics
-from ffsat_drake.analysis.metrics import deviation
+from ffsat_drake.analysis.metrics import deviation, position_error
 from ffsat_drake.io_decoupling import gain_matrix
 from ffsat_drake.results import scenario_of
 
@@ -255,7 +255,8 @@ def slowest_decay_rate(kp, kd) -> float:
     """λ [1/s]: the slowest decay rate of the error dynamics ë + Kd ė + Kp e = 0 (eq. 39), the
     smallest −Re of the eigenvalues of [[0, I], [−Kp, −Kd]] (0.2008 1/s for the paper's
     Kp = 10, Kd = 50)."""
-    Kp, Kd = gain_matrix(kp, name="kp"), gain_matrix(kd, name="kd")
+    size = max(np.shape(kp)[:1] + np.shape(kd)[:1], default=3)  # m (a scalar: any size)
+    Kp, Kd = gain_matrix(kp, name="kp", size=size), gain_matrix(kd, name="kd", size=size)
     n = Kp.shape[0]
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Kp, -Kd]])
     return float(np.min(-np.linalg.eigvals(A).real))
@@ -294,7 +295,7 @@ _SECTIONS = {
 
 def _convergence(r0: Mapping, ref: int, rate: float) -> Finding:
     t, T = r0["t"], float(r0["t"][-1])
-    e0 = np.linalg.norm(r0["e"], axis=1)
+    e0 = np.linalg.norm(position_error(r0), axis=1)
     ratio = e0[-1] / e0[0]
     needed = math.log(1.0 / CONVERGED_FRACTION) / rate
     fit = (t >= min(1.0, 0.5 * T)) & (e0 > NUMERICAL_FLOOR)
@@ -323,9 +324,9 @@ def _boundedness(results: Mapping, ref: int, torque: list, dev: dict, tau: float
     early, late = (t >= 2 * tau) & (t < 0.5 * T), t >= 0.5 * T
     growth = {}
     for i in torque:
-        d = np.sum((results[i]["e"] - r0["e"]) ** 2, axis=1)
+        d = np.sum((position_error(results[i]) - position_error(r0)) ** 2, axis=1)
         growth[i] = math.sqrt(d[late].mean() / d[early].mean()) if early.any() else math.nan
-    final = np.linalg.norm(r0["e"][-1])
+    final = np.linalg.norm(position_error(r0)[-1])
     evidence = (
         f"RMS |e − e_{ref}| over t >= {0.5 * T:g} s against {2 * tau:.0f} s <= t < {0.5 * T:g} s: "
         + ", ".join(f"{growth[i]:.2f}x (scenario {i})" for i in torque)

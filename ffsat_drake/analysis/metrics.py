@@ -8,7 +8,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-#: Metric name -> (description, unit), in the order of the summary table.
+#: Metric name -> (description, unit), in the order of the summary table. |e| is over every
+#: end effector's position (a pose task's orientation rows are left out: other units).
 METRICS = {
     "rms_e": ("RMS |e| over the whole run", "m"),
     "max_e": ("max |e| over the whole run", "m"),
@@ -30,6 +31,29 @@ def _max_norm(x: np.ndarray) -> float:
     return float(np.max(np.linalg.norm(x, axis=-1))) if len(x) else float("nan")
 
 
+def end_effector_columns(results: Mapping[str, np.ndarray]) -> dict[str, list[int]]:
+    """Frame name -> the columns of its outputs in ``e``, ``y``, ... (in order), from
+    ``task_names``; results without it (saved before it existed): the paper's end effector."""
+    names = results.get("task_names")
+    if names is None:
+        return {"end_effector": list(range(results["e"].shape[1]))}
+    groups: dict[str, list[int]] = {}
+    for i, name in enumerate(names):
+        groups.setdefault(str(name).rsplit("/", 1)[0], []).append(i)
+    return groups
+
+
+def position_error(results: Mapping[str, np.ndarray], key: str = "e") -> np.ndarray:
+    """``results[key]`` (K x m) restricted to the position outputs (K x 3 per end effector),
+    from ``task_names`` (results without it: every column)."""
+    x = results[key]
+    names = results.get("task_names")
+    if names is None or x.ndim != 2 or x.shape[1] != len(names):
+        return x
+    columns = [i for i, name in enumerate(names) if str(name).rsplit("/", 1)[-1] in "xyz"]
+    return x if len(columns) == x.shape[1] else x[:, columns]
+
+
 def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
     """The steady window: t >= steady_fraction · (the run's duration)."""
     return t >= steady_fraction * t[-1]
@@ -37,7 +61,7 @@ def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
 
 def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict[str, float]:
     """The METRICS of one run, from the true tracking error e and the logged signals."""
-    e, t = results["e"], results["t"]
+    e, t = position_error(results), results["t"]
     steady = steady_mask(t, steady_fraction)
     return {
         "rms_e": rms(e),
@@ -71,4 +95,4 @@ def deviation(
             "duration and log period"
         )
     steady = steady_mask(t_ref, steady_fraction)
-    return rms((run[key] - reference[key])[steady])
+    return rms((position_error(run, key) - position_error(reference, key))[steady])

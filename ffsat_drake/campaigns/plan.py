@@ -24,6 +24,7 @@ import yaml
 
 from ffsat_drake.config import (
     COMPENSATIONS,
+    ROBOTS,
     ConfigError,
     Scenario,
     load_scenarios,
@@ -49,6 +50,7 @@ CAMPAIGN_KEYS = {
     "duration": "the simulated time of every run [s] (a number > 0)",
     "compensation": "the noise compensation of every run (none, lowpass or kalman)",
     "config": "a scenarios YAML file, relative to the campaign file (as --config)",
+    "robot": f"a shipped robot, one of {', '.join(ROBOTS)} (as --robot)",
 }
 
 
@@ -66,6 +68,7 @@ class Campaign:
         compensation: the noise compensation of every run (``Scenario.compensation``; None:
             each scenario's own).
         config: a scenarios YAML file (``run.py``'s ``--config``).
+        robot: the shipped robot the scenarios run on (``--robot``; None: the paper's).
     """
 
     scenarios: list[int] | None = None
@@ -77,6 +80,7 @@ class Campaign:
     duration: float | None = None
     compensation: str | None = None
     config: str | None = None
+    robot: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,6 +142,10 @@ def load_campaign(path: Path) -> Campaign:
             if value not in COMPENSATIONS:
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.compensation = value
+        elif key == "robot":
+            if value not in ROBOTS:
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.robot = value
         elif key == "config":
             if not isinstance(value, str) or not value:
                 raise bad("the path of a scenarios YAML file")
@@ -189,7 +197,7 @@ def plan(campaign: Campaign) -> list[Run]:
     for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
         if values is not None:
             _check_grid(name, values, positive=True)
-    scenarios = load_scenarios(campaign.config)
+    scenarios = load_scenarios(campaign.config, robot=campaign.robot or "paper")
     chosen = select(scenarios, campaign.scenarios) if campaign.scenarios else select(scenarios)
     runs = []
     for k in range(campaign.seeds):

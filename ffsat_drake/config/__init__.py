@@ -5,21 +5,24 @@ checks the systems define)."""
 from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.files import (
     MOVED_KEYS,
+    ROBOTS,
     dump_scenarios,
     load_scenarios,
     paper_scenarios_file,
-    read_yaml,
     scenario_from_dict,
     select,
 )
+from ffsat_drake.config.reading import read_yaml
 from ffsat_drake.config.types import (
     COMPENSATIONS,
     SEED_BASE,
     CircleTrajectory,
+    EndEffector,
     IoDecoupling,
     Kalman,
     LowPass,
     NoCompensation,
+    OrientationTrajectory,
     Robot,
     Scenario,
     UniformNoise,
@@ -27,6 +30,7 @@ from ffsat_drake.config.types import (
     default_simulator_config,
     scenario_to_dict,
     with_changes,
+    with_trajectory,
 )
 
 __all__ = [
@@ -35,10 +39,13 @@ __all__ = [
     "SEED_BASE",
     "CircleTrajectory",
     "ConfigError",
+    "EndEffector",
     "IoDecoupling",
     "Kalman",
     "LowPass",
     "NoCompensation",
+    "OrientationTrajectory",
+    "ROBOTS",
     "Robot",
     "Scenario",
     "UniformNoise",
@@ -53,4 +60,5 @@ __all__ = [
     "select",
     "validate",
     "with_changes",
+    "with_trajectory",
 ]

@@ -15,6 +15,7 @@ from ffsat_drake import io_decoupling
 from ffsat_drake.config.types import LowPass, Scenario
 from ffsat_drake.estimators import lowpass_is_stable
 from ffsat_drake.noise import MAX_SEED
+from ffsat_drake.tasks import num_outputs
 from ffsat_drake.util import is_finite, is_integer
 
 
@@ -61,7 +62,9 @@ def _check_number(value, bound: str, unit: str, *, key: str, where: dict) -> Non
         )
 
 
-def _check_field(f: dataclasses.Field, value, *, key: str, where: dict) -> None:
+def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int = 3) -> None:
+    """Checks one field's value against its type and metadata; ``m`` is the number of task
+    outputs (the size of a gain)."""
     meta = f.metadata
     if f.type is float:
         _check_number(value, meta.get("bound", ""), meta.get("unit", ""), key=key, where=where)
@@ -86,9 +89,28 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict) -> None:
             unit = f" [{meta['unit']}]" if "unit" in meta else ""
             _fail(f"must be a list of {length} finite numbers{unit}", key=key, value=value,
                   where=where)  # fmt: skip
+        if meta.get("nonzero") and not any(value):
+            _fail("must not be the zero vector", key=key, value=value, where=where)
+    elif f.type == dict[str, float]:
+        if not (isinstance(value, dict) and all(isinstance(k, str) for k in value)):
+            _fail("must be a mapping of joint names to numbers", key=key, value=value,
+                  where=where)  # fmt: skip
+        for name, number in value.items():
+            _check_number(number, "", meta.get("unit", ""), key=f"{key}.{name}", where=where)
+    elif typing.get_origin(f.type) is list:
+        (item_type,) = typing.get_args(f.type)
+        if not isinstance(value, list) or len(value) < meta.get("min_length", 0):
+            _fail(f"must be a list of at least {meta.get('min_length', 0)} mapping(s) of "
+                  f"{', '.join(x.name for x in dataclasses.fields(item_type))}", key=key,
+                  value=value, where=where)  # fmt: skip
+        for i, item in enumerate(value):
+            if not isinstance(item, item_type):
+                _fail(f"must be a mapping of {item_type.__name__} fields", key=f"{key}[{i}]",
+                      value=item, where=where)  # fmt: skip
+            _check_dataclass(item, prefix=f"{key}[{i}].", where=where, m=m)
     elif meta.get("gain"):
         try:
-            io_decoupling.gain_matrix(value, name=key)
+            io_decoupling.gain_matrix(value, name=key, size=m)
         except ValueError as e:
             raise ConfigError(str(e), key=key, value=shown(value), **where) from None
     elif f.type is SimulatorConfig:
@@ -98,12 +120,12 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict) -> None:
         if not isinstance(value, alternatives):
             names = " or ".join(f"!{t.__name__}" for t in alternatives)
             _fail(f"must be {names}", key=key, value=value, where=where)
-        _check_dataclass(value, prefix=f"{key}.", where=where)
+        _check_dataclass(value, prefix=f"{key}.", where=where, m=m)
 
 
-def _check_dataclass(obj, *, prefix: str, where: dict) -> None:
+def _check_dataclass(obj, *, prefix: str, where: dict, m: int = 3) -> None:
     for f in dataclasses.fields(obj):
-        _check_field(f, getattr(obj, f.name), key=prefix + f.name, where=where)
+        _check_field(f, getattr(obj, f.name), key=prefix + f.name, where=where, m=m)
 
 
 def _check_simulator_config(config, *, key: str, where: dict) -> None:
@@ -130,7 +152,10 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     id_field = next(f for f in dataclasses.fields(Scenario) if f.name == "id")
     _check_field(id_field, scenario.id, key="id", where=where)
     where["entry"] = entry if entry is not None else f"scenario_{scenario.id}"
-    _check_dataclass(scenario, prefix="", where=where)
+    robot_field = next(f for f in dataclasses.fields(Scenario) if f.name == "robot")
+    _check_field(robot_field, scenario.robot, key="robot", where=where)
+    m = num_outputs(scenario.robot.tasks())
+    _check_dataclass(scenario, prefix="", where=where, m=m)
     # The checks that relate several fields.
     compensation, controller = scenario.compensation, scenario.controller
     if isinstance(compensation, LowPass) and not lowpass_is_stable(

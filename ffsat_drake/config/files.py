@@ -30,18 +30,24 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import SimulatorConfig
 
 from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.reading import DEFAULTS_KEY, read_yaml
 from ffsat_drake.config.types import SEED_BASE, Scenario
 from ffsat_drake.plant import models_dir
 from ffsat_drake.util import is_integer, is_real
 
 PAPER_SCENARIOS_FILE_NAME = "paper_scenarios.yaml"
+#: The shipped robots (``--robot NAME``): name -> the scenarios file in ``models/`` that moves
+#: the paper's nine onto it (None: the paper's robot itself).
+ROBOTS = {
+    "paper": None,
+    "dual_arm": "dual_arm_scenarios.yaml",
+    "redundant_7dof": "redundant_7dof_scenarios.yaml",
+}
 _KEY_PATTERN = re.compile(r"^scenario_([0-9]+)$")
-_DEFAULTS_KEY = "defaults"
 
 #: The keys of the flat scenario format (before the nested one) and where each went.
 MOVED_KEYS = {
@@ -56,108 +62,20 @@ MOVED_KEYS = {
     "lowpass_cutoff": "compensation: !LowPass {cutoff: ...}",
     "kalman_accel_std": "compensation: !Kalman {accel_std: ...}",
     "model_file": "robot: {model_file: ...}",
-    "initial_joint_positions": "robot: {initial_joint_positions: [...]}",
+    "initial_joint_positions": "robot: {initial_joint_positions: {joint1: ..., ...}}",
+    "trajectory": "robot: {end_effectors: [{frame: end_effector, trajectory: {...}}]}",
 }
 #: A string where the nested format has a mapping, and what to write instead.
 _MOVED_VALUES = {
     "controller": "the mode moved: controller: !IoDecoupling {mode: %s}",
     "compensation": "write compensation: !NoCompensation {} (none), !LowPass {} or !Kalman {}",
 }
-
-
-# ---------------------------------------------------------------------------------------------
-# Reading YAML.
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that rejects a key repeated in one mapping (PyYAML keeps the last silently),
-    reads ``1e-4`` as a number (YAML 1.2), and keeps a tag as the ``_tag`` key of its mapping
-    (pydrake's raw form: ``!LowPass {cutoff: 1}`` -> ``{"_tag": "!LowPass", "cutoff": 1}``)."""
-
-
-def _construct_strict_mapping(loader, node, deep=False):
-    seen = {}
-    for key_node, _ in node.value:
-        if key_node.tag == "tag:yaml.org,2002:merge":
-            continue  # `<<: *anchor` keys may be overridden by explicit keys.
-        key = loader.construct_object(key_node, deep=True)
-        try:
-            first = seen.setdefault(key, key_node.start_mark)
-        except TypeError:
-            continue  # Unhashable key: SafeLoader reports it below.
-        if first is not key_node.start_mark:
-            raise yaml.constructor.ConstructorError(
-                "while constructing a mapping",
-                node.start_mark,
-                f"found the key {key!r} a second time (first at line {first.line + 1}); "
-                "each key may appear once",
-                key_node.start_mark,
-            )
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
-
-
-def _construct_tagged(loader, suffix, node):
-    tag = "!" + suffix  # PyYAML passes what follows the "!" prefix
-    if isinstance(node, yaml.ScalarNode) and node.value == "":
-        return {"_tag": tag}  # `compensation: !NoCompensation` with nothing after it
-    if not isinstance(node, yaml.MappingNode):
-        raise yaml.constructor.ConstructorError(
-            None, None, f"the tag {tag} must be followed by a mapping", node.start_mark
-        )
-    return {"_tag": tag, **_construct_strict_mapping(loader, node, deep=True)}
-
-
-_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_strict_mapping)
-_Loader.add_multi_constructor("!", _construct_tagged)
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9]+(\.[0-9]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
-
-
-def _describe_yaml_error(e: yaml.YAMLError) -> str:
-    """PyYAML's message as one line with line/column numbers (1-based), without the echo of
-    the source text."""
-    if not isinstance(e, yaml.MarkedYAMLError):
-        return " ".join(str(e).split())
-    parts = []
-    for what, mark in ((e.context, e.context_mark), (e.problem, e.problem_mark)):
-        if what:
-            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-            parts.append(f"{what}{where}")
-    return "; ".join(parts) or " ".join(str(e).split())
-
-
-def read_yaml(path: Path, *, kind: str = "scenarios", keys: str | None = None) -> dict:
-    """The mapping in a ``kind`` YAML file (scenarios, or a sweep's campaign), without its
-    ``_``-prefixed keys (YAML anchors); ConfigError naming the file if it is missing, unreadable,
-    not YAML or not a mapping (of ``keys``, as described to the user)."""
-    if keys is None:
-        keys = f"'{_DEFAULTS_KEY}' and/or scenario_<id> keys to scenario fields"
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"no such file (expected a {kind} YAML file)", file=path) from None
-    except IsADirectoryError:
-        raise ConfigError(f"is a folder (expected a {kind} YAML file)", file=path) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise ConfigError(f"cannot read it: {e}", file=path) from None
-    try:
-        document = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as e:
-        raise ConfigError(f"is not valid YAML: {_describe_yaml_error(e)}", file=path) from None
-    if document is None:
-        return {}
-    if not isinstance(document, dict) or "_tag" in document:
-        what = (
-            f"tagged {document['_tag']}" if isinstance(document, dict) else type(document).__name__
-        )
-        raise ConfigError(
-            f"the top level is {what} {document!r}; expected a plain mapping of {keys}",
-            file=path,
-        )
-    return {k: v for k, v in document.items() if not (isinstance(k, str) and k.startswith("_"))}
+#: A leaf whose form changed, and what to write instead.
+_CHANGED_FORMS = {
+    "robot.initial_joint_positions": "positions are given by joint name now: write "
+    "initial_joint_positions: {joint1: 0.6, joint2: -1.0, joint3: -0.3}; joints not named start "
+    "at 0",
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,13 +109,30 @@ def _leaf_ok(schema, value) -> tuple[bool, str]:
         return isinstance(value, str), "a string"
     if schema == list[float]:
         return isinstance(value, list) and all(map(is_real, value)), "a list of numbers"
+    if schema == dict[str, float]:
+        ok = isinstance(value, dict) and all(
+            isinstance(k, str) and is_real(v) for k, v in value.items()
+        )
+        return ok, "a mapping of joint names to numbers"
     if schema is np.ndarray:
         try:
             ok = not isinstance(value, (str, bool)) and np.array(value, dtype=float).ndim <= 2
         except (TypeError, ValueError):
             ok = False
-        return ok, "a gain (a number, a list of 3 numbers, or a 3x3 list of lists of numbers)"
+        return ok, (
+            "a gain (a number, a list of m numbers, or an m x m list of lists of numbers; m "
+            "task outputs)"
+        )
     return True, ""
+
+
+def _item_type(schema):
+    """The dataclass of a list-of-dataclasses field (``Robot.end_effectors``), else None."""
+    if typing.get_origin(schema) is list:
+        (item,) = typing.get_args(schema)
+        if dataclasses.is_dataclass(item):
+            return item
+    return None
 
 
 def _tags(alternatives) -> dict[str, type]:
@@ -235,12 +170,35 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                 **where,
             )
         field_type = fields[key]
+        item_type = _item_type(field_type)
+        if item_type is not None:
+            if not isinstance(value, list):
+                raise ConfigError(
+                    f"{dotted} = {value!r}: must be a list of mappings of "
+                    f"{_part_hint(item_type(), ())}",
+                    key=dotted,
+                    value=value,
+                    **where,
+                )
+            items = []
+            for i, item in enumerate(value):
+                if not isinstance(item, Mapping) or "_tag" in item:
+                    raise ConfigError(
+                        f"{dotted}[{i}] = {item!r}: must be a mapping of "
+                        f"{_part_hint(item_type(), ())}",
+                        key=f"{dotted}[{i}]",
+                        value=item,
+                        **where,
+                    )
+                items.append(_check_raw(item, item_type(), prefix=f"{dotted}[{i}].", where=where))
+            result[key] = items
+            continue
         if not _is_part(field_type):
             ok, wanted = _leaf_ok(field_type, value)
             if not ok:
-                raise ConfigError(
-                    f"{dotted} = {value!r}: must be {wanted}", key=dotted, value=value, **where
-                )
+                changed = dotted in _CHANGED_FORMS and isinstance(value, list)
+                hint = _CHANGED_FORMS[dotted] if changed else f"must be {wanted}"
+                raise ConfigError(f"{dotted} = {value!r}: {hint}", key=dotted, value=value, **where)
             result[key] = value
             continue
         alternatives = typing.get_args(field_type) or (field_type,)
@@ -302,18 +260,25 @@ def _current(base, checked: dict):
     return dataclasses.replace(base, **changes) if changes else base
 
 
-def _merged(base: dict, over: dict) -> dict:
+def _merged(base: dict, over: dict, schema=Scenario) -> dict:
     """Normalised raw ``over`` applied to normalised raw ``base``, part by part (a part with
-    another tag replaces the one before)."""
+    another tag replaces the one before; a list or a mapping of joints is replaced whole)."""
     result = dict(base)
+    fields = _fields(schema) if schema is not None else {}
     for key, value in over.items():
         old = result.get(key)
+        field_type = fields.get(key)
         if (
             isinstance(old, dict)
             and isinstance(value, dict)
             and value.get("_tag") == old.get("_tag")
+            and field_type is not None
+            and _is_part(field_type)
         ):
-            result[key] = _merged(old, value)
+            alternatives = typing.get_args(field_type) or (field_type,)
+            tag = value.get("_tag")
+            part = _tags(alternatives)[tag] if tag else alternatives[0]
+            result[key] = _merged(old, value, part)
         else:
             result[key] = value
     return result
@@ -337,13 +302,23 @@ def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> 
         raise ConfigError(
             f"{mapping!r} is not a mapping of scenario fields", value=mapping, **where
         )
-    return _check_raw(_resolve_paths(dict(mapping), base_dir), base, prefix="", where=where)
+    checked = _check_raw(_resolve_paths(dict(mapping), base_dir), base, prefix="", where=where)
+    robot = checked.get("robot")
+    if (
+        isinstance(robot, dict)
+        and robot.get("model_file", base.robot.model_file) != base.robot.model_file
+        and "initial_joint_positions" not in robot
+    ):  # another model: its joints start at 0 unless named (not at the paper's angles)
+        checked["robot"] = {**robot, "initial_joint_positions": {}}
+    return checked
 
 
 def _load(base: Scenario, checked: dict, *, where: dict) -> Scenario:
     """``base`` updated with the checked raw data by one ``yaml_load_typed`` call."""
     try:
-        return yaml_load_typed(schema=Scenario, data=yaml_dump(checked), defaults=base)
+        return yaml_load_typed(
+            schema=Scenario, data=yaml_dump(checked), defaults=base, retain_map_defaults=False
+        )
     except Exception as e:  # noqa: BLE001 - Drake reports a mismatch as RuntimeError, ValueError, …
         detail = " ".join(str(e).split())
         raise ConfigError(f"cannot be read as a scenario: {detail}", **where) from None
@@ -364,7 +339,7 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
         match = _KEY_PATTERN.match(key) if isinstance(key, str) else None
         if match is None:
             raise ConfigError(
-                f"unknown top-level key {key!r}; allowed: '{_DEFAULTS_KEY}', keys starting "
+                f"unknown top-level key {key!r}; allowed: '{DEFAULTS_KEY}', keys starting "
                 "with '_' (ignored), or scenario_<id> with <id> an integer >= 0 (e.g. scenario_9)",
                 file=path,
                 key=key,
@@ -408,19 +383,19 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
 def _apply_file(path: Path, scenarios: dict[int, Scenario]) -> dict[int, Scenario]:
     """The scenarios of the YAML file at ``path`` applied over ``scenarios``."""
     document = read_yaml(path)
-    defaults = document.pop(_DEFAULTS_KEY, None)
-    where = {"file": path, "entry": _DEFAULTS_KEY}
+    defaults = document.pop(DEFAULTS_KEY, None)
+    where = {"file": path, "entry": DEFAULTS_KEY}
     if defaults is not None:
         if not isinstance(defaults, Mapping) or "_tag" in defaults:
             raise ConfigError(
                 f"{defaults!r} is not a mapping of scenario fields",
-                key=_DEFAULTS_KEY,
+                key=DEFAULTS_KEY,
                 value=defaults,
                 **where,
             )
         if "id" in defaults:
             raise ConfigError(
-                f"id = {defaults['id']!r} cannot be set in '{_DEFAULTS_KEY}' (an id belongs to "
+                f"id = {defaults['id']!r} cannot be set in '{DEFAULTS_KEY}' (an id belongs to "
                 "one scenario: use a scenario_<id> key)",
                 key="id",
                 value=defaults["id"],
@@ -449,8 +424,23 @@ def paper_scenarios_file() -> Path:
     return models_dir() / PAPER_SCENARIOS_FILE_NAME
 
 
-def load_scenarios(config_file: str | Path | None = None) -> dict[int, Scenario]:
-    """The paper's nine scenarios (ids 0-8), extended or overridden by the user's YAML
+def robot_scenarios_file(robot: str) -> Path | None:
+    """The scenarios file of the shipped robot ``robot`` (:data:`ROBOTS`); ConfigError for a
+    name that is not one."""
+    if robot not in ROBOTS:
+        raise ConfigError(
+            f"--robot {robot!r} is not a shipped robot; choose one of {', '.join(ROBOTS)}",
+            key="robot",
+            value=robot,
+        )
+    return None if ROBOTS[robot] is None else models_dir() / ROBOTS[robot]
+
+
+def load_scenarios(
+    config_file: str | Path | None = None, *, robot: str = "paper"
+) -> dict[int, Scenario]:
+    """The paper's nine scenarios (ids 0-8) on the shipped robot ``robot`` (:data:`ROBOTS`;
+    its file applied over the paper's), extended or overridden by the user's YAML
     ``config_file`` if given; validated, ordered by id.
 
     In the user's file, ``scenario_<id>`` for a paper id starts from that paper scenario (so one
@@ -459,6 +449,9 @@ def load_scenarios(config_file: str | Path | None = None) -> dict[int, Scenario]
     for the format. ConfigError (naming the file, entry, key and value) on any mistake.
     """
     scenarios = _apply_file(paper_scenarios_file(), {})
+    robot_file = robot_scenarios_file(robot)
+    if robot_file is not None:
+        scenarios = _apply_file(robot_file, scenarios)
     if config_file is not None:
         scenarios = _apply_file(Path(config_file).expanduser().absolute(), scenarios)
     return scenarios

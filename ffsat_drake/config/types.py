@@ -16,7 +16,9 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
-from ffsat_drake.io_decoupling import MODES
+from ffsat_drake.io_decoupling import MODES, NULL_SPACE_MODES
+from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
+from ffsat_drake.tasks import TASK_KINDS, Task
 from ffsat_drake.util import is_real
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types, which
@@ -52,6 +54,8 @@ def _normalise(obj) -> None:
                 continue
             if all(is_real(x) for x in items):
                 setattr(obj, f.name, [float(x) for x in items])
+        elif f.type == dict[str, float] and isinstance(value, dict):
+            setattr(obj, f.name, {k: float(v) if is_real(v) else v for k, v in value.items()})
         elif f.type is np.ndarray:
             try:
                 setattr(obj, f.name, np.array(value, dtype=float))
@@ -87,15 +91,22 @@ class IoDecoupling(_Normalised):
     """The paper's input-output decoupling law (eqs. 28-39), ``io_decoupling``.
 
     Fields:
-        kp, kd: the PD gains of eq. (39) [1/s², 1/s]: a positive scalar (times the 3x3
-            identity), a list of 3 positive numbers (a diagonal), or a 3x3 list of lists
-            (symmetric positive definite). Stored as a float ``numpy.ndarray`` of shape (),
-            (3,) or (3, 3). Paper: 10 and 50.
+        kp, kd: the PD gains of eq. (39) [1/s², 1/s], per task output (m of them: 3 per
+            position task, 6 per pose task): a positive scalar (times the m x m identity), a
+            list of m positive numbers (a diagonal), or an m x m list of lists (symmetric
+            positive definite). Stored as a float ``numpy.ndarray`` of shape (), (m,) or
+            (m, m). Paper: 10 and 50.
         mode: "sampled" (zero-order hold every ``period``) or "continuous" (the paper's ideal
             law, evaluated at every integrator stage).
         period: the sampled controller's period [s].
-        max_condition_number: the largest cond(Ḡ) the controller accepts; beyond it the run
-            stops as a (dynamic) singularity.
+        max_condition_number: the largest cond(Ḡ) = σ_max/σ_min the controller accepts;
+            beyond it the run stops as a (dynamic) singularity.
+        min_singular_value: the smallest σ_min(Ḡ) accepted [(m/s²)/(N m)] (0: no such check).
+        null_space: for a robot with more joints than outputs (n > m), what the joints do
+            that the task leaves free: "damp_joints" (the internal motion is damped) or
+            "base_rate" (it is used to keep the base's angular velocity small); see
+            ``io_decoupling``.
+        null_space_gain: k [1/s], the rate at which the internal motion follows that choice.
     """
 
     kp: np.ndarray = field(default_factory=lambda: np.array(10.0), metadata={"gain": True})
@@ -103,6 +114,9 @@ class IoDecoupling(_Normalised):
     mode: str = field(default="sampled", metadata={"choices": MODES})
     period: float = _number(1e-3, bound="> 0", unit="s")
     max_condition_number: float = _number(1e4, bound="> 1")
+    min_singular_value: float = _number(0.0, bound=">= 0")
+    null_space: str = field(default="damp_joints", metadata={"choices": NULL_SPACE_MODES})
+    null_space_gain: float = _number(1.0, bound=">= 0", unit="1/s")
 
 
 @dataclass
@@ -148,13 +162,16 @@ def compensation_name(compensation) -> str:
 
 @dataclass
 class CircleTrajectory(_Normalised):
-    """The desired end-effector path (section 7), in world:
-    y_d(t) = center + radius (cos(omega t), sin(omega t), 0).
+    """An end effector's desired path, in world (section 7):
+    y_d(t) = center + radius (cos(omega t) u + sin(omega t) w), with (u, w, normal)
+    right-handed and u along world X projected onto the plane (``trajectory.circle_basis``).
 
     Fields:
         radius: r [m] (0 = hold the point ``center``).
-        omega: ω [rad/s], any finite value (negative turns clockwise); the paper's 0.03π.
+        omega: ω [rad/s], any finite value (negative turns clockwise about the normal); the
+            paper's 0.03π.
         center: (d_x, d_y, d_z) [m].
+        normal: the circle's plane normal (not zero); the paper's (0, 0, 1).
     """
 
     radius: float = _number(0.5, bound=">= 0", unit="m")
@@ -162,25 +179,74 @@ class CircleTrajectory(_Normalised):
     center: list[float] = field(
         default_factory=lambda: [2.3, 0.1, 0.0], metadata={"length": 3, "unit": "m"}
     )
+    normal: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 1.0], metadata={"length": 3, "nonzero": True}
+    )
+
+
+@dataclass
+class OrientationTrajectory(_Normalised):
+    """A pose task's desired orientation: R_WEd(t) = Rot(axis, rate t) R_WE(0).
+
+    Fields:
+        rate: ρ [rad/s] about ``axis`` (0 = hold the initial orientation).
+        axis: the world axis of the rotation (not zero).
+    """
+
+    rate: float = _number(0.0, unit="rad/s")
+    axis: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 1.0], metadata={"length": 3, "nonzero": True}
+    )
+
+
+@dataclass
+class EndEffector(_Normalised):
+    """One task: a frame of the model and what of it to track.
+
+    Fields:
+        frame: the name of a frame of the model (e.g. a link, or an SDFormat ``<frame>``).
+        task: "position" (3 outputs, p_WE) or "pose" (6: the position, then the orientation,
+            whose error is the rotation vector of R_WE·R_WEdᵀ, see ``ffsat_drake.tasks``).
+        trajectory: the desired path of the frame's origin (:class:`CircleTrajectory`).
+        orientation: a pose task's desired orientation (:class:`OrientationTrajectory`).
+    """
+
+    frame: str = END_EFFECTOR_FRAME
+    task: str = field(default="position", metadata={"choices": TASK_KINDS})
+    trajectory: CircleTrajectory = field(default_factory=CircleTrajectory)
+    orientation: OrientationTrajectory = field(default_factory=OrientationTrajectory)
 
 
 @dataclass
 class Robot(_Normalised):
-    """The simulated robot.
+    """The simulated robot and its tasks.
 
     Fields:
-        model_file: SDFormat model file; "" = the paper's ``models/ffsat_3r.sdf``. A relative
-            path in a YAML file is relative to that file's folder (stored resolved); one set in
-            Python is relative to the working directory.
-        initial_joint_positions: (q1, q2, q3) at t = 0 [rad]; the default puts the end effector
-            11 cm from y_d(0) = (2.8, 0.1, 0) m with cond(Ḡ) ~ 10. The base starts at rest at the
-            origin with identity orientation and the joints at rest: zero momentum.
+        model_file: SDFormat or URDF model file; "" = the paper's ``models/ffsat_3r.sdf``. A
+            relative path in a YAML file is relative to that file's folder (stored resolved);
+            one set in Python is relative to the working directory. ``package://`` URIs in it
+            resolve through a ``package.xml`` next to it.
+        base_body: the free-floating body (the model's one body without a joint to another).
+        initial_joint_positions: joint name -> position at t = 0 [rad, or m for a prismatic
+            joint]; joints not named start at 0. The paper's default puts the end effector
+            11 cm from y_d(0) = (2.8, 0.1, 0) m with cond(Ḡ) ~ 10. The base starts at rest at
+            the origin with identity orientation and the joints at rest: zero momentum.
+        end_effectors: the tasks (:class:`EndEffector`), stacked in this order (m outputs).
     """
 
     model_file: str = field(default="", metadata={"file": True})
-    initial_joint_positions: list[float] = field(
-        default_factory=lambda: [0.6, -1.0, -0.3], metadata={"length": 3, "unit": "rad"}
+    base_body: str = BASE_BODY
+    initial_joint_positions: dict[str, float] = field(
+        default_factory=lambda: {"joint1": 0.6, "joint2": -1.0, "joint3": -0.3},
+        metadata={"unit": "rad"},
     )
+    end_effectors: list[EndEffector] = field(
+        default_factory=lambda: [EndEffector()], metadata={"min_length": 1}
+    )
+
+    def tasks(self) -> tuple[Task, ...]:
+        """The end effectors as the controller's tasks."""
+        return tuple(Task(e.frame, e.task) for e in self.end_effectors)
 
 
 def default_simulator_config() -> SimulatorConfig:
@@ -227,8 +293,8 @@ class Scenario(_Normalised):
             ``!IoDecoupling``).
         compensation: what sits between the noisy measurement and the controller:
             ``!NoCompensation`` (the paper, default), ``!LowPass`` or ``!Kalman``.
-        trajectory: the desired circle (:class:`CircleTrajectory`).
-        robot: the model and its initial joint angles (:class:`Robot`).
+        robot: the model, its initial joint positions and its end effectors' tasks and paths
+            (:class:`Robot`).
         log_period: period of the logged samples [s] (10 ms).
         steady_fraction: the steady window is t >= steady_fraction * duration.
         simulator_config: Drake's ``SimulatorConfig`` (integrator, accuracy, max step size [s],
@@ -242,7 +308,6 @@ class Scenario(_Normalised):
     noise: UniformNoise = field(default_factory=UniformNoise)
     controller: IoDecoupling = field(default_factory=IoDecoupling)
     compensation: Compensation = field(default_factory=NoCompensation)
-    trajectory: CircleTrajectory = field(default_factory=CircleTrajectory)
     robot: Robot = field(default_factory=Robot)
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
@@ -276,6 +341,16 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     key ``_tag`` (pydrake's raw YAML form, e.g. ``{"_tag": "!LowPass", "cutoff": 200.0}``).
     ``config.files.scenario_from_dict`` inverts it exactly."""
     return yaml_load_data(yaml_dump_typed(scenario))
+
+
+def with_trajectory(
+    scenario: Scenario, trajectory: CircleTrajectory, *, index: int = 0
+) -> Scenario:
+    """``scenario`` with end effector ``index``'s desired path replaced by ``trajectory``."""
+    end_effectors = list(scenario.robot.end_effectors)
+    end_effectors[index] = dataclasses.replace(end_effectors[index], trajectory=trajectory)
+    robot = dataclasses.replace(scenario.robot, end_effectors=end_effectors)
+    return dataclasses.replace(scenario, robot=robot)
 
 
 def with_changes(

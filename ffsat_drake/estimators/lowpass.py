@@ -219,21 +219,22 @@ def lowpass_loop_analysis(
 
 
 def lowpass_is_stable(*, cutoff: float, kp, kd, period: float) -> bool:
-    """Whether the sampled, feedback-linearised loop with gains ``kp``, ``kd`` (3x3 SPD
+    """Whether the sampled, feedback-linearised loop with gains ``kp``, ``kd`` (m x m SPD
     matrices, or anything ``np.broadcast_to`` makes diagonal) stays stable with
     :class:`StateLowPassFilter` at ``cutoff`` (closed-loop eigenvalues inside the unit
     circle). Used by ``config.checks.validate``."""
     a = lowpass_alpha(cutoff, period)
     h = period
     Kp, Kd = (np.asarray(k, dtype=float) for k in (kp, kd))
-    Kp = np.diag(np.broadcast_to(Kp, (3,))) if Kp.ndim < 2 else Kp
-    Kd = np.diag(np.broadcast_to(Kd, (3,))) if Kd.ndim < 2 else Kd
-    eye, zero = np.eye(3), np.zeros((3, 3))
+    n = max(Kp.shape[:1] + Kd.shape[:1], default=3)  # m task outputs (a scalar: any)
+    Kp = np.diag(np.broadcast_to(Kp, (n,))) if Kp.ndim < 2 else Kp
+    Kd = np.diag(np.broadcast_to(Kd, (n,))) if Kd.ndim < 2 else Kd
+    eye, zero = np.eye(n), np.zeros((n, n))
     filt = np.block([[a * eye, zero, (1 - a) * eye, zero], [zero, a * eye, zero, (1 - a) * eye]])
-    v_rows = -Kp @ filt[:3] - Kd @ filt[3:]
-    A = np.zeros((12, 12))
-    A[:6, :6] = np.block([[eye, h * eye], [zero, eye]])
-    A[:3] += 0.5 * h * h * v_rows
-    A[3:6] += h * v_rows
-    A[6:] = filt
+    v_rows = -Kp @ filt[:n] - Kd @ filt[n:]
+    A = np.zeros((4 * n, 4 * n))
+    A[: 2 * n, : 2 * n] = np.block([[eye, h * eye], [zero, eye]])
+    A[:n] += 0.5 * h * h * v_rows
+    A[n : 2 * n] += h * v_rows
+    A[2 * n :] = filt
     return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)

@@ -42,16 +42,14 @@ def draw_model(path: Path, *, scenario: Scenario | None = None) -> Path:
     from pydrake.geometry import Box, Cylinder, Role, Sphere
     from pydrake.systems.framework import DiagramBuilder
 
-    from ffsat_drake.animation import desired_path_points
-    from ffsat_drake.plant import JOINT_NAMES, add_satellite
+    from ffsat_drake.animation import desired_paths
+    from ffsat_drake.plant import add_satellite, set_default_joint_positions
+    from ffsat_drake.simulation import robot_args
 
     scenario = scenario or Scenario()
-    plant, scene_graph = add_satellite(
-        DiagramBuilder(), model_file=scenario.robot.model_file or None
-    )
+    plant, scene_graph = add_satellite(DiagramBuilder(), **robot_args(scenario))
+    set_default_joint_positions(plant, scenario.robot.initial_joint_positions)
     context = plant.CreateDefaultContext()
-    for name, angle in zip(JOINT_NAMES, scenario.robot.initial_joint_positions, strict=True):
-        plant.GetJointByName(name).set_angle(context, angle)
     inspector = scene_graph.model_inspector()
     fig = plt.figure(figsize=(7.5, 5.5))
     ax = fig.add_subplot(projection="3d")
@@ -75,15 +73,17 @@ def draw_model(path: Path, *, scenario: Scenario | None = None) -> Path:
             ax.plot(*ends, color=color, lw=5, solid_capstyle="round")
         elif isinstance(shape, Sphere):
             ax.scatter(*X_WG.translation(), color=color, s=40, depthshade=False)
-    circle = desired_path_points(scenario)
-    ax.plot(*circle, "r--", lw=1, label="desired path $y_d$")
-    p_WE = plant.GetFrameByName("end_effector").CalcPoseInWorld(context).translation()
-    ax.scatter(*p_WE, color="k", s=10, label="end effector at t = 0")
-    points = np.hstack([circle, np.array([[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]).T])
+    paths = desired_paths(scenario)
+    for i, circle in enumerate(paths):
+        ax.plot(*circle, "r--", lw=1, label="desired paths $y_d$" if i == 0 else None)
+    for i, e in enumerate(scenario.robot.end_effectors):
+        p_WE = plant.GetFrameByName(e.frame).CalcPoseInWorld(context).translation()
+        ax.scatter(*p_WE, color="k", s=10, label="end effectors at t = 0" if i == 0 else None)
+    points = np.hstack([*paths, np.array([[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]).T])
     low, high = points.min(axis=1), points.max(axis=1)
     ax.set_box_aspect(high - low)
     ax.set(xlim=(low[0], high[0]), ylim=(low[1], high[1]), zlim=(low[2], high[2]))
-    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="The satellite at t = 0")
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]", title="The robot at t = 0")
     ax.view_init(elev=30, azim=-65)
     ax.legend(loc="upper left", fontsize=8)
     return save_figure(fig, Path(path))
@@ -144,43 +144,43 @@ def scenario_table(scenarios: Iterable[Scenario]) -> str:
 
 
 def model_table(scenario: Scenario | None = None) -> str:
-    """Masses and geometry as the plant reads them from the model file (Table 2): each body's
-    mass and each joint's position in its parent body frame, and the end-effector frame."""
-    from ffsat_drake.plant import (
-        BASE_BODY,
-        END_EFFECTOR_FRAME,
-        JOINT_NAMES,
-        LINK_BODIES,
-        make_satellite_plant,
-    )
+    """Masses and geometry as the plant reads them from the model file (the paper's Table 2):
+    each body's mass, each driven joint's position and axis in its parent body frame, and each
+    end-effector frame."""
+    from pydrake.multibody.tree import PrismaticJoint
+
+    from ffsat_drake.plant import actuated_joints, robot_bodies
+    from ffsat_drake.simulation import make_robot_plant
 
     scenario = scenario or Scenario()
-    plant = make_satellite_plant(model_file=scenario.robot.model_file or None)
+    plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
     rows = []
-    for name in (BASE_BODY, *LINK_BODIES):
-        body = plant.GetBodyByName(name)
-        rows.append([f"body `{name}`", f"mass {body.get_mass(context):g} kg", ""])
+    for body in robot_bodies(plant):
+        rows.append([f"body `{body.name()}`", f"mass {body.get_mass(context):g} kg", ""])
 
     def rounded(x):
         return (np.round(x, 4) + 0.0).tolist()  # + 0.0: no "-0.0"
 
-    for name in JOINT_NAMES:
-        joint = plant.GetJointByName(name)
+    for joint in actuated_joints(plant):
         X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
         parent = joint.parent_body().name()
+        prismatic = isinstance(joint, PrismaticJoint)
+        axis = joint.translation_axis() if prismatic else joint.revolute_axis()
+        kind = "slides along" if prismatic else "axis"
         rows.append(
             [
-                f"joint `{name}`",
+                f"joint `{joint.name()}`",
                 f"at {rounded(X_PF.translation())} m in `{parent}`",
-                f"axis {rounded(X_PF.rotation().matrix() @ joint.revolute_axis())} in `{parent}`",
+                f"{kind} {rounded(X_PF.rotation().matrix() @ axis)} in `{parent}`",
             ]
         )
-    frame = plant.GetFrameByName(END_EFFECTOR_FRAME)
-    p = frame.GetFixedPoseInBodyFrame().translation()
-    rows.append(
-        [f"frame `{END_EFFECTOR_FRAME}`", f"at {rounded(p)} m in `{frame.body().name()}`", ""]
-    )
+    for e in scenario.robot.end_effectors:
+        frame = plant.GetFrameByName(e.frame)
+        p = frame.GetFixedPoseInBodyFrame().translation()
+        rows.append(
+            [f"frame `{e.frame}` ({e.task})", f"at {rounded(p)} m in `{frame.body().name()}`", ""]
+        )
     return _markdown(["item", "value", "axis"], rows)
 
 

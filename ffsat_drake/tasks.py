@@ -1,0 +1,86 @@
+"""What the controller tracks: one task per end-effector frame, its outputs, their names, and
+the orientation error's convention. Shared by the controller, the desired-path sources and the
+results, so that all three stack the outputs the same way.
+
+A ``position`` task has 3 outputs, y = p_WE (world). A ``pose`` task has 6: the position, then
+the orientation, whose error is the rotation vector e_R = θ k of R_WE · R_WEdᵀ (world frame, θ in
+[0, π]) and whose rate is the angular velocity ω_WE (world); near e_R = 0, ė_R = ω_WE − ω_WEd.
+Several tasks stack in the order given: y = [y_1; y_2; ...], m outputs in all.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffsat_drake.decoupling_law import rotation_error_into
+from ffsat_drake.plant import END_EFFECTOR_FRAME
+
+TASK_KINDS = ("position", "pose")
+#: Size of one task's block of the desired trajectory: (p_d, ṗ_d, p̈_d), and for a pose task
+#: also (R_WEd row by row, ω_d, α_d), all in world.
+DESIRED_SIZES = {"position": 9, "pose": 24}
+_AXES = {"position": ("x", "y", "z"), "pose": ("x", "y", "z", "rx", "ry", "rz")}
+
+
+@dataclass(frozen=True)
+class Task:
+    """Track frame ``frame``'s position (``kind = "position"``) or pose (``"pose"``)."""
+
+    frame: str
+    kind: str = "position"
+
+    def __post_init__(self):
+        if self.kind not in TASK_KINDS:
+            raise ValueError(f"task kind = {self.kind!r}; expected one of {TASK_KINDS}")
+
+    @property
+    def size(self) -> int:
+        """The number of outputs: 3 or 6."""
+        return len(_AXES[self.kind])
+
+    @property
+    def names(self) -> list[str]:
+        """The outputs' names, e.g. ``left_tool/x`` ... ``left_tool/rz``."""
+        return [f"{self.frame}/{axis}" for axis in _AXES[self.kind]]
+
+
+#: The paper's task: the position of the frame ``end_effector``.
+PAPER_TASKS = (Task(END_EFFECTOR_FRAME, "position"),)
+
+
+def num_outputs(tasks: Sequence[Task]) -> int:
+    """m, the stacked outputs of ``tasks``."""
+    return sum(task.size for task in tasks)
+
+
+def desired_size(tasks: Sequence[Task]) -> int:
+    """The size of the desired-trajectory vector for ``tasks``."""
+    return sum(DESIRED_SIZES[task.kind] for task in tasks)
+
+
+def output_names(tasks: Sequence[Task]) -> list[str]:
+    return [name for task in tasks for name in task.names]
+
+
+def position_columns(tasks: Sequence[Task]) -> np.ndarray:
+    """Indices of the position outputs among the m (the metrics in metres use these)."""
+    columns, start = [], 0
+    for task in tasks:
+        columns += range(start, start + 3)
+        start += task.size
+    return np.array(columns)
+
+
+def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:
+    """The orientation error e_R: the rotation vector θ k of R_WE · R_WEdᵀ (world)."""
+    out = np.empty(3)
+    rotation_error_into(np.asarray(R_WE, dtype=float), np.ravel(R_WEd).astype(float), out)
+    return out
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """The rotation vector θ k of R (θ in [0, π])."""
+    return rotation_error(R, np.eye(3))
