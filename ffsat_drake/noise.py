@@ -210,8 +210,9 @@ def make_measurement_noise(
     each joint velocity q̇_r; the base state (quaternion, position, spatial velocity) untouched,
     so the output is x̄ = [q_b, q̄_r; v_b, q̄̇_r].
 
-    Size ``plant.num_multibody_states()``; channels ``joint_state_indices(plant)`` (q1, q2, q3,
-    then q̇1, q̇2, q̇3), amplitudes (delta_q x 3, delta_v x 3). Named "measurement_noise".
+    Size ``plant.num_multibody_states()``; channels ``joint_state_indices(plant)`` (every driven
+    joint's position, then every joint's rate: n each), amplitudes (delta_q x n, delta_v x n).
+    Named "measurement_noise".
     Connect ``plant.get_state_output_port()`` to its ``signal`` input.
     """
     channels = joint_state_indices(plant)

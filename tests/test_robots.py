@@ -355,3 +355,39 @@ def test_an_unknown_joint_is_a_model_error(planar_4r_file):
     )
     with pytest.raises(ModelError, match="'j9'"):
         check_scenario(s)
+
+
+def test_dual_arm_animation_draws_every_body_and_path(tmp_path):
+    """The 3D view of a robot with two end effectors: every body recorded, both desired paths
+    drawn, the camera framed on all of it."""
+    from test_animation import _commands
+
+    from ffsat_drake import animation
+
+    scenario = dataclasses.replace(load_scenarios(robot="dual_arm")[0], duration=0.3)
+    path = animation.record_animation(scenario, tmp_path / "dual.html")
+    commands = _commands(path.read_text(encoding="utf-8"))
+    [recording] = [c for c in commands if c["type"] == "set_animation"]
+    clips = {a["path"].rsplit("/", 1)[-1] for a in recording["animations"]}
+    arms = [f"{side}_link{i}" for side in ("left", "right") for i in (1, 2, 3)]
+    assert {"base", *arms} <= clips, sorted(clips)
+    paths = {c.get("path") for c in commands}
+    assert {animation.DESIRED_PATH, f"{animation.DESIRED_PATH}_1"} <= paths
+    framed = animation.framing_points(scenario)
+    for circle in animation.desired_paths(scenario):  # both circles inside the framing
+        assert np.isin(circle.T, framed).all(axis=1).all()
+
+
+def test_sweep_runs_a_shipped_robot(tmp_path, capsys):
+    from ffsat_drake import sweep
+
+    out = tmp_path / "campaign"
+    args = ["--robot", "dual_arm", "--scenarios", "0", "4", "--seeds", "2", "--duration", "0.2",
+            "--jobs", "1", "--out", str(out), "--no-figures"]  # fmt: skip
+    assert sweep.main(args) == 0, capsys.readouterr().err
+    import csv
+
+    with open(out / "campaign.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
+    assert all(float(r["rms_e"]) > 0 for r in rows)
