@@ -1,8 +1,9 @@
 """Speed of the simulation against what the same loop costs without Python (a script, not a test).
 
-    python benchmarks/bench_speed.py            # everything, ~8 min on 2 cores
-    python benchmarks/bench_speed.py --quick    # a subset, ~1 min: shorter runs, no full run
+    python benchmarks/bench_speed.py            # everything, ~11 min on 2 idle cores
+    python benchmarks/bench_speed.py --quick    # a subset, ~1.5 min: shorter runs, no full run
     python benchmarks/bench_speed.py --out /tmp/RESULTS.md   # write the report elsewhere
+    python benchmarks/bench_speed.py --quick --robots dual_arm   # sections 1-3: one robot
 
 Measured in one run, on this machine, each number the minimum of ``--repeat`` repeats (the
 machine may be shared: the minimum is the least disturbed):
@@ -28,6 +29,15 @@ machine may be shared: the minimum is the least disturbed):
    x 100 s), and the full default run (9 scenarios x 100 s, figures) with 2 and 1 processes;
 6. cost and peak memory against simulated duration (25, 50, 100 s of scenario 6, each
    ``simulate()`` in a fresh child process: ``ru_maxrss``).
+
+Sections 1-3 run for each robot of ``--robots`` (default every shipped one,
+``config.files.ROBOTS``: "paper", "dual_arm", "redundant_7dof"), on its own scenario 6
+(``load_scenarios(robot=NAME)[6]``), each against its own floor: the replay of that robot's own
+commanded torques (n = ``plant.num_actuators()``), with that robot's port sizes (the state, the
+desired vector, [e; ė] of 2m). The paper's robot keeps its sections as above; a table "per
+robot" puts all of them side by side, with the <= 1.5x aim per robot. The continuous loop of
+the robots other than the paper's (25-50x their floor) runs in half of the repeats (``--quick``:
+once), the table says so. Sections 4-6 are the paper's robot's whatever ``--robots`` says.
 
 Prints the ratios and writes ``benchmarks/RESULTS.md`` (numbers, machine, load, versions, date);
 the hand-written change log below the marker line in that file is kept.
@@ -74,14 +84,16 @@ TARGETS = {
 # 1. One controller evaluation.
 
 
-def _evaluation_states() -> list[np.ndarray]:
-    """Two nearby states of the default pose (unit quaternion, base at the origin, the default
-    joint angles), differing in the joint rates, so that alternating them recomputes."""
-    x = np.zeros(19)
-    x[0] = 1.0
-    x[7:10] = [0.6, -1.0, -0.3]
+def _evaluation_states(scenario) -> list[np.ndarray]:
+    """Two nearby states of the robot's initial pose (unit quaternion, base at the origin, the
+    scenario's initial joint angles), differing in the rates (0.01 and 0.02 everywhere), so that
+    alternating them recomputes."""
+    from ffsat_drake.simulation import make_robot_plant
+
+    plant = make_robot_plant(scenario)
+    x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
     states = [x.copy(), x.copy()]
-    states[0][10:], states[1][10:] = 0.01, 0.02
+    states[0][plant.num_positions() :], states[1][plant.num_positions() :] = 0.01, 0.02
     return states
 
 
@@ -96,20 +108,23 @@ def _timed_us(f, *, n: int, repeat: int) -> float:
     return best / n * 1e6
 
 
-def controller_evaluation_us(mode: str, *, n: int, repeat: int, controller=None) -> float:
-    """The cost of one evaluation [us]: the input changes (two states alternate, so every call
-    recomputes), minus the cost of changing the input alone. ``controller`` (sampled harness
-    only) replaces the project's, e.g. by the Python stand-in."""
-    from ffsat_drake.io_decoupling import InputOutputDecouplingController
-    from ffsat_drake.plant import make_satellite_plant
-    from ffsat_drake.trajectory import CircleTrajectorySource
+def controller_evaluation_us(
+    mode: str, *, n: int, repeat: int, robot: str = "paper", controller=None
+) -> float:
+    """The cost of one evaluation [us] of the robot's scenario-6 controller
+    (``simulation.make_controller``): the input changes (two states alternate, so every call
+    recomputes; the desired trajectory at t = 0), minus the cost of changing the input alone.
+    ``controller`` (sampled harness only) replaces the project's, e.g. by the Python
+    stand-in."""
+    from ffsat_drake.simulation import make_controller, trajectory_source
 
+    scenario = _scenario(1.0, mode, robot=robot)
     if controller is None:
-        controller = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode)
+        controller = make_controller(scenario)
     context = controller.CreateDefaultContext()
-    states = _evaluation_states()
-    desired = CircleTrajectorySource(radius=0.5, omega=0.03 * np.pi, center=[2.3, 0.1, 0.0])
-    controller.GetInputPort("desired_trajectory").FixValue(context, desired.evaluate(0.0))
+    states = _evaluation_states(scenario)
+    desired = trajectory_source(scenario)  # evaluate(t): (len(t), size)
+    controller.GetInputPort("desired_trajectory").FixValue(context, desired.evaluate([0.0])[0])
     fixed = controller.GetInputPort("estimated_state").FixValue(context, states[0])
     output = controller.GetOutputPort("actuation")
 
@@ -131,25 +146,48 @@ def controller_evaluation_us(mode: str, *, n: int, repeat: int, controller=None)
     return timed(evaluate) - timed(change)
 
 
-def drake_calls_us(*, n: int, repeat: int) -> float:
-    """The pydrake calls of one evaluation from plain Python, on one plant context [us]:
-    SetPositionsAndVelocities and the five plant queries (the state alternates)."""
+def _law_calls(plant, tasks):
+    """The pydrake plant queries the decoupling law cannot do without, as one function of a
+    plant context (after SetPositionsAndVelocities), as the controller makes them: per position
+    task the point's position, translational Jacobian and bias acceleration; per pose task the
+    frame's pose, spatial Jacobian and spatial bias acceleration; then the mass matrix and the
+    bias term. The paper's robot: five queries."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    from ffsat_drake.plant import end_effector_frame, make_satellite_plant
+    W, p, p3, kV = plant.world_frame(), _P_EoE, _P_EoE[:, 0], JacobianWrtVariable.kV
+    layout = [(plant.GetFrameByName(task.frame), task.kind == "pose") for task in tasks]
 
-    plant = make_satellite_plant()
+    def calls(pc):
+        for E, pose in layout:
+            if pose:
+                plant.CalcRelativeTransform(pc, W, E)
+                plant.CalcJacobianSpatialVelocity(pc, kV, E, p3, W, W)
+                plant.CalcBiasSpatialAcceleration(pc, kV, E, p3, W, W)
+            else:
+                plant.CalcPointsPositions(pc, E, p, W)
+                plant.CalcJacobianTranslationalVelocity(pc, kV, E, p, W, W)
+                plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
+        plant.CalcMassMatrix(pc)
+        plant.CalcBiasTerm(pc)
+
+    return calls
+
+
+def drake_calls_us(*, n: int, repeat: int, robot: str = "paper") -> float:
+    """The pydrake calls of one evaluation from plain Python, on one plant context [us]:
+    SetPositionsAndVelocities and the plant queries of :func:`_law_calls` (the state
+    alternates)."""
+    from ffsat_drake.simulation import make_robot_plant
+
+    scenario = _scenario(1.0, robot=robot)
+    plant = make_robot_plant(scenario)
     pc = plant.CreateDefaultContext()
-    E, W, p, kV = end_effector_frame(plant), plant.world_frame(), _P_EoE, JacobianWrtVariable.kV
-    states = _evaluation_states()
+    queries = _law_calls(plant, scenario.robot.tasks())
+    states = _evaluation_states(scenario)
 
     def calls(k):
         plant.SetPositionsAndVelocities(pc, states[k & 1])
-        plant.CalcPointsPositions(pc, E, p, W)
-        plant.CalcJacobianTranslationalVelocity(pc, kV, E, p, W, W)
-        plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
-        plant.CalcMassMatrix(pc)
-        plant.CalcBiasTerm(pc)
+        queries(pc)
 
     return _timed_us(calls, n=n, repeat=repeat)
 
@@ -158,30 +196,53 @@ def drake_calls_us(*, n: int, repeat: int) -> float:
 # 2, 3. The loop and its floor.
 
 
-def _scenario(duration: float, controller: str = "sampled", scenario_id: int = SCENARIO):
+def _scenario(
+    duration: float,
+    controller: str = "sampled",
+    scenario_id: int = SCENARIO,
+    robot: str = "paper",
+):
+    """Scenario ``scenario_id`` of the shipped robot ``robot`` (``config.files.ROBOTS``), run
+    for ``duration`` s with the controller in mode ``controller``."""
     from ffsat_drake.config import load_scenarios
 
-    scenario = load_scenarios()[scenario_id]
+    scenario = load_scenarios(robot=robot)[scenario_id]
     mode = dataclasses.replace(scenario.controller, mode=controller)
     return dataclasses.replace(scenario, duration=duration, controller=mode)
 
 
-#: The controller's output ports and their sizes (the paper's robot: n = m = 3).
-OUTPUTS = {"actuation": 3, "tracking_error": 6, "condition_number": 1, "min_singular_value": 1}
+#: The controller's output ports, in the order of the replayed [u; e; ė; cond; σ_min].
+OUTPUT_NAMES = ("actuation", "tracking_error", "condition_number", "min_singular_value")
+
+
+def robot_sizes(scenario) -> dict:
+    """The sizes the controller's stand-ins must have, from the robot's own controller and
+    trajectory: n actuators, m task outputs, nx the state (estimated_state), nd the desired
+    vector (desired_trajectory), and ``outputs``, each output port's size (n, 2m, 1, 1)."""
+    from ffsat_drake.simulation import make_controller, trajectory_source
+
+    controller = make_controller(scenario)
+    outputs = {name: controller.GetOutputPort(name).size() for name in OUTPUT_NAMES}
+    return {
+        "n": outputs["actuation"],
+        "m": outputs["tracking_error"] // 2,
+        "nx": controller.GetInputPort("estimated_state").size(),
+        "nd": trajectory_source(scenario).GetOutputPort("desired_trajectory").size(),
+        "outputs": outputs,
+    }
 
 
 def record_commands(scenario):
     """Runs the project once and returns the controller's outputs at every tick: (times, values),
-    values = [u; e; ė; cond; σ_min] (11 x K), for the floor's replay."""
+    values = [u; e; ė; cond; σ_min] ((n + 2m + 2) x K), for the floor's replay."""
     from pydrake.systems.primitives import LogVectorOutput
 
     from ffsat_drake.simulation import build_diagram, make_simulator
 
-    names = tuple(OUTPUTS)
     loggers = {}
 
     def add_loggers(builder, handles):
-        for name in names:
+        for name in OUTPUT_NAMES:
             port = handles.controller.GetOutputPort(name)
             loggers[name] = LogVectorOutput(
                 port, builder, publish_period=scenario.controller.period
@@ -191,7 +252,7 @@ def record_commands(scenario):
     simulator = make_simulator(built, scenario)
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)
-    logs = [loggers[name].FindLog(simulator.get_context()) for name in names]
+    logs = [loggers[name].FindLog(simulator.get_context()) for name in OUTPUT_NAMES]
     # A periodic log at t_k (k >= 1) publishes before that tick's update: it holds the value
     # used on [t_(k-1), t_k). Shift by one, so that the replay holds on [t_k, t_(k+1)) what the
     # controller held there (the last column only pads: a zero-order hold of K breaks has K - 1
@@ -200,11 +261,12 @@ def record_commands(scenario):
     return logs[0].sample_times(), np.hstack([values[:, 1:], values[:, -1:]])
 
 
-def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: float):
-    """A Diagram with the controller's ports, all C++: replayed [u; e; ė; cond; σ_min] (+ 0 · the
-    estimated state + 0 · the desired trajectory, so that both inputs are evaluated at every
-    tick, as the controller does) through a ZeroOrderHold at ``period``, split into the four
-    outputs (so that the diagram logs the same signals as with the controller)."""
+def cpp_stand_in(*, sizes: dict, times: np.ndarray, values: np.ndarray, period: float):
+    """A Diagram with the controller's ports (``robot_sizes``), all C++: replayed [u; e; ė;
+    cond; σ_min] (+ 0 · the estimated state + 0 · the desired trajectory, so that both inputs
+    are evaluated at every tick, as the controller does) through a ZeroOrderHold at
+    ``period``, split into the four outputs (so that the diagram logs the same signals as with
+    the controller)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import (
         Adder,
@@ -216,13 +278,14 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     from pydrake.trajectories import PiecewisePolynomial
 
     n = values.shape[0]
+    assert n == sum(sizes["outputs"].values()), (n, sizes)
     builder = DiagramBuilder()
     replay = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
-    reads_state = builder.AddSystem(MatrixGain(np.zeros((n, nx))))
-    reads_desired = builder.AddSystem(MatrixGain(np.zeros((n, 9))))
+    reads_state = builder.AddSystem(MatrixGain(np.zeros((n, sizes["nx"]))))
+    reads_desired = builder.AddSystem(MatrixGain(np.zeros((n, sizes["nd"]))))
     adder = builder.AddSystem(Adder(3, n))
     hold = builder.AddSystem(ZeroOrderHold(period, n))
-    split = builder.AddSystem(Demultiplexer(list(OUTPUTS.values())))
+    split = builder.AddSystem(Demultiplexer([sizes["outputs"][name] for name in OUTPUT_NAMES]))
     builder.Connect(replay.get_output_port(), adder.get_input_port(0))
     builder.Connect(reads_state.get_output_port(), adder.get_input_port(1))
     builder.Connect(reads_desired.get_output_port(), adder.get_input_port(2))
@@ -230,52 +293,50 @@ def cpp_stand_in(*, nx: int, times: np.ndarray, values: np.ndarray, period: floa
     builder.Connect(hold.get_output_port(), split.get_input_port())
     builder.ExportInput(reads_state.get_input_port(), "estimated_state")
     builder.ExportInput(reads_desired.get_input_port(), "desired_trajectory")
-    for i, name in enumerate(OUTPUTS):
+    for i, name in enumerate(OUTPUT_NAMES):
         builder.ExportOutput(split.get_output_port(i), name)
     return builder.Build()
 
 
-def python_minimum(*, times: np.ndarray, values: np.ndarray, period: float = 1e-3):
+def python_minimum(scenario, *, times: np.ndarray, values: np.ndarray, period: float = 1e-3):
     """A Python LeafSystem with the controller's ports that makes, at every tick, the pydrake
     calls the decoupling law cannot do without (both inputs, SetPositionsAndVelocities into its
-    own plant context, the five plant queries, four discrete groups written) and no
-    arithmetic; it holds the replayed torques. What any Python controller of this law costs."""
-    from pydrake.multibody.tree import JacobianWrtVariable
+    own plant context, the plant queries of :func:`_law_calls` for the scenario's robot and
+    tasks, four discrete groups written) and no arithmetic; it holds the replayed torques. What
+    any Python controller of this law costs."""
     from pydrake.systems.framework import LeafSystem
 
-    from ffsat_drake.plant import end_effector_frame, make_satellite_plant
+    from ffsat_drake.simulation import make_robot_plant
+
+    sizes = robot_sizes(scenario)
+    split_at = np.cumsum([sizes["outputs"][name] for name in OUTPUT_NAMES])[:-1]
 
     class PythonMinimum(LeafSystem):
         def __init__(self):
             super().__init__()
-            self._plant = make_satellite_plant()
+            self._plant = make_robot_plant(scenario)
             self._plant_context = self._plant.CreateDefaultContext()  # a benchmark: one context
-            self._E, self._W = end_effector_frame(self._plant), self._plant.world_frame()
-            self._x = self.DeclareVectorInputPort("estimated_state", 19)
-            self._d = self.DeclareVectorInputPort("desired_trajectory", 9)
-            self._held = [self.DeclareDiscreteState(n) for n in OUTPUTS.values()]
+            self._queries = _law_calls(self._plant, scenario.robot.tasks())
+            self._x = self.DeclareVectorInputPort("estimated_state", sizes["nx"])
+            self._d = self.DeclareVectorInputPort("desired_trajectory", sizes["nd"])
+            self._held = [self.DeclareDiscreteState(sizes["outputs"][n]) for n in OUTPUT_NAMES]
             # The replayed (u, [e; ė], cond, σ_min) of every tick, split once here, so that the
             # update's own Python is one index (the stand-in should cost only its calls).
             self._replay = [
-                (values[:3, k].copy(), values[3:9, k].copy(), values[9:10, k].copy(),
-                 values[10:, k].copy())
+                tuple(part.copy() for part in np.split(values[:, k], split_at))
                 for k in range(values.shape[1])
-            ]  # fmt: skip
+            ]
             self._last = values.shape[1] - 1
             self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-            for name, index in zip(OUTPUTS, self._held, strict=True):
+            for name, index in zip(OUTPUT_NAMES, self._held, strict=True):
                 self.DeclareStateOutputPort(name, index)
 
         def _update(self, context, discrete_state):
-            plant, pc, E, W, p = self._plant, self._plant_context, self._E, self._W, _P_EoE
+            plant, pc = self._plant, self._plant_context
             x = self._x.Eval(context)
             self._d.Eval(context)
             plant.SetPositionsAndVelocities(pc, x)
-            plant.CalcPointsPositions(pc, E, p, W)
-            plant.CalcJacobianTranslationalVelocity(pc, JacobianWrtVariable.kV, E, p, W, W)
-            plant.CalcBiasTranslationalAcceleration(pc, JacobianWrtVariable.kV, E, p, W, W)
-            plant.CalcMassMatrix(pc)
-            plant.CalcBiasTerm(pc)
+            self._queries(pc)
             u, err, cond, sigma = self._replay[min(round(context.get_time() / period), self._last)]
             held_u, held_err, held_cond, held_sigma = self._held
             discrete_state.set_value(held_u, u)
@@ -305,29 +366,45 @@ def time_loop(scenario, controller=None) -> dict:
         "wall": wall,
         "steps": simulator.get_num_steps_taken(),
         "x_final": built.plant.GetPositionsAndVelocities(plant_context),
+        "loggers": len(built.loggers),
     }
 
 
-def loop_and_floor(*, duration: float, repeat: int) -> dict:
-    """The project's loop (sampled and continuous) and the floor, interleaved in each repeat."""
-    from ffsat_drake.plant import make_satellite_plant
-
-    sampled, continuous = _scenario(duration, "sampled"), _scenario(duration, "continuous")
+def loop_and_floor(
+    *, duration: float, repeat: int, robot: str = "paper", continuous: int | None = None
+) -> dict:
+    """The project's loop (sampled and continuous), the Python stand-in and the floor of the
+    robot's scenario 6, interleaved in each repeat; the floor replays that robot's own
+    commanded torques. ``continuous``: in how many of the repeats the continuous loop runs
+    (default all; 0: not measured)."""
+    sampled, continuous_scenario = (
+        _scenario(duration, "sampled", robot=robot),
+        _scenario(duration, "continuous", robot=robot),
+    )
+    continuous = repeat if continuous is None else min(continuous, repeat)
     times, values = record_commands(sampled)
-    nx = make_satellite_plant().num_multibody_states()
+    sizes = robot_sizes(sampled)
     runs = {"sampled": [], "floor": [], "python_minimum": [], "continuous": []}
     period = sampled.controller.period
-    for _ in range(repeat):
+    for i in range(repeat):
         runs["floor"].append(
-            time_loop(sampled, cpp_stand_in(nx=nx, times=times, values=values, period=period))
+            time_loop(sampled, cpp_stand_in(sizes=sizes, times=times, values=values, period=period))
         )
         runs["python_minimum"].append(
-            time_loop(sampled, python_minimum(times=times, values=values, period=period))
+            time_loop(sampled, python_minimum(sampled, times=times, values=values, period=period))
         )
         runs["sampled"].append(time_loop(sampled))
-        runs["continuous"].append(time_loop(continuous))
-    out = {}
+        if i < continuous:
+            runs["continuous"].append(time_loop(continuous_scenario))
+    out = {
+        "robot": robot,
+        "n": sizes["n"],
+        "m": sizes["m"],
+        "loggers": runs["sampled"][0]["loggers"],
+    }
     for key, measured in runs.items():
+        if not measured:
+            continue
         wall = min(m["wall"] for m in measured)
         out[key] = {
             "per_sim_s": wall / duration,
@@ -337,10 +414,27 @@ def loop_and_floor(*, duration: float, repeat: int) -> dict:
         }
     drift = np.abs(runs["floor"][0]["x_final"] - runs["sampled"][0]["x_final"]).max()
     out["floor"]["state_difference"] = float(drift)
-    per_tick = {key: out[key]["per_sim_s"] * period * 1e6 for key in runs}  # us per tick
+    per_tick = {key: out[key]["per_sim_s"] * period * 1e6 for key in runs if key in out}
     out["floor_per_tick_us"] = per_tick["floor"]
     out["python_per_tick_us"] = per_tick["sampled"] - per_tick["floor"]
     out["python_minimum_per_tick_us"] = per_tick["python_minimum"] - per_tick["floor"]
+    return out
+
+
+def controller_evaluations(*, robot: str, n: int, repeat: int) -> dict:
+    """Section 1 for one robot [us]: its controller, continuous and sampled, its Python
+    stand-in in the sampled harness, and the pydrake calls alone."""
+    out = {
+        mode: controller_evaluation_us(mode, n=n, repeat=repeat, robot=robot)
+        for mode in ("continuous", "sampled")
+    }
+    out["drake_calls"] = drake_calls_us(n=n, repeat=repeat, robot=robot)
+    scenario = _scenario(1.0, robot=robot)
+    k = sum(robot_sizes(scenario)["outputs"].values())
+    stand_in = python_minimum(scenario, times=np.zeros(1), values=np.zeros((k, 1)))
+    out["python_minimum"] = controller_evaluation_us(
+        "sampled", n=n, repeat=repeat, robot=robot, controller=stand_in
+    )
     return out
 
 
@@ -564,12 +658,110 @@ def _fmt(x: float, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
+def _tasks_text(robot: str) -> str:
+    """The robot's scenario-6 tasks in words: "position", "2 x position", "pose"."""
+    kinds = [task.kind for task in _scenario(1.0, robot=robot).robot.tasks()]
+    return ", ".join(
+        f"{kinds.count(k)} x {k}" if kinds.count(k) > 1 else k for k in dict.fromkeys(kinds)
+    )
+
+
+def _per_robot_lines(m: dict, verdict) -> list[str]:
+    """The per-robot section (sections 1-3 for each robot of --robots) and its verdicts."""
+    robots, aim = m["robots"], TARGETS["floor_ratio"]
+    first = next(iter(robots.values()))["loop"]
+    lines = [
+        "## Per robot: each against its own C++-controller floor",
+        "",
+        f"Scenario {SCENARIO} of each shipped robot (`python -m ffsat_drake.run --robot NAME`, "
+        f"`load_scenarios(robot=NAME)[{SCENARIO}]`: the same noise, seed and gains moved onto the "
+        "robot). The controller evaluated on a standalone context as in 'One controller "
+        "evaluation' (the robot's initial pose, all rates 0.01 and 0.02 alternating, the desired "
+        "trajectory at t = 0); the Python stand-in and the plain calls make the robot's own "
+        "plant queries (per position task: point position, translational Jacobian and bias; per "
+        "pose task: pose, spatial Jacobian and bias; then M and C v).",
+        "",
+        "| robot | n | m | tasks | continuous [us] | sampled [us] | Python stand-in, sampled "
+        "harness [us] | pydrake calls alone [us] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for robot, r in robots.items():
+        c, lp = r["controller_us"], r["loop"]
+        lines.append(
+            f"| {robot} | {lp['n']} | {lp['m']} | {_tasks_text(robot)} | "
+            f"{_fmt(c['continuous'])} | {_fmt(c['sampled'])} | {_fmt(c['python_minimum'])} | "
+            f"{_fmt(c['drake_calls'])} |"
+        )
+    lines += [
+        "",
+        f"The loop ({m['loop_duration']:g} s simulated, AdvanceTo only, the minimum of "
+        f"{len(first['floor']['walls'])} interleaved repeats per robot; each robot's FLOOR is the "
+        "C++ stand-in replaying that robot's own commanded torques, n values through a ZOH at "
+        "1 ms, reading its own estimated state and desired vector). Ratio and aim per row: that "
+        f"row against its own robot's floor; the aim (<= {aim}x) is the default, sampled.",
+        "",
+        "| robot | n | m | controller | cost per simulated s [s] | real-time factor | floor "
+        f"[s/s] | ratio to floor | integrator steps per s | <= {aim}x |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    ticks = []
+    for robot, r in robots.items():
+        lp = r["loop"]
+        floor = lp["floor"]["per_sim_s"]
+        for key, label in (
+            ("sampled", "sampled 1 ms (default)"),
+            ("continuous", "continuous"),
+            ("python_minimum", "Python stand-in (pydrake calls only)"),
+        ):
+            if key not in lp:
+                continue
+            x = lp[key]
+            ratio = x["per_sim_s"] / floor
+            if key == "sampled":
+                met = "met" if ratio <= aim else "NOT met"
+            else:
+                met = "n/a"
+            runs = (
+                ""
+                if len(x["walls"]) == len(lp["floor"]["walls"])
+                else (f" (min of {len(x['walls'])})")
+            )
+            lines.append(
+                f"| {robot} | {lp['n']} | {lp['m']} | {label}{runs} | {_fmt(x['per_sim_s'])} | "
+                f"{_fmt(x['rtf'])} | {_fmt(floor)} | {ratio:.2f} | {x['steps_per_s']:.0f} | "
+                f"{met} |"
+            )
+        if "continuous" not in lp:
+            lines.append(
+                f"| {robot} | {lp['n']} | {lp['m']} | continuous: not measured (--quick) | | | "
+                f"{_fmt(floor)} | | | n/a |"
+            )
+        ticks.append(
+            f"- {robot}: the floor costs {_fmt(lp['floor_per_tick_us'])} us per tick, the aim "
+            f"leaves {_fmt((aim - 1) * lp['floor_per_tick_us'])} us for the Python; the project's "
+            f"Python adds {_fmt(lp['python_per_tick_us'])} us, the stand-in "
+            f"{_fmt(lp['python_minimum_per_tick_us'])} us; the floor's final plant state differs "
+            f"from the project's by {lp['floor']['state_difference']:.1e}."
+        )
+        if robot != "paper":  # the paper's verdict is the row above, as before
+            ratio = lp["sampled"]["per_sim_s"] / floor
+            verdict(
+                f"project / own floor per simulated s, {robot} (n = {lp['n']}, m = {lp['m']}; "
+                "sampled 1 ms, noise, logging)",
+                ratio <= aim,
+                f"{ratio:.2f}x (aim <= {aim}x)",
+            )
+    return [*lines, "", "Per 1 ms tick:", "", *ticks, ""]
+
+
 def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple[str, list[str]]:
     header, lines, verdicts = [], [], []
 
     def verdict(name, ok, text):
         verdicts.append(f"| {name} | {text} | {'met' if ok else 'NOT met'} |")
 
+    robots = m["robots"]
+    loggers = next(iter(robots.values()))["loop"]["loggers"]
     header += [
         "# Speed benchmark: the project against its C++ floor, scipy and itself",
         "",
@@ -577,69 +769,73 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
         "",
         *machine_lines(load_before=load_before, load_after=load_after, packages=["scipy"]),
         f"- scenario {SCENARIO} (δ0 = 1e-2, δ1 = 1e-3, δu = 1e-2: every noise channel drawn at "
-        "1 ms), 7 loggers at 10 ms, the default integrator (config.default_simulator_config)",
+        f"1 ms), {loggers} loggers at 10 ms, the default integrator "
+        "(config.default_simulator_config)",
+        f"- robots (sections 1-3): {', '.join(robots)}"
+        + ("" if "paper" in robots else "; the paper's robot not measured there (--robots)"),
         "",
     ]
-    c = m["controller_us"]
-    lines += [
-        "## One controller evaluation",
-        "",
-        "| what | us per evaluation |",
-        "|---|---|",
-        f"| project, continuous (actuation output after an input change) | "
-        f"{_fmt(c['continuous'])} |",
-        f"| project, sampled (periodic update after an input change) | {_fmt(c['sampled'])} |",
-        f"| the Python stand-in (the law's pydrake calls, no arithmetic), sampled harness | "
-        f"{_fmt(c['python_minimum'])} |",
-        "| the pydrake calls alone from plain Python (SetPositionsAndVelocities, 5 plant "
-        f"queries) | {_fmt(c['drake_calls'])} |",
-        "",
-        f"The sampled evaluation costs {c['sampled'] / c['python_minimum']:.2f}x the stand-in "
-        "that makes the same pydrake calls (both inputs read, the workspace, the hold's three "
-        f"writes) and {c['sampled'] / c['drake_calls']:.2f}x the plant calls alone; the "
-        "harness's EvalUniquePeriodicDiscreteUpdate also allocates the discrete values, which a "
-        "Simulator does not.",
-        "",
-    ]
-    lp = m["loop"]
-    ratio = lp["sampled"]["per_sim_s"] / lp["floor"]["per_sim_s"]
-    lines += [
-        f"## The loop ({m['loop_duration']:g} s simulated, AdvanceTo only, the minimum of "
-        f"{len(lp['floor']['walls'])} interleaved repeats)",
-        "",
-        "| diagram | ms per simulated s | real-time factor | integrator steps per s | ratio to "
-        "the floor |",
-        "|---|---|---|---|---|",
-    ]
-    for key, label in (
-        ("floor", "FLOOR: C++ stand-in replaying the torques, ZOH 1 ms"),
-        ("python_minimum", "Python stand-in: the law's pydrake calls only, no arithmetic"),
-        ("sampled", "project, sampled 1 ms (default)"),
-        ("continuous", "project, continuous"),
-    ):
-        r = lp[key]
-        lines.append(
-            f"| {label} | {_fmt(r['per_sim_s'] * 1e3)} | {_fmt(r['rtf'])} | "
-            f"{r['steps_per_s']:.0f} | {r['per_sim_s'] / lp['floor']['per_sim_s']:.2f} |"
+    if "paper" in robots:
+        c, lp = m["controller_us"], m["loop"]
+        lines += [
+            "## One controller evaluation",
+            "",
+            "| what | us per evaluation |",
+            "|---|---|",
+            f"| project, continuous (actuation output after an input change) | "
+            f"{_fmt(c['continuous'])} |",
+            f"| project, sampled (periodic update after an input change) | {_fmt(c['sampled'])} |",
+            f"| the Python stand-in (the law's pydrake calls, no arithmetic), sampled harness | "
+            f"{_fmt(c['python_minimum'])} |",
+            "| the pydrake calls alone from plain Python (SetPositionsAndVelocities, 5 plant "
+            f"queries) | {_fmt(c['drake_calls'])} |",
+            "",
+            f"The sampled evaluation costs {c['sampled'] / c['python_minimum']:.2f}x the stand-in "
+            "that makes the same pydrake calls (both inputs read, the workspace, the hold's three "
+            f"writes) and {c['sampled'] / c['drake_calls']:.2f}x the plant calls alone; the "
+            "harness's EvalUniquePeriodicDiscreteUpdate also allocates the discrete values, which "
+            "a Simulator does not.",
+            "",
+        ]
+        ratio = lp["sampled"]["per_sim_s"] / lp["floor"]["per_sim_s"]
+        lines += [
+            f"## The loop ({m['loop_duration']:g} s simulated, AdvanceTo only, the minimum of "
+            f"{len(lp['floor']['walls'])} interleaved repeats)",
+            "",
+            "| diagram | ms per simulated s | real-time factor | integrator steps per s | ratio "
+            "to the floor |",
+            "|---|---|---|---|---|",
+        ]
+        for key, label in (
+            ("floor", "FLOOR: C++ stand-in replaying the torques, ZOH 1 ms"),
+            ("python_minimum", "Python stand-in: the law's pydrake calls only, no arithmetic"),
+            ("sampled", "project, sampled 1 ms (default)"),
+            ("continuous", "project, continuous"),
+        ):
+            r = lp[key]
+            lines.append(
+                f"| {label} | {_fmt(r['per_sim_s'] * 1e3)} | {_fmt(r['rtf'])} | "
+                f"{r['steps_per_s']:.0f} | {r['per_sim_s'] / lp['floor']['per_sim_s']:.2f} |"
+            )
+        lines += [
+            "",
+            f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the 1.5x target "
+            f"leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for all of the Python. "
+            "The project's Python (the controller and its callbacks) adds "
+            f"{_fmt(lp['python_per_tick_us'])} us; the Python stand-in, which only makes the "
+            "pydrake calls the law needs (both inputs, SetPositionsAndVelocities, five plant "
+            "queries, the hold), already adds "
+            f"{_fmt(lp['python_minimum_per_tick_us'])} us. The floor's plant state after the "
+            f"run differs from the project's by {lp['floor']['state_difference']:.1e} (the "
+            "replay reproduces the trajectory: same steps, same events).",
+            "",
+        ]
+        verdict(
+            "project / floor per simulated s (sampled 1 ms, noise, logging)",
+            ratio <= TARGETS["floor_ratio"],
+            f"{ratio:.2f}x (target <= {TARGETS['floor_ratio']}x)",
         )
-    lines += [
-        "",
-        f"Per 1 ms tick: the floor costs {_fmt(lp['floor_per_tick_us'])} us; the 1.5x target "
-        f"leaves {_fmt(0.5 * lp['floor_per_tick_us'])} us per tick for all of the Python. The "
-        "project's Python (the controller and its callbacks) adds "
-        f"{_fmt(lp['python_per_tick_us'])} us; the Python stand-in, which only makes the "
-        "pydrake calls the law needs (both inputs, SetPositionsAndVelocities, five plant "
-        "queries, the hold), already adds "
-        f"{_fmt(lp['python_minimum_per_tick_us'])} us. The floor's plant state after the run "
-        f"differs from the project's by {lp['floor']['state_difference']:.1e} (the replay "
-        "reproduces the trajectory: same steps, same events).",
-        "",
-    ]
-    verdict(
-        "project / floor per simulated s (sampled 1 ms, noise, logging)",
-        ratio <= TARGETS["floor_ratio"],
-        f"{ratio:.2f}x (target <= {TARGETS['floor_ratio']}x)",
-    )
+    lines += _per_robot_lines(m, verdict)
     sc, ss = m["scipy"]["continuous"], m["scipy"]["sampled"]
     speedup = ss["per_sim_s"] / m["simulate"]["sampled"]
     speedup_c = sc["per_sim_s"] / m["simulate"]["continuous"]
@@ -713,19 +909,22 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
     ]
     if "full_jobs2" in r:
         # Even at the floor's cost, 9 x 100 s on 2 workers is 5 rounds of one scenario's loop.
-        floor_bound = 5 * 100.0 * lp["floor"]["per_sim_s"]
-        lines += [
-            f"Even a controller as cheap as the floor's could not finish the full run in less "
-            f"than 5 rounds x 100 s x {_fmt(lp['floor']['per_sim_s'] * 1e3)} ms = "
-            f"{floor_bound:.1f} s of loop alone on 2 perfectly parallel cores "
-            f"({5 * 100.0 * lp['sampled']['per_sim_s']:.1f} s at the project's cost).",
-            "",
-        ]
+        bound = ""
+        if "loop" in m:  # the paper's floor (not measured without "paper" in --robots)
+            lp = m["loop"]
+            floor_bound = 5 * 100.0 * lp["floor"]["per_sim_s"]
+            bound = f"; the floor alone needs >= {floor_bound:.1f} s"
+            lines += [
+                f"Even a controller as cheap as the floor's could not finish the full run in less "
+                f"than 5 rounds x 100 s x {_fmt(lp['floor']['per_sim_s'] * 1e3)} ms = "
+                f"{floor_bound:.1f} s of loop alone on 2 perfectly parallel cores "
+                f"({5 * 100.0 * lp['sampled']['per_sim_s']:.1f} s at the project's cost).",
+                "",
+            ]
         verdict(
             "full default nine-scenario run",
             r["full_jobs2"]["wall"] <= TARGETS["full_run"],
-            f"{r['full_jobs2']['wall']:.1f} s (target <= {TARGETS['full_run']:g} s; the floor "
-            f"alone needs >= {floor_bound:.1f} s)",
+            f"{r['full_jobs2']['wall']:.1f} s (target <= {TARGETS['full_run']:g} s{bound})",
         )
     verdict(
         "--jobs 2 over --jobs 1",
@@ -793,11 +992,22 @@ def write_results(path: Path, text: str) -> None:
 
 
 def main(argv=None) -> int:
+    from ffsat_drake.config.files import ROBOTS
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="short runs, no full run (~1 min)")
+    parser.add_argument("--quick", action="store_true", help="short runs, no full run (~1.5 min)")
     parser.add_argument("--repeat", type=int, help="repeats per measurement (3; --quick: 2)")
     parser.add_argument(
         "--out", type=Path, default=RESULTS, help=f"the report to write ({RESULTS.name})"
+    )
+    parser.add_argument(
+        "--robots",
+        nargs="+",
+        choices=list(ROBOTS),
+        default=list(ROBOTS),
+        metavar="NAME",
+        help=f"the robots of sections 1-3, each against its own floor ({', '.join(ROBOTS)}; "
+        "default all; 4-6 are the paper's robot's always)",
     )
     parser.add_argument("--child-simulate", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -814,18 +1024,25 @@ def main(argv=None) -> int:
     step = lambda text: print(f"[{time.strftime('%H:%M:%S')}] {text}", flush=True)  # noqa: E731
     step("controller evaluations")
     n = 2000 if args.quick else 5000
-    m["controller_us"] = {
-        mode: controller_evaluation_us(mode, n=n, repeat=repeat + 2)
-        for mode in ("continuous", "sampled")
+    robots = list(dict.fromkeys(args.robots))  # the order given, each once
+    m["robots"] = {
+        robot: {"controller_us": controller_evaluations(robot=robot, n=n, repeat=repeat + 2)}
+        for robot in robots
     }
-    m["controller_us"]["drake_calls"] = drake_calls_us(n=n, repeat=repeat + 2)
-    stand_in = python_minimum(times=np.zeros(1), values=np.zeros((sum(OUTPUTS.values()), 1)))
-    m["controller_us"]["python_minimum"] = controller_evaluation_us(
-        "sampled", n=n, repeat=repeat + 2, controller=stand_in
-    )
-    step("the loop and its floor")
-    # The headline ratio: twice the repeats (the loop is short, the machine noisy).
-    m["loop"] = loop_and_floor(duration=m["loop_duration"], repeat=2 * repeat)
+    # The headline ratio: twice the repeats (the loop is short, the machine noisy). The
+    # continuous loop of the other robots (25-50x their floor) in the first ``repeat`` of them
+    # (--quick: the first one only).
+    for robot in robots:
+        step(f"the loop and its floor: {robot}")
+        m["robots"][robot]["loop"] = loop_and_floor(
+            duration=m["loop_duration"],
+            repeat=2 * repeat,
+            robot=robot,
+            continuous=None if robot == "paper" else (1 if args.quick else repeat),
+        )
+    if "paper" in robots:  # the paper's sections, as before
+        m["controller_us"] = m["robots"]["paper"]["controller_us"]
+        m["loop"] = m["robots"]["paper"]["loop"]
     step("simulate() per simulated second")
     m["simulate"] = {
         "sampled": simulate_per_sim_s(
