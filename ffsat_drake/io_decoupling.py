@@ -37,7 +37,7 @@ from ffsat_drake.plant import (
     check_plant,
     joint_position_indices,
 )
-from ffsat_drake.tasks import PAPER_TASKS, Task, desired_size, num_outputs
+from ffsat_drake.tasks import PAPER_TASKS, Task, desired_size, desired_starts, num_outputs
 from ffsat_drake.util import check_number
 
 PAPER_KP = 10.0
@@ -211,8 +211,8 @@ class InputOutputDecouplingController(LeafSystem):
         self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
         # Where each task's rows and desired block are: (row, block start, frame, pose?), and
         # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
-        self._layout, gather, zero_rows, row, start = [], np.zeros((3, m), dtype=int), [], 0, 0
-        for task, frame in zip(tasks, self._frames, strict=True):
+        self._layout, gather, zero_rows, row = [], np.zeros((3, m), dtype=int), [], 0
+        for task, frame, start in zip(tasks, self._frames, desired_starts(tasks), strict=True):
             pose = task.kind == "pose"
             self._layout.append((row, start, frame, pose))
             for part in range(3):  # y_d, ẏ_d, ÿ_d
@@ -221,7 +221,7 @@ class InputOutputDecouplingController(LeafSystem):
                     gather[part, row + 3 : row + 6] = start + 15 + 3 * part + np.arange(3)
             if pose:
                 zero_rows += range(row + 3, row + 6)
-            row, start = row + task.size, start + (24 if pose else 9)
+            row += task.size
         self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
         nx = plant.num_multibody_states()
         error_size = 2 * m

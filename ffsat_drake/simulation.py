@@ -39,7 +39,13 @@ from ffsat_drake.plant import (
     make_satellite_plant,
     set_default_joint_positions,
 )
-from ffsat_drake.tasks import num_outputs, output_names, rotation_error, rotation_vector
+from ffsat_drake.tasks import (
+    desired_starts,
+    num_outputs,
+    output_names,
+    rotation_error,
+    rotation_vector,
+)
 from ffsat_drake.trajectory import (
     CircleTrajectorySource,
     DesiredTrajectorySource,
@@ -325,6 +331,7 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
     tasks = scenario.robot.tasks()
     frames = [plant.GetFrameByName(task.frame) for task in tasks]
     poses = [task.kind == "pose" for task in tasks]
+    starts = desired_starts(tasks)
     base = base_body_of(plant)
     K, m = len(t), num_outputs(tasks)
     desired = built.trajectory.evaluate(t)
@@ -335,7 +342,7 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
     for k in range(K):  # the fewest pydrake calls per sample: this loop is most of the cost
         plant.SetPositionsAndVelocities(context, x[k])
         column = 0
-        for frame, pose in zip(frames, poses, strict=True):
+        for frame, pose, start in zip(frames, poses, starts, strict=True):
             X_WE = frame.CalcPoseInWorld(context)
             V_WE = frame.CalcSpatialVelocityInWorld(context)
             y[k, column : column + 3] = X_WE.translation()
@@ -344,7 +351,6 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
                 R_WE = X_WE.rotation().matrix()
                 y[k, column + 3 : column + 6] = rotation_vector(R_WE)
                 y_dot[k, column + 3 : column + 6] = V_WE.rotational()
-                start = _desired_start(tasks, frames.index(frame))
                 R_d = desired[k, start + 9 : start + 18].reshape(3, 3)
                 e_rotation[(k, column + 3)] = rotation_error(R_WE, R_d)
             column += 6 if pose else 3
@@ -383,11 +389,6 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
     if "sigma_min_G" in logs:
         results["sigma_min_G"] = logs["sigma_min_G"].data()[0]
     return results
-
-
-def _desired_start(tasks, index: int) -> int:
-    """Where task ``index``'s block starts in the desired-trajectory vector."""
-    return sum(9 if task.kind == "position" else 24 for task in tasks[:index])
 
 
 def _meta(scenario: Scenario, wall_time: float) -> dict:

@@ -65,13 +65,10 @@ def output_names(tasks: Sequence[Task]) -> list[str]:
     return [name for task in tasks for name in task.names]
 
 
-def position_columns(tasks: Sequence[Task]) -> np.ndarray:
-    """Indices of the position outputs among the m (the metrics in metres use these)."""
-    columns, start = [], 0
-    for task in tasks:
-        columns += range(start, start + 3)
-        start += task.size
-    return np.array(columns)
+def desired_starts(tasks: Sequence[Task]) -> list[int]:
+    """Where each task's block starts in the desired-trajectory vector."""
+    sizes = [DESIRED_SIZES[task.kind] for task in tasks]
+    return [sum(sizes[:i]) for i in range(len(sizes))]
 
 
 def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:
