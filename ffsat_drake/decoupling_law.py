@@ -14,10 +14,6 @@ import math
 import numba
 import numpy as np
 
-# in Python (numpy calls on 3- and 9-vectors, or
-# Python floats) it cost ~15 us per evaluation, more than the Drake calls it follows; compiled
-# it is ~1.5 us, call included (benchmarks/RESULTS.md). Compiled on first use and cached on disk.
-
 
 @numba.njit(cache=True)
 def _lambda_max(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float) -> float:
@@ -249,6 +245,29 @@ def _solve_spd(L, B):
 
 
 @numba.njit(cache=True)
+def generalized_jacobian(M, J, B, base_v):
+    """(J*, J_b): the Generalized Jacobian J* = J_m + J_base J_b (m x n) and the base's
+    Jacobian J_b = -H_b⁻¹ H_bm (6 x n), from the mass matrix M, the task Jacobian J (m x nv),
+    the actuation matrix B and the base's velocity indices ``base_v`` (6): J_m = J B are J's
+    joint columns, J_base its base columns, H_b and H_bm the base rows of M (base columns, and
+    joint columns M B). At zero momentum the base moves at v_b = J_b q̇_r and ẏ = J* q̇_r
+    (Umetani and Yoshida 1989)."""
+    nu = B.shape[1]
+    m = J.shape[0]
+    MB = M @ B
+    H_b = np.empty((6, 6))
+    H_bm = np.empty((6, nu))
+    J_base = np.empty((m, 6))
+    for i in range(6):
+        for j in range(6):
+            H_b[i, j] = M[base_v[i], base_v[j]]
+        H_bm[i, :] = MB[base_v[i], :]
+        J_base[:, i] = J[:, base_v[i]]
+    J_b = -np.linalg.solve(H_b, H_bm)
+    return J @ B + J_base @ J_b, J_b
+
+
+@numba.njit(cache=True)
 def general_law(x, y, desired, J, Jdot_v, M, Cv, K, B, base_v, null_gains, result, G) -> float:
     """Any shape n >= m: writes result = [u, e, ė, cond₂(Ḡ), σ_min(Ḡ)] and G = Ḡ (m x n), from
     the estimated state x = [q; v], the stacked outputs y (m) and desired [y_d; ẏ_d; ÿ_d] (3m),
@@ -314,17 +333,7 @@ def general_law(x, y, desired, J, Jdot_v, M, Cv, K, B, base_v, null_gains, resul
         qd = B.T @ v
         qd_ref = np.zeros(nu)
         if null_gains[1] > 0.0:
-            MB = M @ B
-            H_b = np.empty((6, 6))
-            H_bm = np.empty((6, nu))
-            J_base = np.empty((m, 6))
-            for i in range(6):
-                for j in range(6):
-                    H_b[i, j] = M[base_v[i], base_v[j]]
-                H_bm[i, :] = MB[base_v[i], :]
-                J_base[:, i] = J[:, base_v[i]]
-            J_b = -np.linalg.solve(H_b, H_bm)
-            J_star = J @ B + J_base @ J_b
+            J_star, J_b = generalized_jacobian(M, J, B, base_v)
             pinv = np.linalg.pinv(J_star)
             N_star = np.eye(nu) - pinv @ J_star
             qd_task = pinv @ (J_star @ qd)

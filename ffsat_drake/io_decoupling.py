@@ -37,7 +37,14 @@ from ffsat_drake.plant import (
     check_plant,
     joint_position_indices,
 )
-from ffsat_drake.tasks import PAPER_TASKS, Task, desired_size, desired_starts, num_outputs
+from ffsat_drake.tasks import (
+    PAPER_TASKS,
+    Task,
+    desired_size,
+    desired_starts,
+    jacobian_rows_into,
+    num_outputs,
+)
 from ffsat_drake.util import check_number
 
 PAPER_KP = 10.0
@@ -360,11 +367,9 @@ class InputOutputDecouplingController(LeafSystem):
         np.take(desired, self._gather, out=workspace.stacked_desired)
         workspace.stacked_desired[self._zero_rows] = 0.0
         for row, start, frame, pose in self._layout:
+            jacobian_rows_into(plant, plant_context, frame, pose, J[row : row + (6 if pose else 3)])
             if not pose:
                 y[row : row + 3] = plant.CalcPointsPositions(plant_context, frame, p, W)[:, 0]
-                J[row : row + 3] = plant.CalcJacobianTranslationalVelocity(
-                    plant_context, kV, frame, p, W, W
-                )
                 Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
                     plant_context, kV, frame, p, W, W
                 )[:, 0]
@@ -374,9 +379,6 @@ class InputOutputDecouplingController(LeafSystem):
             rotation_error_into(
                 X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
             )
-            J_s = plant.CalcJacobianSpatialVelocity(plant_context, kV, frame, p3, W, W)
-            J[row : row + 3] = J_s[3:]
-            J[row + 3 : row + 6] = J_s[:3]
             A = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, p3, W, W)
             Jdot_v[row : row + 3] = A.translational()
             Jdot_v[row + 3 : row + 6] = A.rotational()

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from ffsat_drake.config import Kalman, LowPass, NoCompensation, Scenario, scenario_to_dict
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
+from ffsat_drake.gjm import GeneralizedJacobian, manipulability
 from ffsat_drake.io_decoupling import InputOutputDecouplingController, check_task_count
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise, seed_context
 from ffsat_drake.plant import (
@@ -321,7 +322,8 @@ def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -
 
 
 def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str, np.ndarray]:
-    """The true tracking error, base orientation, COM and momentum from the logged true state."""
+    """The true tracking error, base orientation, COM, momentum and the Generalized Jacobian's
+    manipulability and σ_min (``gjm``) from the logged true state."""
     plant = built.plant
     nq = plant.num_positions()
     t = logs["state"].sample_times()
@@ -339,6 +341,7 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
     y, y_dot, R_WB = np.empty((K, m)), np.empty((K, m)), np.empty((K, 3, 3))
     e_rotation = {}
     com, momentum = np.empty((K, 3)), np.empty((K, 6))
+    gjm, gjm_measures = GeneralizedJacobian(plant, tasks), np.empty((K, 2))
     for k in range(K):  # the fewest pydrake calls per sample: this loop is most of the cost
         plant.SetPositionsAndVelocities(context, x[k])
         column = 0
@@ -356,6 +359,7 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
             column += 6 if pose else 3
         R_WB[k] = plant.EvalBodyPoseInWorld(context, base).rotation().matrix()
         com[k], momentum[k] = com_and_momentum(plant, context)
+        gjm_measures[k] = manipulability(gjm.calc(context)[0])
     e = y - y_d
     for (k, column), value in e_rotation.items():
         e[k, column : column + 3] = value
@@ -385,6 +389,8 @@ def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str,
         "com": com,
         "momentum": momentum,
         "cond_G": logs["cond_G"].data()[0],
+        "gjm_manipulability": gjm_measures[:, 0],
+        "gjm_min_singular_value": gjm_measures[:, 1],
     }
     if "sigma_min_G" in logs:
         results["sigma_min_G"] = logs["sigma_min_G"].data()[0]

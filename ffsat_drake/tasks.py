@@ -14,6 +14,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.multibody.tree import Frame, JacobianWrtVariable
+from pydrake.systems.framework import Context
 
 from ffsat_drake.decoupling_law import rotation_error_into
 from ffsat_drake.plant import END_EFFECTOR_FRAME
@@ -69,6 +71,23 @@ def desired_starts(tasks: Sequence[Task]) -> list[int]:
     """Where each task's block starts in the desired-trajectory vector."""
     sizes = [DESIRED_SIZES[task.kind] for task in tasks]
     return [sum(sizes[:i]) for i in range(len(sizes))]
+
+
+_P_EoE = np.zeros(3)
+
+
+def jacobian_rows_into(plant, context: Context, frame: Frame, pose: bool, out: np.ndarray) -> None:
+    """Writes one task's rows of the stacked Jacobian (ẏ = J v, Drake's generalized
+    velocities, world frame) into ``out``: 3 rows (∂ṗ_WE/∂v) for a position task, 6 for a pose
+    task (then ∂ω_WE/∂v). The one definition of a task's Jacobian: the controllers and the
+    Generalized Jacobian (``gjm``) both use it."""
+    W, kV = plant.world_frame(), JacobianWrtVariable.kV
+    if not pose:
+        out[:] = plant.CalcJacobianTranslationalVelocity(context, kV, frame, _P_EoE, W, W)
+        return
+    J_s = plant.CalcJacobianSpatialVelocity(context, kV, frame, _P_EoE, W, W)
+    out[:3] = J_s[3:]
+    out[3:] = J_s[:3]
 
 
 def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import pytest
+from robot_models import planar_4r_prismatic_urdf
 
 from ffsat_drake.config import load_scenarios
 
@@ -38,3 +39,11 @@ def wait_for():
             time.sleep(0.02)
 
     return wait
+
+
+@pytest.fixture(scope="session")
+def planar_4r_file(tmp_path_factory):
+    """The test-only 4-joint model (``robot_models``) as a URDF file."""
+    path = tmp_path_factory.mktemp("models") / "planar_4r.urdf"
+    path.write_text(planar_4r_prismatic_urdf(), encoding="utf-8")
+    return path

@@ -46,7 +46,24 @@ by about 2 rad.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+
+import numpy as np
+
+from ffsat_drake.config import (
+    CircleTrajectory,
+    EndEffector,
+    Robot,
+    Scenario,
+    load_scenarios,
+    validate,
+)
+from ffsat_drake.plant import joint_names
+
+#: The shipped robots (``--robot NAME``), and with them the test-only model.
+SHIPPED = ["paper", "dual_arm", "redundant_7dof"]
+ROBOTS = [*SHIPPED, "planar_4r"]
 
 _ROD = """  <link name="{name}">
     <inertial>
@@ -140,3 +157,37 @@ PLANAR_4R_PATH = {
     "omega": 0.03 * math.pi,
     "normal": [0.0, 0.0, 1.0],
 }
+
+
+def planar_4r_robot(path) -> Robot:
+    """The 4-joint model (written to ``path``) with its start and circle."""
+    return Robot(
+        model_file=str(path),
+        base_body="body",
+        initial_joint_positions=dict(PLANAR_4R_INITIAL),
+        end_effectors=[EndEffector(frame="tip", trajectory=CircleTrajectory(**PLANAR_4R_PATH))],
+    )
+
+
+def robot_scenario(name: str, planar_4r_file, scenario_id: int = 0) -> Scenario:
+    """Scenario ``scenario_id`` of Table 1 on the robot ``name`` (one of :data:`ROBOTS`)."""
+    if name == "planar_4r":
+        base = load_scenarios()[scenario_id]
+        return validate(dataclasses.replace(base, robot=planar_4r_robot(planar_4r_file)))
+    return load_scenarios(robot=name)[scenario_id]
+
+
+def random_state(plant, rng) -> np.ndarray:
+    """A state near the initial pose: joints ± 0.3, a random base attitude, position and
+    velocity, joint rates ± 0.2."""
+    context = plant.CreateDefaultContext()
+    q = plant.GetPositions(context).copy()
+    base = plant.GetFloatingBaseBodies().pop()
+    start = plant.get_body(base).floating_positions_start()
+    quaternion = rng.normal(size=4)
+    q[start : start + 4] = quaternion / np.linalg.norm(quaternion)
+    q[start + 4 : start + 7] = rng.uniform(-0.5, 0.5, 3)
+    joints = [plant.GetJointByName(n).position_start() for n in joint_names(plant)]
+    q[joints] += rng.uniform(-0.3, 0.3, len(joints))
+    v = rng.uniform(-0.2, 0.2, plant.num_velocities())
+    return np.concatenate([q, v])

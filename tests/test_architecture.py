@@ -18,6 +18,8 @@ LAYERS = {
     "ffsat_drake.plant": 1,
     "ffsat_drake.tasks": 1,
     "ffsat_drake.decoupling_law": 1,
+    "ffsat_drake.gjm": 1,
+    "ffsat_drake.baselines": 1,
     "ffsat_drake.io_decoupling": 1,
     "ffsat_drake.noise": 1,
     "ffsat_drake.trajectory": 1,
@@ -31,6 +33,7 @@ LAYERS = {
     "ffsat_drake.cli": 7,
     "ffsat_drake.run": 7,
     "ffsat_drake.sweep": 7,
+    "ffsat_drake.workspace": 7,
     "ffsat_drake.extras": 8,
 }
 LAYER_NAMES = [

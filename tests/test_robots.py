@@ -16,17 +16,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from robot_models import PLANAR_4R_INITIAL, PLANAR_4R_PATH, planar_4r_prismatic_urdf
+from robot_models import ROBOTS, SHIPPED, random_state, robot_scenario
 
 from ffsat_drake import run
 from ffsat_drake.config import (
     CircleTrajectory,
     ConfigError,
     EndEffector,
-    Robot,
     Scenario,
     load_scenarios,
-    validate,
 )
 from ffsat_drake.plant import ModelError, joint_names
 from ffsat_drake.simulation import (
@@ -37,33 +35,6 @@ from ffsat_drake.simulation import (
     trajectory_source,
 )
 from ffsat_drake.tasks import num_outputs
-
-SHIPPED = ["paper", "dual_arm", "redundant_7dof"]
-ROBOTS = [*SHIPPED, "planar_4r"]
-
-
-@pytest.fixture(scope="module")
-def planar_4r_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("models") / "planar_4r.urdf"
-    path.write_text(planar_4r_prismatic_urdf(), encoding="utf-8")
-    return path
-
-
-def _planar_4r_robot(path) -> Robot:
-    return Robot(
-        model_file=str(path),
-        base_body="body",
-        initial_joint_positions=dict(PLANAR_4R_INITIAL),
-        end_effectors=[EndEffector(frame="tip", trajectory=CircleTrajectory(**PLANAR_4R_PATH))],
-    )
-
-
-def robot_scenario(name: str, planar_4r_file, scenario_id: int = 0) -> Scenario:
-    """Scenario ``scenario_id`` of Table 1 on the robot ``name``."""
-    if name == "planar_4r":
-        base = load_scenarios()[scenario_id]
-        return validate(dataclasses.replace(base, robot=_planar_4r_robot(planar_4r_file)))
-    return load_scenarios(robot=name)[scenario_id]
 
 
 def _continuous(scenario: Scenario, **changes) -> Scenario:
@@ -101,22 +72,6 @@ def test_sizes(name, n, m, planar_4r_file):
 # Ḡ and the law against the plant's forward dynamics.
 
 
-def _random_state(plant, rng, scenario) -> np.ndarray:
-    """A state near the initial pose: joints ± 0.3, a random base attitude, position and
-    velocity, joint rates ± 0.2."""
-    context = plant.CreateDefaultContext()
-    q = plant.GetPositions(context).copy()
-    base = plant.GetFloatingBaseBodies().pop()
-    start = plant.get_body(base).floating_positions_start()
-    quaternion = rng.normal(size=4)
-    q[start : start + 4] = quaternion / np.linalg.norm(quaternion)
-    q[start + 4 : start + 7] = rng.uniform(-0.5, 0.5, 3)
-    joints = [plant.GetJointByName(n).position_start() for n in joint_names(plant)]
-    q[joints] += rng.uniform(-0.3, 0.3, len(joints))
-    v = rng.uniform(-0.2, 0.2, plant.num_velocities())
-    return np.concatenate([q, v])
-
-
 def _task_accelerations(plant, context, tasks) -> np.ndarray:
     """ÿ stacked over the tasks from Drake's forward dynamics at the fixed actuation."""
     out = []
@@ -140,7 +95,7 @@ def test_gbar_and_law_against_forward_dynamics(name, planar_4r_file):
     rng = np.random.default_rng(14)
     Kp, Kd = controller.kp, controller.kd
     for _ in range(5):
-        x = _random_state(plant, rng, scenario)
+        x = random_state(plant, rng)
         law = controller.calc_law(x, desired)
         plant.SetPositionsAndVelocities(context, x)
 
@@ -198,7 +153,7 @@ def test_null_space_torque_leaves_the_task_unchanged(name, planar_4r_file):
     controllers = [make_controller(_continuous(scenario, **v)) for v in variants]
     rng = np.random.default_rng(15)
     for _ in range(5):
-        x = _random_state(plant, rng, scenario)
+        x = random_state(plant, rng)
         plant.SetPositionsAndVelocities(context, x)
         torques, accelerations = [], []
         for controller in controllers:
