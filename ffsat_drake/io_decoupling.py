@@ -21,6 +21,7 @@ All terms come from the controller's own copy of the plant, in Drake's generaliz
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -30,21 +31,14 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
-from ffsat_drake.decoupling_law import general_law, rotation_error_into, square_law_3
+from ffsat_drake.decoupling_law import general_law, square_law_3
 from ffsat_drake.plant import (
     ModelError,
     base_velocity_indices,
     check_plant,
     joint_position_indices,
 )
-from ffsat_drake.tasks import (
-    PAPER_TASKS,
-    Task,
-    desired_size,
-    desired_starts,
-    jacobian_rows_into,
-    num_outputs,
-)
+from ffsat_drake.tasks import PAPER_TASKS, StackedTasks, Task, desired_size, num_outputs
 from ffsat_drake.util import check_number
 
 PAPER_KP = 10.0
@@ -208,6 +202,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._null_space = null_space
         # [k, base_rate?] for general_law.
         self._null_gains = np.array([null_space_gain, float(null_space == "base_rate")])
+        self._ticks, self._seconds = 0, 0.0
 
         self._B = plant.MakeActuationMatrix()
         self._frames = [plant.GetFrameByName(task.frame) for task in tasks]
@@ -216,20 +211,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._q_r_indices = joint_position_indices(plant)
         self._base_v = base_velocity_indices(plant)
         self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
-        # Where each task's rows and desired block are: (row, block start, frame, pose?), and
-        # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
-        self._layout, gather, zero_rows, row = [], np.zeros((3, m), dtype=int), [], 0
-        for task, frame, start in zip(tasks, self._frames, desired_starts(tasks), strict=True):
-            pose = task.kind == "pose"
-            self._layout.append((row, start, frame, pose))
-            for part in range(3):  # y_d, ẏ_d, ÿ_d
-                gather[part, row : row + 3] = start + 3 * part + np.arange(3)
-                if pose:  # (0, ω_d, α_d)
-                    gather[part, row + 3 : row + 6] = start + 15 + 3 * part + np.arange(3)
-            if pose:
-                zero_rows += range(row + 3, row + 6)
-            row += task.size
-        self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
+        self._stacked = StackedTasks(plant, tasks)
         nx = plant.num_multibody_states()
         error_size = 2 * m
         self._sizes = (nu, error_size, 1, 1)
@@ -332,6 +314,11 @@ class InputOutputDecouplingController(LeafSystem):
     def max_condition_number(self) -> float:
         return self._max_condition_number
 
+    def compute_time(self) -> tuple[int, float]:
+        """(evaluations, seconds): the law's evaluations so far (one per tick in sampled mode)
+        and the wall time they took."""
+        return self._ticks, self._seconds
+
     def calc_law(self, estimated_state: npt.ArrayLike, desired_trajectory: npt.ArrayLike) -> dict:
         """The law at one input pair, outside a simulation (for analysis and tests):
         {"u", "e", "e_dot", "G" (Ḡ, m x n), "cond", "sigma_min"}, copies. Raises
@@ -356,32 +343,10 @@ class InputOutputDecouplingController(LeafSystem):
     # Calculations.
     def _calc_result(self, context: Context, value: AbstractValue) -> None:
         """The continuous mode's cache entry calculation."""
+        start = time.perf_counter()
         self._compute(context, value.get_mutable_value())
-
-    def _task_terms(self, plant_context: Context, desired: np.ndarray, workspace: _Workspace):
-        """Fills the workspace's y, [y_d; ẏ_d; ÿ_d], J and J̇v, stacked over the tasks, for
-        :func:`general_law`; a pose task's orientation rows hold e_R as y with y_d = 0,
-        ẏ_d = ω_d, ÿ_d = α_d."""
-        plant, W, p, p3, kV = self._plant, self._frame_W, self._p_EoE, self._p_EoE[:, 0], _KV
-        y, J, Jdot_v = workspace.y, workspace.J, workspace.Jdot_v
-        np.take(desired, self._gather, out=workspace.stacked_desired)
-        workspace.stacked_desired[self._zero_rows] = 0.0
-        for row, start, frame, pose in self._layout:
-            jacobian_rows_into(plant, plant_context, frame, pose, J[row : row + (6 if pose else 3)])
-            if not pose:
-                y[row : row + 3] = plant.CalcPointsPositions(plant_context, frame, p, W)[:, 0]
-                Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
-                    plant_context, kV, frame, p, W, W
-                )[:, 0]
-                continue
-            X_WE = plant.CalcRelativeTransform(plant_context, W, frame)
-            y[row : row + 3] = X_WE.translation()
-            rotation_error_into(
-                X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
-            )
-            A = plant.CalcBiasSpatialAcceleration(plant_context, kV, frame, p3, W, W)
-            Jdot_v[row : row + 3] = A.translational()
-            Jdot_v[row + 3 : row + 6] = A.rotational()
+        self._ticks += 1
+        self._seconds += time.perf_counter() - start
 
     def _compute(self, context: Context, workspace: _Workspace) -> None:
         """Computes [u, e, ė, cond(Ḡ), σ_min(Ḡ)] (eqs. 28-39) from the two inputs into
@@ -414,7 +379,14 @@ class InputOutputDecouplingController(LeafSystem):
                 workspace.G,
             )
         else:
-            self._task_terms(plant_context, desired, workspace)
+            self._stacked.fill(
+                plant_context,
+                desired,
+                workspace.y,
+                workspace.J,
+                workspace.stacked_desired,
+                workspace.Jdot_v,
+            )
             checked = general_law(
                 x,
                 workspace.y,
@@ -467,8 +439,11 @@ class InputOutputDecouplingController(LeafSystem):
 
     def _calc_held_update(self, context: Context, discrete_state: DiscreteValues) -> None:
         """The zero-order hold: samples the four parts from the current inputs."""
+        start = time.perf_counter()
         workspace = self._workspace_cache.Eval(context)  # scratch: no prerequisites
         self._compute(context, workspace)
+        self._ticks += 1
+        self._seconds += time.perf_counter() - start
         for index, part in zip(self._held, workspace.parts, strict=True):
             discrete_state.set_value(index, part)
 

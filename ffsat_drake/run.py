@@ -25,8 +25,11 @@ from ffsat_drake.campaigns.executors import (
     map_unordered,
 )
 from ffsat_drake.config import (
+    LAWS,
     ConfigError,
+    IoDecoupling,
     Scenario,
+    law_name,
     load_scenarios,
     select,
     validate,
@@ -202,7 +205,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="python -m ffsat_drake.run",
         description=(
             "Simulate the paper's noise scenarios (Table 1) with the input-output decoupling "
-            "controller and write results, a summary and the figures."
+            "controller (or a baseline law, --law) and write results, a summary and the figures."
         ),
         out="results",
     )
@@ -216,6 +219,12 @@ def _parser() -> argparse.ArgumentParser:
         "--controller",
         choices=MODES,
         help="controller mode (default: each scenario's, sampled: a 1 ms zero-order hold)",
+    )
+    parser.add_argument(
+        "--law",
+        choices=list(LAWS),
+        help="the control law (default: each scenario's, the paper's io_decoupling; the others "
+        "are the field's baselines, with their stated default gains, always sampled)",
     )
     parser.add_argument(
         "--resume",
@@ -240,18 +249,26 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
     cli.check_jobs(args.jobs)
     scenarios = load_scenarios(args.config, robot=args.robot or "paper")
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
-    return [
+    changed = [
         validate(
             with_changes(
                 s,
                 duration=args.duration,
                 seed=args.seed,
+                law=args.law,
                 mode=args.controller,
                 compensation=args.compensation,
             )
         )
         for s in chosen
     ]
+    for s in changed:
+        if args.controller is not None and not isinstance(s.controller, IoDecoupling):
+            raise cli.UsageError(
+                f"--controller {args.controller}: only the io_decoupling law has modes; "
+                f"{law_name(s.controller)} always runs sampled at its period"
+            )
+    return changed
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,7 +25,22 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus, System
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from ffsat_drake.config import Kalman, LowPass, NoCompensation, Scenario, scenario_to_dict
+from ffsat_drake.baselines import (
+    GjmRmrcController,
+    GjmTransposeController,
+    JointPdController,
+    resolve_joint_path,
+)
+from ffsat_drake.config import (
+    GjmRmrc,
+    GjmTranspose,
+    JointPd,
+    Kalman,
+    LowPass,
+    NoCompensation,
+    Scenario,
+    scenario_to_dict,
+)
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
 from ffsat_drake.io_decoupling import InputOutputDecouplingController, check_task_count
@@ -90,11 +105,33 @@ def make_robot_plant(scenario: Scenario) -> MultibodyPlant:
 
 
 def make_controller(scenario: Scenario) -> System:
-    """The scenario's control law as a system, with its own model of the robot."""
+    """The scenario's control law as a system, with its own model of the robot (for
+    ``!JointPd``, with the joint path resolved from the scenario's desired trajectory)."""
     c = scenario.controller
+    plant, tasks = make_satellite_plant(**robot_args(scenario)), scenario.robot.tasks()
+    common = {"plant": plant, "tasks": tasks, "period": c.period}
+    if isinstance(c, GjmRmrc):
+        return GjmRmrcController(**common, k=c.k, kv=c.kv, min_singular_value=c.min_singular_value)
+    if isinstance(c, GjmTranspose):
+        return GjmTransposeController(
+            **common, kp=c.kp, kd=c.kd, kv=c.kv, min_singular_value=c.min_singular_value
+        )
+    if isinstance(c, JointPd):
+        path = resolve_joint_path(
+            make_robot_plant(scenario),
+            tasks,
+            trajectory_source(scenario).evaluate,
+            duration=scenario.duration,
+            step=c.path_step,
+            gain=c.path_gain,
+            min_singular_value=c.min_singular_value,
+        )
+        return JointPdController(
+            **common, joint_path=path, kp=c.kp, kd=c.kd, min_singular_value=c.min_singular_value
+        )
     return InputOutputDecouplingController(
-        plant=make_satellite_plant(**robot_args(scenario)),
-        tasks=scenario.robot.tasks(),
+        plant=plant,
+        tasks=tasks,
         kp=c.kp,
         kd=c.kd,
         mode=c.mode,
@@ -123,7 +160,9 @@ def make_compensation(scenario: Scenario) -> System | None:
             delta_u=noise.delta_u,
             accel_std=compensation.accel_std,
             period=noise.period,
-            torque="held" if scenario.controller.mode == "sampled" else "linear",
+            torque="held"
+            if getattr(scenario.controller, "mode", "sampled") == "sampled"
+            else "linear",
         )
     raise ValueError(f"compensation = {compensation!r}; not a compensation type")
 
@@ -285,8 +324,12 @@ def simulate(
     simulator.Initialize()
     simulator.AdvanceTo(scenario.duration)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
+    timer = getattr(built.controller, "compute_time", None)  # a stand-in may have none
+    ticks, seconds = timer() if timer else (0, 0.0)
     results = _post_process(built, logs, scenario)
-    results["meta"] = np.array(json.dumps(_meta(scenario, time.perf_counter() - start)))
+    meta = _meta(scenario, time.perf_counter() - start)
+    meta["controller"] = {"evaluations": ticks, "seconds": seconds}
+    results["meta"] = np.array(json.dumps(meta))
     return results
 
 

@@ -27,7 +27,7 @@ from ffsat_drake.campaigns.plan import SEED_STRIDE, Campaign, load_campaign, pla
 from ffsat_drake.campaigns.report import CONCLUSION_FILE, statistics_table
 from ffsat_drake.campaigns.runner import run_campaign
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
-from ffsat_drake.config import ConfigError
+from ffsat_drake.config import LAWS, ConfigError
 
 PROG = "python -m ffsat_drake.sweep"
 
@@ -70,11 +70,21 @@ def _parser() -> argparse.ArgumentParser:
         "--kd", type=float, nargs="+", metavar="KD", help="Kd grid (default: each scenario's own)"
     )
     parser.add_argument(
+        "--laws",
+        nargs="+",
+        choices=list(LAWS),
+        metavar="LAW",
+        help=f"control laws, each run on every scenario and seed ({', '.join(LAWS)}; default: "
+        "each scenario's own, the paper's io_decoupling); with more than one, conclusion.md "
+        "compares them and fig_laws_*.png show each metric",
+    )
+    parser.add_argument(
         "--campaign",
         type=Path,
         metavar="FILE.yaml",
         help="YAML file with the fields above (scenarios, seeds, seed, "
-        "scale_noise, kp, kd, duration, compensation, config); the command line overrides it",
+        "scale_noise, kp, kd, duration, compensation, config, robot, laws); the command line "
+        "overrides it",
     )
     parser.add_argument(
         "--dask",
@@ -113,6 +123,7 @@ def _campaign_from_args(args: argparse.Namespace) -> Campaign:
         "duration",
         "compensation",
         "robot",
+        "laws",
     )
     for name in names:
         value = getattr(args, name)

@@ -100,3 +100,64 @@ def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:
 def rotation_vector(R: np.ndarray) -> np.ndarray:
     """The rotation vector θ k of R (θ in [0, π])."""
     return rotation_error(R, np.eye(3))
+
+
+class StackedTasks:
+    """The stacked outputs of ``tasks`` on ``plant``: y, J and J̇v at a plant context, and the
+    stacked [y_d; ẏ_d; ÿ_d] (3m) gathered from a desired-trajectory vector. A pose task's
+    orientation rows hold e_R as y with y_d = 0, ẏ_d = ω_d, ÿ_d = α_d (the module docstring).
+    The one place the stacking is done: every controller and the offline path resolution
+    (``baselines``) use it."""
+
+    def __init__(self, plant, tasks: Sequence[Task]):
+        self._plant = plant
+        self._W = plant.world_frame()
+        self._p_EoE = np.zeros((3, 1))
+        m = num_outputs(tasks)
+        # Where each task's rows and desired block are: (row, block start, frame, pose?), and
+        # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
+        self._layout, gather, zero_rows, row = [], np.zeros((3, m), dtype=int), [], 0
+        for task, start in zip(tasks, desired_starts(tasks), strict=True):
+            pose = task.kind == "pose"
+            self._layout.append((row, start, plant.GetFrameByName(task.frame), pose))
+            for part in range(3):  # y_d, ẏ_d, ÿ_d
+                gather[part, row : row + 3] = start + 3 * part + np.arange(3)
+                if pose:  # (0, ω_d, α_d)
+                    gather[part, row + 3 : row + 6] = start + 15 + 3 * part + np.arange(3)
+            if pose:
+                zero_rows += range(row + 3, row + 6)
+            row += task.size
+        self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
+
+    def fill(
+        self,
+        context: Context,
+        desired: np.ndarray,
+        y: np.ndarray,
+        J: np.ndarray,
+        stacked_desired: np.ndarray,
+        Jdot_v: np.ndarray | None = None,
+    ) -> None:
+        """Writes y (m), J (m x nv), [y_d; ẏ_d; ÿ_d] (3m) and, if given, J̇v (m) at ``context``
+        for the desired-trajectory vector ``desired``."""
+        plant, W, p, kV = self._plant, self._W, self._p_EoE, JacobianWrtVariable.kV
+        np.take(desired, self._gather, out=stacked_desired)
+        stacked_desired[self._zero_rows] = 0.0
+        for row, start, frame, pose in self._layout:
+            jacobian_rows_into(plant, context, frame, pose, J[row : row + (6 if pose else 3)])
+            if not pose:
+                y[row : row + 3] = plant.CalcPointsPositions(context, frame, p, W)[:, 0]
+                if Jdot_v is not None:
+                    Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
+                        context, kV, frame, p, W, W
+                    )[:, 0]
+                continue
+            X_WE = plant.CalcRelativeTransform(context, W, frame)
+            y[row : row + 3] = X_WE.translation()
+            rotation_error_into(
+                X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
+            )
+            if Jdot_v is not None:
+                A = plant.CalcBiasSpatialAcceleration(context, kV, frame, _P_EoE, W, W)
+                Jdot_v[row : row + 3] = A.translational()
+                Jdot_v[row + 3 : row + 6] = A.rotational()

@@ -262,6 +262,22 @@ def slowest_decay_rate(kp, kd) -> float:
     return float(np.min(-np.linalg.eigvals(A).real))
 
 
+def decay_rate(controller: Mapping) -> float:
+    """λ [1/s], the nominal slowest decay rate of the tracking error under the control law
+    ``controller`` (a scenario's ``controller`` entry as plain data, ``scenario_to_dict``):
+    the paper's law, :func:`slowest_decay_rate`; RMRC, its task-error rate k; joint PD, its
+    path's error rate; the transposed-Jacobian PD, kp/kd (an overdamped task-space PD with the
+    end effector's inertia neglected)."""
+    tag = controller.get("_tag", "!IoDecoupling")
+    if tag == "!GjmRmrc":
+        return float(controller["k"])
+    if tag == "!JointPd":
+        return float(controller["path_gain"])
+    if tag == "!GjmTranspose":
+        return float(controller["kp"]) / float(controller["kd"])
+    return slowest_decay_rate(controller["kp"], controller["kd"])
+
+
 def noise_induced_error(results: Mapping, *, reference=0) -> dict:
     """:func:`metrics.deviation` of every run in ``results`` (keyed by scenario id, or by a
     comparison's labels) from the run ``reference``, over the reference's steady window.
@@ -302,8 +318,8 @@ def _convergence(r0: Mapping, ref: int, rate: float) -> Finding:
     measured = -np.polyfit(t[fit], np.log(e0[fit]), 1)[0] if fit.sum() >= 10 else float("nan")
     evidence = (
         f"scenario {ref}: |e| from {e0[0]:.3g} m at t = 0 to {e0[-1]:.3g} m at t = {T:g} s "
-        f"(ratio {ratio:.2g}); it decays at {measured:.3f} 1/s, the slowest closed-loop rate of "
-        f"eq. (39) being λ = {rate:.4f} 1/s"
+        f"(ratio {ratio:.2g}); it decays at {measured:.3f} 1/s, the control law's slowest "
+        f"nominal rate being λ = {rate:.4f} 1/s"
     )
     if ratio <= CONVERGED_FRACTION:
         verdict = CONFIRMED
@@ -369,8 +385,7 @@ def paper_conclusions(results: Mapping[int, Mapping[str, np.ndarray]]) -> list[F
         missing = "no noiseless scenario (δ0 = δ1 = δu = 0, the paper's 0) in this run"
         return [Finding(*claim, INCONCLUSIVE, missing) for claim in [_CONVERGES, *claims]]
     ref = 0 if 0 in references else references[0]
-    gains = scenario_of(results[ref])["controller"]
-    rate = slowest_decay_rate(gains["kp"], gains["kd"])
+    rate = decay_rate(scenario_of(results[ref])["controller"])
     findings = [_convergence(results[ref], ref, rate)]
     try:
         dev = noise_induced_error(results, reference=ref)

@@ -4,6 +4,8 @@ deviation of a run from its noiseless twin (what the noise did, without the shar
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -17,7 +19,10 @@ METRICS = {
     "max_e_steady": ("max |e| in the steady window", "m"),
     "final_e": ("|e| at the end", "m"),
     "rms_u": ("RMS |u| of the applied torques", "N·m"),
-    "max_cond_G": ("max cond(Ḡ) seen by the controller", "1"),
+    "max_cond_G": ("max cond of the controller's matrix (Ḡ; J* for the baselines)", "1"),
+    "min_gjm_sigma": ("min σ_min(J*) over the run: the singularity margin", "m/rad"),
+    "max_base_attitude": ("max |Euler angle − its start| of the base", "deg"),
+    "tick_time": ("controller compute time per control tick", "s"),
     "com_drift": ("max |p_com(t) − p_com(0)|", "m"),
     "momentum_drift": ("max |h(t) − h(0)| (spatial momentum about the COM)", "N·m·s, N·s"),
 }
@@ -54,6 +59,20 @@ def position_error(results: Mapping[str, np.ndarray], key: str = "e") -> np.ndar
     return x if len(columns) == x.shape[1] else x[:, columns]
 
 
+def _minimum(results: Mapping[str, np.ndarray], key: str) -> float:
+    return float(np.min(results[key])) if key in results else math.nan
+
+
+def tick_time(results: Mapping[str, np.ndarray]) -> float:
+    """The controller's mean compute time per evaluation [s] (one per control tick when
+    sampled), from the run's metadata; NaN for results saved without it."""
+    if "meta" not in results:
+        return math.nan
+    timing = json.loads(str(results["meta"])).get("controller", {})
+    ticks = timing.get("evaluations", 0)
+    return timing["seconds"] / ticks if ticks else math.nan
+
+
 def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
     """The steady window: t >= steady_fraction · (the run's duration)."""
     return t >= steady_fraction * t[-1]
@@ -71,6 +90,11 @@ def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict
         "final_e": float(np.linalg.norm(e[-1])),
         "rms_u": rms(results["u"]),
         "max_cond_G": float(np.max(results["cond_G"])),
+        "min_gjm_sigma": _minimum(results, "gjm_min_singular_value"),
+        "max_base_attitude": float(
+            np.degrees(np.max(np.abs(results["euler_xyz"] - results["euler_xyz"][0])))
+        ),
+        "tick_time": tick_time(results),
         "com_drift": _max_norm(results["com"] - results["com"][0]),
         "momentum_drift": float(np.max(np.abs(results["momentum"] - results["momentum"][0]))),
     }

@@ -24,9 +24,12 @@ import yaml
 
 from ffsat_drake.config import (
     COMPENSATIONS,
+    LAWS,
     ROBOTS,
     ConfigError,
+    IoDecoupling,
     Scenario,
+    law_name,
     load_scenarios,
     read_yaml,
     scenario_to_dict,
@@ -49,6 +52,7 @@ CAMPAIGN_KEYS = {
     "kd": "a number or a list of numbers > 0 (the Kd grid)",
     "duration": "the simulated time of every run [s] (a number > 0)",
     "compensation": "the noise compensation of every run (none, lowpass or kalman)",
+    "laws": f"a list of control laws, each one of {', '.join(LAWS)}",
     "config": "a scenarios YAML file, relative to the campaign file (as --config)",
     "robot": f"a shipped robot, one of {', '.join(ROBOTS)} (as --robot)",
 }
@@ -69,6 +73,9 @@ class Campaign:
             each scenario's own).
         config: a scenarios YAML file (``run.py``'s ``--config``).
         robot: the shipped robot the scenarios run on (``--robot``; None: the paper's).
+        laws: the control laws (``config.LAWS`` names), each run on every scenario (None: each
+            scenario's own, the paper's io_decoupling by default). The gain grids apply to
+            io_decoupling only.
     """
 
     scenarios: list[int] | None = None
@@ -81,11 +88,13 @@ class Campaign:
     compensation: str | None = None
     config: str | None = None
     robot: str | None = None
+    laws: list[str] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class Run:
-    """One planned run: its scenario (seed, gains, noise and duration applied) and its labels."""
+    """One planned run: its scenario (law, seed, gains, noise and duration applied) and its
+    labels (``kp``, ``kd``: the paper law's gains, "-" for a baseline law)."""
 
     key: str
     scenario: Scenario
@@ -95,9 +104,13 @@ class Run:
     kd: str
 
     @property
+    def law(self) -> str:
+        return law_name(self.scenario.controller)
+
+    @property
     def group(self) -> tuple:
-        """The statistics group: (scenario id, scale, kp, kd)."""
-        return (self.scenario.id, self.scale, self.kp, self.kd)
+        """The statistics group: (scenario id, law, scale, kp, kd)."""
+        return (self.scenario.id, self.law, self.scale, self.kp, self.kd)
 
 
 def load_campaign(path: Path) -> Campaign:
@@ -142,6 +155,11 @@ def load_campaign(path: Path) -> Campaign:
             if value not in COMPENSATIONS:
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.compensation = value
+        elif key == "laws":
+            items = value if isinstance(value, list) else [value]
+            if not items or not all(item in LAWS for item in items):
+                raise bad(CAMPAIGN_KEYS[key])
+            campaign.laws = list(items)
         elif key == "robot":
             if value not in ROBOTS:
                 raise bad(CAMPAIGN_KEYS[key])
@@ -167,8 +185,10 @@ def run_key(scenario: Scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _gain_label(gain: np.ndarray) -> str:
-    gain = np.asarray(gain, dtype=float)
+def _gain_label(controller, name: str) -> str:
+    if not isinstance(controller, IoDecoupling):
+        return "-"
+    gain = np.asarray(getattr(controller, name), dtype=float)
     return repr(float(gain)) if gain.ndim == 0 else json.dumps(gain.tolist())
 
 
@@ -184,9 +204,21 @@ def _check_grid(name: str, values: Sequence[float], *, positive: bool) -> None:
         raise ConfigError(f"{name} lists {repeated[0]!r} more than once")
 
 
+def _check_laws(laws: Sequence[str]) -> None:
+    if not laws:
+        raise ConfigError("--laws needs at least one law")
+    for law in laws:
+        if law not in LAWS:
+            raise ConfigError(f"--laws {law!r}: each law must be one of {', '.join(LAWS)}")
+    repeated = sorted({law for law in laws if list(laws).count(law) > 1})
+    if repeated:
+        raise ConfigError(f"--laws lists {repeated[0]!r} more than once")
+
+
 def plan(campaign: Campaign) -> list[Run]:
-    """Every run of ``campaign``, validated, seed-major (k = 0 for every scenario and grid point,
-    then k = 1, …: an interrupted campaign has every group partly done). Raises ConfigError."""
+    """Every run of ``campaign``, validated, seed-major (k = 0 for every scenario, law and grid
+    point, then k = 1, …: an interrupted campaign has every group partly done). Raises
+    ConfigError."""
     if campaign.seeds is None:
         raise ConfigError("--seeds is required: the number of seeds per scenario (>= 1)")
     if not is_integer(campaign.seeds) or campaign.seeds < 1:
@@ -199,11 +231,13 @@ def plan(campaign: Campaign) -> list[Run]:
             _check_grid(name, values, positive=True)
     scenarios = load_scenarios(campaign.config, robot=campaign.robot or "paper")
     chosen = select(scenarios, campaign.scenarios) if campaign.scenarios else select(scenarios)
+    if campaign.laws is not None:
+        _check_laws(campaign.laws)
     runs = []
     for k in range(campaign.seeds):
-        for base in chosen:
+        for base, law in ((b, law) for b in chosen for law in campaign.laws or [None]):
             base = with_changes(
-                base, duration=campaign.duration, compensation=campaign.compensation
+                base, duration=campaign.duration, compensation=campaign.compensation, law=law
             )
             for scale in campaign.scale_noise:
                 for kp in campaign.kp or [None]:
@@ -222,8 +256,8 @@ def plan(campaign: Campaign) -> list[Run]:
                                 scenario=scenario,
                                 seed_index=k,
                                 scale=float(scale),
-                                kp=_gain_label(scenario.controller.kp),
-                                kd=_gain_label(scenario.controller.kd),
+                                kp=_gain_label(scenario.controller, "kp"),
+                                kd=_gain_label(scenario.controller, "kd"),
                             )
                         )
     return runs

@@ -21,6 +21,7 @@ from ffsat_drake.analysis.conclusions import (
     transient_note,
 )
 from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.campaigns import comparison
 from ffsat_drake.campaigns.plan import Run
 from ffsat_drake.campaigns.store import GRID_COLUMNS, format_value, latest_rows
 from ffsat_drake.util import save_figure, write_atomically
@@ -62,7 +63,7 @@ def _ok_values(group_runs: Sequence[Run], latest: dict[str, dict], metric: str) 
 
 
 def campaign_statistics(runs: Sequence[Run], rows: Iterable[dict]) -> list[dict]:
-    """The statistics.csv rows: per group (scenario, scale, kp, kd) and metric, the
+    """The statistics.csv rows: per group (scenario, law, scale, kp, kd) and metric, the
     :func:`statistics.describe` of the successful runs of this campaign."""
     latest = latest_rows(runs, rows)
     table = []
@@ -71,6 +72,7 @@ def campaign_statistics(runs: Sequence[Run], rows: Iterable[dict]) -> list[dict]
         statuses = [latest[r.key]["status"] for r in group_runs if r.key in latest]
         head = {
             "scenario": first.scenario.id,
+            "law": first.law,
             "scale": first.scale,
             "kp": first.kp,
             "kd": first.kd,
@@ -100,8 +102,8 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None
 
 def conclusions(runs: Sequence[Run], rows: Iterable[dict], *, metric: str = "rms_e_steady"):
     """The paper's comparisons (``analysis.conclusions.compare``) that this campaign can make,
-    per grid point (scale, kp, kd), over the successful runs of each scenario; each result also
-    has ``scale``, ``kp``, ``kd``."""
+    per law and grid point (scale, kp, kd), over the successful runs of each scenario; each
+    result also has ``law``, ``scale``, ``kp``, ``kd``."""
     latest = latest_rows(runs, rows)
     by_point: dict[tuple, dict[int, list[Run]]] = {}
     for run in runs:
@@ -110,7 +112,7 @@ def conclusions(runs: Sequence[Run], rows: Iterable[dict], *, metric: str = "rms
     for point, by_id in by_point.items():
         values = {i: _ok_values(group, latest, metric) for i, group in by_id.items()}
         for c in compare(values, metric=metric):
-            found.append({**c, "scale": point[0], "kp": point[1], "kd": point[2]})
+            found.append({**c, "law": point[0], "scale": point[1], "kp": point[2], "kd": point[3]})
     return found
 
 
@@ -123,7 +125,12 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
     note = transient_note(durations[0] * fractions[0])
     if found:
         lines = [
-            statement(c, where=f"scale {c['scale']:g}, Kp {c['kp']}, Kd {c['kd']}" if grid else "")
+            statement(
+                c,
+                where=f"{c['law']}, scale {c['scale']:g}, Kp {c['kp']}, Kd {c['kd']}"
+                if grid
+                else "",
+            )
             for c in found
         ]
     else:
@@ -159,23 +166,35 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
         lines.append(note)
     if found:
         text += [
-            "| comparison | scale | Kp | Kd | A | B | gmean A [m] | gmean B [m] | ratio | "
+            "| comparison | law | scale | Kp | Kd | A | B | gmean A [m] | gmean B [m] | ratio | "
             "95 % CI | p |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         text += [
-            f"| {c['name']} | {c['scale']:g} | {c['kp']} | {c['kd']} | {ids_label(c['a'])} | "
+            f"| {c['name']} | {c['law']} | {c['scale']:g} | {c['kp']} | {c['kd']} | "
+            f"{ids_label(c['a'])} | "
             f"{ids_label(c['b'])} | {c['gmean_a']:.4g} | {c['gmean_b']:.4g} | {c['ratio']:.4g} | "
             f"{c['ci_low']:.4g}-{c['ci_high']:.4g} | {c.get('p_value', math.nan):.2g} |"
             for c in found
         ]
         text.append("")
+    laws = comparison.laws_of(runs)
+    if len(laws) > 1:
+        ranking = comparison.rank_by_noise_class(runs, rows)
+        text.append(comparison.comparison_markdown(comparison.law_table(runs, rows), ranking, laws))
+        lines += [
+            f"{r['noise_class']}: {r['best']} tracks best "
+            f"({r['gmeans'][r['best']][0]:.3g} m steady RMS |e|)"
+            for r in ranking
+        ]
     write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
     return "\n".join(lines)
 
 
 def _group_label(run: Run, varying: Sequence[str]) -> str:
     parts = [f"{run.scenario.id}"]
+    if "law" in varying:
+        parts.append(run.law)
     if "scale" in varying:
         parts.append(f"×{run.scale:g}")
     if "kp" in varying:
@@ -186,7 +205,9 @@ def _group_label(run: Run, varying: Sequence[str]) -> str:
 
 
 def varying(runs: Sequence[Run]) -> list[str]:
-    return [name for name in ("scale", "kp", "kd") if len({getattr(r, name) for r in runs}) > 1]
+    return [
+        name for name in ("law", "scale", "kp", "kd") if len({getattr(r, name) for r in runs}) > 1
+    ]
 
 
 def plot_distribution(runs: Sequence[Run], rows: Iterable[dict], path: Path) -> Path | None:
@@ -233,17 +254,17 @@ def plot_error_vs_noise(runs: Sequence[Run], rows: Iterable[dict], path: Path) -
     from matplotlib.figure import Figure
 
     latest = latest_rows(runs, rows)
-    gains_vary = len({(r.kp, r.kd) for r in runs}) > 1
+    gains_vary = len({(r.law, r.kp, r.kd) for r in runs}) > 1
     lines: dict[tuple, dict[float, list[float]]] = {}
-    for (scenario_id, scale, kp, kd), group_runs in _groups(runs).items():
+    for (scenario_id, law, scale, kp, kd), group_runs in _groups(runs).items():
         values = [v for v in _ok_values(group_runs, latest, "rms_e_steady") if v > 0]
         if values:
-            lines.setdefault((scenario_id, kp, kd), {})[scale] = values
+            lines.setdefault((scenario_id, law, kp, kd), {})[scale] = values
     if not lines:
         return None
     fig = Figure(figsize=(6.4, 4.8))
     ax = fig.subplots()
-    for (scenario_id, kp, kd), points in lines.items():
+    for (scenario_id, law, kp, kd), points in lines.items():
         xs = sorted(x for x in points if x > 0)
         centre, low, high = [], [], []
         for x in xs:
@@ -252,7 +273,7 @@ def plot_error_vs_noise(runs: Sequence[Run], rows: Iterable[dict], path: Path) -
             low.append(math.exp(d["ci_low"]) if d["count"] > 1 else centre[-1])
             high.append(math.exp(d["ci_high"]) if d["count"] > 1 else centre[-1])
         centre, low, high = map(np.array, (centre, low, high))
-        label = f"scenario {scenario_id}" + (f", Kp {kp}, Kd {kd}" if gains_vary else "")
+        label = f"scenario {scenario_id}" + (f", {law}, Kp {kp}, Kd {kd}" if gains_vary else "")
         ax.errorbar(
             xs, centre, yerr=[centre - low, high - centre], marker="o", capsize=3, label=label
         )
@@ -271,13 +292,15 @@ def plot_error_vs_noise(runs: Sequence[Run], rows: Iterable[dict], path: Path) -
 def statistics_table(table: Sequence[dict], metric: str = "rms_e_steady") -> str:
     rows = [r for r in table if r["metric"] == metric]
     lines = [
-        f"| scenario | scale | kp | kd | ok/runs | mean {metric} [m] | std | 95 % CI of the mean |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| scenario | law | scale | kp | kd | ok/runs | mean {metric} [m] | std | "
+        "95 % CI of the mean |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         ci = f"{r['ci_low']:.3e} - {r['ci_high']:.3e}" if r["count"] > 1 else "-"
         lines.append(
-            f"| {r['scenario']} | {r['scale']:g} | {r['kp']} | {r['kd']} | {r['ok']}/{r['runs']} "
+            f"| {r['scenario']} | {r['law']} | {r['scale']:g} | {r['kp']} | {r['kd']} | "
+            f"{r['ok']}/{r['runs']} "
             f"| {r['mean']:.3e} | {r['std']:.2e} | {ci} |"
         )
     return "\n".join(lines)
@@ -291,4 +314,10 @@ def write_outputs(out: Path, runs: Sequence[Run], rows: Sequence[dict], *, figur
     if figures:
         plot_distribution(runs, rows, out / DISTRIBUTION_FIGURE)
         plot_error_vs_noise(runs, rows, out / NOISE_FIGURE)
+        laws = comparison.laws_of(runs)
+        if len(laws) > 1:
+            law_table = comparison.law_table(runs, rows)
+            for metric in comparison.COMPARED:
+                path = out / comparison.figure_name(metric)
+                comparison.plot_law_metric(law_table, laws, metric, path)
     return {"statistics": table, "conclusion": conclusion}

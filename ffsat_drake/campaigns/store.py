@@ -22,7 +22,7 @@ CAMPAIGN_FILE = "campaign.csv"
 DONE_STATUSES = ("ok", "failed")
 
 #: A run's grid point and noise, columns of campaign.csv and statistics.csv alike.
-GRID_COLUMNS = ["scale", "kp", "kd", "delta_q", "delta_v", "delta_u", "duration"]
+GRID_COLUMNS = ["law", "scale", "kp", "kd", "delta_q", "delta_v", "delta_u", "duration"]
 #: The columns of campaign.csv, in order.
 RUN_COLUMNS = [
     "run_key",
@@ -54,6 +54,7 @@ def row_of(run: Run, report: dict) -> dict:
         "scenario": s.id,
         "seed_index": run.seed_index,
         "seed": s.seed,
+        "law": run.law,
         "scale": run.scale,
         "kp": run.kp,
         "kd": run.kd,

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import io_decoupling
-from ffsat_drake.config.types import LowPass, Scenario
+from ffsat_drake.config.types import IoDecoupling, LowPass, Scenario
 from ffsat_drake.estimators import lowpass_is_stable
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
@@ -158,11 +158,15 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     _check_dataclass(scenario, prefix="", where=where, m=m)
     # The checks that relate several fields.
     compensation, controller = scenario.compensation, scenario.controller
-    if isinstance(compensation, LowPass) and not lowpass_is_stable(
-        cutoff=compensation.cutoff,
-        kp=controller.kp,
-        kd=controller.kd,
-        period=scenario.noise.period,
+    if (
+        isinstance(compensation, LowPass)
+        and isinstance(controller, IoDecoupling)
+        and not lowpass_is_stable(
+            cutoff=compensation.cutoff,
+            kp=controller.kp,
+            kd=controller.kd,
+            period=scenario.noise.period,
+        )
     ):
         _fail(
             f"makes the sampled loop with kp = {shown(controller.kp)}, kd = "

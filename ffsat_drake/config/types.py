@@ -120,6 +120,86 @@ class IoDecoupling(_Normalised):
 
 
 @dataclass
+class GjmRmrc(_Normalised):
+    """Resolved-motion-rate control through the Generalized Jacobian
+    (``baselines.GjmRmrcController``): q̇_d = J*⁺(ẏ_d - k e), u = kv (q̇_d - q̇_r). Sampled at
+    ``period``. Defaults tuned once on the paper's robot, scenario 0 (README), and used for
+    every scenario.
+
+    Fields:
+        k: the task-error rate [1/s].
+        kv: the joint-rate servo gain [N m s/rad], every joint.
+        period: the control period [s].
+        min_singular_value: the smallest σ_min(J*) accepted; below it the run stops.
+    """
+
+    k: float = _number(1.0, bound="> 0", unit="1/s")
+    kv: float = _number(50.0, bound="> 0", unit="N m s/rad")
+    period: float = _number(1e-3, bound="> 0", unit="s")
+    min_singular_value: float = _number(1e-3, bound=">= 0")
+
+
+@dataclass
+class GjmTranspose(_Normalised):
+    """The transposed generalized Jacobian PD (``baselines.GjmTransposeController``):
+    u = -J*ᵀ(kp e + kd ė) - kv q̇_r, no model inversion. Sampled at ``period``; defaults as
+    :class:`GjmRmrc`'s.
+
+    Fields:
+        kp: the task stiffness [N/m] (a pose task's orientation rows: N m/rad).
+        kd: the task damping [N s/m] (N m s/rad).
+        kv: the joint damping [N m s/rad].
+        period: the control period [s].
+        min_singular_value: the smallest σ_min(J*) accepted.
+    """
+
+    kp: float = _number(200.0, bound="> 0", unit="N/m")
+    kd: float = _number(100.0, bound="> 0", unit="N s/m")
+    kv: float = _number(1.0, bound="> 0", unit="N m s/rad")
+    period: float = _number(1e-3, bound="> 0", unit="s")
+    min_singular_value: float = _number(1e-3, bound=">= 0")
+
+
+@dataclass
+class JointPd(_Normalised):
+    """Joint-space PD on the joint path resolved offline through J*
+    (``baselines.JointPdController``, ``baselines.resolve_joint_path``):
+    u = kp (q_d - q_r) + kd (q̇_d - q̇_r). Sampled at ``period``; defaults as :class:`GjmRmrc`'s.
+
+    Fields:
+        kp: joint stiffness [N m/rad], every joint.
+        kd: joint damping [N m s/rad].
+        path_gain: the rate [1/s] at which the resolved path's end-effector error decays.
+        path_step: the resolution's integration step [s].
+        period: the control period [s].
+        min_singular_value: the smallest σ_min(J*) accepted (along the resolved path too).
+    """
+
+    kp: float = _number(100.0, bound="> 0", unit="N m/rad")
+    kd: float = _number(50.0, bound="> 0", unit="N m s/rad")
+    path_gain: float = _number(1.0, bound="> 0", unit="1/s")
+    path_step: float = _number(1e-2, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s")
+    min_singular_value: float = _number(1e-3, bound=">= 0")
+
+
+Controller = typing.Union[IoDecoupling, GjmRmrc, GjmTranspose, JointPd]  # noqa: UP007
+
+#: The command line's names of the control laws (``--law NAME``, ``--laws NAME...``).
+LAWS = {
+    "io_decoupling": IoDecoupling,
+    "gjm_rmrc": GjmRmrc,
+    "gjm_transpose": GjmTranspose,
+    "joint_pd": JointPd,
+}
+
+
+def law_name(controller) -> str:
+    """The command-line name of a controller value ("io_decoupling", "gjm_rmrc", ...)."""
+    return next(k for k, v in LAWS.items() if isinstance(controller, v))
+
+
+@dataclass
 class NoCompensation:
     """The paper's setting: the controller sees the noisy measurement as it is."""
 
@@ -289,8 +369,8 @@ class Scenario(_Normalised):
             loaded without one gets 1000 + id.
         duration: simulated time [s] (100 s: 1.5 laps of the circle).
         noise: the disturbances (:class:`UniformNoise`).
-        controller: the control law (:class:`IoDecoupling`, the paper's; YAML tag
-            ``!IoDecoupling``).
+        controller: the control law: :class:`IoDecoupling` (the paper's, default; YAML tag
+            ``!IoDecoupling``), or a baseline, ``!GjmRmrc``, ``!GjmTranspose`` or ``!JointPd``.
         compensation: what sits between the noisy measurement and the controller:
             ``!NoCompensation`` (the paper, default), ``!LowPass`` or ``!Kalman``.
         robot: the model, its initial joint positions and its end effectors' tasks and paths
@@ -306,7 +386,7 @@ class Scenario(_Normalised):
     seed: int = field(default=SEED_BASE, metadata={"bound": "seed"})
     duration: float = _number(100.0, bound="> 0", unit="s")
     noise: UniformNoise = field(default_factory=UniformNoise)
-    controller: IoDecoupling = field(default_factory=IoDecoupling)
+    controller: Controller = field(default_factory=IoDecoupling)
     compensation: Compensation = field(default_factory=NoCompensation)
     robot: Robot = field(default_factory=Robot)
     log_period: float = _number(1e-2, bound="> 0", unit="s")
@@ -358,6 +438,7 @@ def with_changes(
     *,
     seed: int | None = None,
     duration: float | None = None,
+    law: str | None = None,
     mode: str | None = None,
     compensation: str | None = None,
     kp=None,
@@ -365,17 +446,27 @@ def with_changes(
     noise_scale: float | None = None,
 ) -> Scenario:
     """``scenario`` with the command line's overrides applied (None leaves a field as it is):
-    ``mode`` of the controller, ``compensation`` by its command-line name (an alternative the
-    scenario already has keeps its settings), the gains, and ``noise_scale`` multiplying every
-    noise amplitude. Not validated: that is ``config.validate``'s job, after."""
+    the control ``law`` by its command-line name (:data:`LAWS`; a law the scenario already has
+    keeps its settings, another starts from its defaults), then the paper law's ``mode`` and
+    gains (``kp``, ``kd``: ignored by the baseline laws, whose gains have other units; they
+    always run sampled), ``compensation`` by its command-line name (likewise), and
+    ``noise_scale`` multiplying every noise amplitude. Not validated: that is
+    ``config.validate``'s job, after."""
     changes = {k: v for k, v in (("seed", seed), ("duration", duration)) if v is not None}
     controller = scenario.controller
-    if mode is not None:
-        controller = dataclasses.replace(controller, mode=mode)
-    if kp is not None:
-        controller = dataclasses.replace(controller, kp=np.array(kp, dtype=float))
-    if kd is not None:
-        controller = dataclasses.replace(controller, kd=np.array(kd, dtype=float))
+    if law is not None:
+        kind = LAWS.get(law)
+        if kind is None:
+            controller = law  # validate reports it
+        elif not isinstance(controller, kind):
+            controller = kind()
+    if isinstance(controller, IoDecoupling):
+        if mode is not None:
+            controller = dataclasses.replace(controller, mode=mode)
+        if kp is not None:
+            controller = dataclasses.replace(controller, kp=np.array(kp, dtype=float))
+        if kd is not None:
+            controller = dataclasses.replace(controller, kd=np.array(kd, dtype=float))
     changes["controller"] = controller
     if compensation is not None:
         kind = COMPENSATIONS.get(compensation)

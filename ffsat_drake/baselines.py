@@ -1,0 +1,365 @@
+"""The field's standard controllers of a free-floating robot, the baselines input-output
+decoupling is compared against. All three work through the Generalized Jacobian J* (``gjm``:
+zero momentum assumed) and run sampled, a zero-order hold refreshed every ``period`` like the
+paper's sampled law:
+
+- :class:`GjmRmrcController`, resolved-motion-rate control (Umetani and Yoshida 1989):
+  q̇_d = J*⁺(ẏ_d - K e) by damped least squares, and a joint-rate servo u = K_v (q̇_d - q̇_r);
+- :class:`GjmTransposeController`, the transposed generalized Jacobian PD: u = -J*ᵀ(K_p e +
+  K_d ė) - K_v q̇_r, no model inversion;
+- :class:`JointPdController`, joint-space PD u = K_p (q_d - q_r) + K_d (q̇_d - q̇_r) on the joint
+  path q_d(t) resolved offline from the desired end-effector path through J*
+  (:func:`resolve_joint_path`).
+
+e = y - y_d and ė = ẏ - ẏ_d are stacked over the tasks as the decoupling controller stacks them
+(``tasks.StackedTasks``). Each stops with ``SingularityError`` when σ_min(J*) falls below its
+``min_singular_value`` (its own singularity condition: every law here needs J*), and its
+``condition_number`` and ``min_singular_value`` outputs are cond(J*) and σ_min(J*).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+
+import numba
+import numpy as np
+import numpy.typing as npt
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
+from pydrake.trajectories import PiecewisePolynomial
+
+from ffsat_drake.decoupling_law import generalized_jacobian
+from ffsat_drake.io_decoupling import SingularityError, check_task_count
+from ffsat_drake.plant import (
+    base_body_of,
+    base_velocity_indices,
+    check_plant,
+    joint_position_indices,
+)
+from ffsat_drake.tasks import PAPER_TASKS, StackedTasks, Task, desired_size, num_outputs
+from ffsat_drake.util import check_number
+
+#: The damped least squares of RMRC and of the path resolution: below σ_min(J*) = ε the damping
+#: λ² = λ_max² (1 - (σ_min/ε)²) grows smoothly from 0 (Nakamura and Hanafusa 1986).
+DLS_EPSILON = 0.05
+DLS_LAMBDA_MAX = 0.05
+
+
+@numba.njit(cache=True)
+def damped_pseudo_inverse(J: np.ndarray, s_min: float) -> np.ndarray:
+    """J⁺ (n x m) by damped least squares, Jᵀ(JJᵀ + λ²I)⁻¹, λ as :data:`DLS_EPSILON` says; the
+    plain pseudo-inverse where σ_min(J) >= ε."""
+    ratio = s_min / DLS_EPSILON
+    damping = 0.0 if ratio >= 1.0 else DLS_LAMBDA_MAX**2 * (1.0 - ratio * ratio)
+    m = J.shape[0]
+    return J.T @ np.linalg.solve(J @ J.T + damping * np.eye(m), np.eye(m))
+
+
+@numba.njit(cache=True)
+def _gjm_terms(v, y, J, d, M, B, base_v):
+    """[e; ė] (2m), J* and its singular values (descending), compiled: e = y - y_d,
+    ė = J v - ẏ_d with d = [y_d; ẏ_d; ÿ_d]."""
+    m = y.shape[0]
+    e = np.empty(2 * m)
+    e[:m] = y - d[:m]
+    e[m:] = J @ v - d[m : 2 * m]
+    J_star, _ = generalized_jacobian(M, J, B, base_v)
+    return e, J_star, np.linalg.svd(J_star)[1]
+
+
+@numba.njit(cache=True)
+def _rmrc_torque(J_star, s_min, e, d, k, kv, qd_r):
+    m = e.shape[0] // 2
+    return kv * (damped_pseudo_inverse(J_star, s_min) @ (d[m : 2 * m] - k * e[:m]) - qd_r)
+
+
+@numba.njit(cache=True)
+def _transpose_torque(J_star, e, kp, kd, kv, qd_r):
+    m = e.shape[0] // 2
+    return -(J_star.T @ (kp * e[:m] + kd * e[m:])) - kv * qd_r
+
+
+def _gain(value, name: str, size: int) -> np.ndarray:
+    """A positive scalar or ``size`` positive numbers, as a vector (a diagonal gain)."""
+    K = np.broadcast_to(np.asarray(value, dtype=float), (size,)).copy()
+    if not (np.isfinite(K).all() and (K > 0).all()):
+        raise ValueError(f"{name} = {value!r}; expected a positive number or {size} of them")
+    return K
+
+
+class _Scratch:
+    """A controller's per-context cache value: its own plant context and work arrays."""
+
+    def __init__(self, plant_context: Context, m: int, nv: int):
+        self.plant_context = plant_context
+        self.y, self.stacked_desired = np.zeros(m), np.zeros(3 * m)
+        self.J = np.zeros((m, nv))
+
+    def __deepcopy__(self, memo):
+        return _Scratch(self.plant_context.Clone(), *self.J.shape)
+
+
+class _GjmController(LeafSystem):
+    """What the three laws share: the ports of a controller (``docs/architecture.md``), the
+    sampled hold, e and ė, J* and its guard, and the compute time per tick.
+
+    .. pydrake_system::
+
+        name: (a baseline law)
+        input_ports:
+        - estimated_state
+        - desired_trajectory
+        output_ports:
+        - actuation
+        - tracking_error
+        - condition_number
+        - min_singular_value
+    """
+
+    def __init__(
+        self,
+        *,
+        plant: MultibodyPlant,
+        tasks: Sequence[Task],
+        period: float,
+        min_singular_value: float,
+    ):
+        super().__init__()
+        check_plant(plant)
+        tasks = tuple(tasks)
+        self._m, nu = num_outputs(tasks), plant.num_actuators()
+        check_task_count(self._m, nu)
+        check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
+        check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
+        self._plant, self._tasks = plant, tasks
+        self._stacked = StackedTasks(plant, tasks)
+        self._B = plant.MakeActuationMatrix()
+        self._base_v = base_velocity_indices(plant)
+        self._q_r = joint_position_indices(plant)
+        self._nq = plant.num_positions()
+        self._period = float(period)
+        self._min_singular_value = float(min_singular_value)
+        self._ticks, self._seconds = 0, 0.0
+        m, nv = self._m, plant.num_velocities()
+        self._scratch = self.DeclareCacheEntry(
+            "the controller's plant context and work arrays",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(_Scratch(plant.CreateDefaultContext(), m, nv)),
+                calc=lambda context, value: None,
+            ),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
+        self._estimated_state_input = self.DeclareVectorInputPort(
+            "estimated_state", plant.num_multibody_states()
+        )
+        self._desired_trajectory_input = self.DeclareVectorInputPort(
+            "desired_trajectory", desired_size(tasks)
+        )
+        sizes = (nu, 2 * m, 1, 1)
+        self._held = [self.DeclareDiscreteState(size) for size in sizes]
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._update
+        )
+        names = ("actuation", "tracking_error", "condition_number", "min_singular_value")
+        for name, index in zip(names, self._held, strict=True):
+            self.DeclareStateOutputPort(name, index)
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        return self._tasks
+
+    @property
+    def control_period(self) -> float:
+        return self._period
+
+    def compute_time(self) -> tuple[int, float]:
+        """(ticks, seconds): the control updates so far and the wall time they took."""
+        return self._ticks, self._seconds
+
+    def _law(self, context: Context, x, v, e, stacked_desired, J_star, s_min) -> np.ndarray:
+        raise NotImplementedError
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        start = time.perf_counter()
+        x = self._estimated_state_input.Eval(context)
+        if not math.isfinite(sum(x.tolist())):
+            self._raise(context, x, f"non-finite estimated state {x.tolist()}")
+        desired = self._desired_trajectory_input.Eval(context)
+        scratch = self._scratch.Eval(context)
+        plant, plant_context = self._plant, scratch.plant_context
+        plant.SetPositionsAndVelocities(plant_context, x)
+        self._stacked.fill(plant_context, desired, scratch.y, scratch.J, scratch.stacked_desired)
+        v = x[self._nq :]
+        d = scratch.stacked_desired
+        M = plant.CalcMassMatrix(plant_context)
+        e, J_star, s = _gjm_terms(v, scratch.y, scratch.J, d, M, self._B, self._base_v)
+        if not s[-1] >= self._min_singular_value:
+            self._raise(
+                context,
+                x,
+                f"singularity: sigma_min(J*) = {s[-1]:.6g} is below min_singular_value = "
+                f"{self._min_singular_value:.6g}",
+            )
+        u = self._law(context, x, v, e, d, J_star, s[-1])
+        if not np.isfinite(u).all():
+            self._raise(context, x, f"non-finite torque {u.tolist()}")
+        for index, value in zip(self._held, (u, e, [s[0] / s[-1]], [s[-1]]), strict=True):
+            discrete_state.set_value(index, value)
+        self._ticks += 1
+        self._seconds += time.perf_counter() - start
+
+    def _raise(self, context: Context, x: np.ndarray, what: str) -> None:
+        q_r = x[self._q_r]
+        raise SingularityError(
+            f"{type(self).__name__} at t = {context.get_time():.9g} s: {what}; estimated joint "
+            f"positions q_r = [{', '.join(f'{p:.6f}' for p in q_r)}]"
+        )
+
+
+class GjmRmrcController(_GjmController):
+    """Resolved-motion-rate control through J*: q̇_d = J*⁺(ẏ_d - K e) (damped least squares,
+    :func:`damped_pseudo_inverse`), u = K_v (q̇_d - q̇_r)."""
+
+    def __init__(
+        self,
+        *,
+        plant: MultibodyPlant,
+        tasks: Sequence[Task] = PAPER_TASKS,
+        k: npt.ArrayLike,
+        kv: npt.ArrayLike,
+        period: float = 1e-3,
+        min_singular_value: float = 0.0,
+    ):
+        """Args: k [1/s], the task-error rate (per task output); kv [N m s/rad], the joint-rate
+        servo gain (per joint); period [s]; min_singular_value, the smallest σ_min(J*)."""
+        super().__init__(
+            plant=plant, tasks=tasks, period=period, min_singular_value=min_singular_value
+        )
+        self._k = _gain(k, "k", self._m)
+        self._kv = _gain(kv, "kv", plant.num_actuators())
+
+    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
+        return _rmrc_torque(J_star, s_min, e, d, self._k, self._kv, self._B.T @ v)
+
+
+class GjmTransposeController(_GjmController):
+    """The transposed generalized Jacobian PD: u = -J*ᵀ(K_p e + K_d ė) - K_v q̇_r."""
+
+    def __init__(
+        self,
+        *,
+        plant: MultibodyPlant,
+        tasks: Sequence[Task] = PAPER_TASKS,
+        kp: npt.ArrayLike,
+        kd: npt.ArrayLike,
+        kv: npt.ArrayLike,
+        period: float = 1e-3,
+        min_singular_value: float = 0.0,
+    ):
+        """Args: kp [N/m], kd [N s/m], per task output (a pose task's orientation rows: N m/rad,
+        N m s/rad); kv [N m s/rad] per joint; period [s]; min_singular_value."""
+        super().__init__(
+            plant=plant, tasks=tasks, period=period, min_singular_value=min_singular_value
+        )
+        self._kp, self._kd = _gain(kp, "kp", self._m), _gain(kd, "kd", self._m)
+        self._kv = _gain(kv, "kv", plant.num_actuators())
+
+    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
+        return _transpose_torque(J_star, e, self._kp, self._kd, self._kv, self._B.T @ v)
+
+
+def resolve_joint_path(
+    plant: MultibodyPlant,
+    tasks: Sequence[Task],
+    desired: Callable[[np.ndarray], np.ndarray],
+    *,
+    duration: float,
+    step: float = 0.01,
+    gain: float = 2.0,
+    min_singular_value: float = 0.0,
+) -> PiecewisePolynomial:
+    """The joint path q_r(t) whose zero-momentum free flight puts the end effectors on the desired
+    path, resolved offline through J*: from the plant's default state (its initial joint
+    positions, the base at rest), q̇_r = J*⁺(ẏ_d - gain·e) (damped least squares) with the base at
+    v_b = J_b q̇_r, integrated by the midpoint rule at ``step`` [s] (the base attitude too). The
+    error e decays at ``gain`` [1/s] from its initial value. ``desired(t)`` gives the desired
+    vectors at the times t (``trajectory.DesiredTrajectorySource.evaluate``). Returns the cubic
+    Hermite interpolant of (q_r, q̇_r) over [0, duration]; SingularityError where
+    σ_min(J*) < ``min_singular_value``."""
+    stacked = StackedTasks(plant, tasks)
+    m, nv = num_outputs(tasks), plant.num_velocities()
+    B, base_v = plant.MakeActuationMatrix(), base_velocity_indices(plant)
+    q_r_index = joint_position_indices(plant)
+    quaternion = base_body_of(plant).floating_positions_start() + np.arange(4)
+    context = plant.CreateDefaultContext()
+    y, J, d = np.zeros(m), np.zeros((m, nv)), np.zeros(3 * m)
+    count = max(1, math.ceil(duration / step))
+    times = np.linspace(0.0, count * step, count + 1)
+    desired_at = desired(np.concatenate([times, times[:-1] + 0.5 * step]))
+
+    def rates(q: np.ndarray, desired_row: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+        plant.SetPositions(context, q)
+        stacked.fill(context, desired_row, y, J, d)
+        J_star, J_b = generalized_jacobian(plant.CalcMassMatrix(context), J, B, base_v)
+        s_min = np.linalg.svd(J_star, compute_uv=False)[-1]
+        if not s_min >= min_singular_value:
+            raise SingularityError(
+                f"JointPdController path resolution at t = {t:.6g} s: sigma_min(J*) = "
+                f"{s_min:.6g} is below min_singular_value = {min_singular_value:.6g}"
+            )
+        qd_r = damped_pseudo_inverse(J_star, s_min) @ (d[m : 2 * m] - gain * (y - d[:m]))
+        v = B @ qd_r
+        v[base_v] = J_b @ qd_r
+        return plant.MapVelocityToQDot(context, v), qd_r
+
+    q = plant.GetPositions(context).copy()
+    q_r, qd_r = np.empty((count + 1, len(q_r_index))), np.empty((count + 1, len(q_r_index)))
+    for k, t in enumerate(times):
+        q_dot, qd_r[k] = rates(q, desired_at[k], t)
+        q_r[k] = q[q_r_index]
+        if k == count:
+            break
+        middle = q + 0.5 * step * q_dot
+        middle[quaternion] /= np.linalg.norm(middle[quaternion])
+        q_dot_middle, _ = rates(middle, desired_at[count + 1 + k], t + 0.5 * step)
+        q = q + step * q_dot_middle
+        q[quaternion] /= np.linalg.norm(q[quaternion])
+    return PiecewisePolynomial.CubicHermite(times, q_r.T, qd_r.T)
+
+
+class JointPdController(_GjmController):
+    """Joint-space PD on a joint path resolved offline (:func:`resolve_joint_path`):
+    u = K_p (q_d(t) - q_r) + K_d (q̇_d(t) - q̇_r). Its tracking error is still the end effectors'
+    (from the estimated state), and its singularity guard is on J* at the estimated state."""
+
+    def __init__(
+        self,
+        *,
+        plant: MultibodyPlant,
+        tasks: Sequence[Task] = PAPER_TASKS,
+        joint_path: PiecewisePolynomial,
+        kp: npt.ArrayLike,
+        kd: npt.ArrayLike,
+        period: float = 1e-3,
+        min_singular_value: float = 0.0,
+    ):
+        """Args: joint_path, q_d(t) (n rows; held at its end after its last time); kp [N m/rad],
+        kd [N m s/rad] per joint; period [s]; min_singular_value."""
+        super().__init__(
+            plant=plant, tasks=tasks, period=period, min_singular_value=min_singular_value
+        )
+        n = plant.num_actuators()
+        if joint_path.rows() != n:
+            raise ValueError(f"joint_path has {joint_path.rows()} rows; expected {n} joints")
+        self._path, self._path_rate = joint_path, joint_path.derivative(1)
+        self._kp, self._kd = _gain(kp, "kp", n), _gain(kd, "kd", n)
+
+    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
+        t = min(context.get_time(), self._path.end_time())
+        q_d = self._path.value(t)[:, 0]
+        qd_d = self._path_rate.value(t)[:, 0]
+        return self._kp * (q_d - x[self._q_r]) + self._kd * (qd_d - self._B.T @ v)
