@@ -65,6 +65,9 @@ def test_notebook_executes(name, tmp_path):
     if name == "explore.ipynb":
         assert "refused:" in text  # the unreachable circle is reported, not simulated
         assert "failed" not in text
+    if name == "compare_laws.ipynb":
+        assert "has the smallest steady RMS |e|" in text  # the comparison's statement per class
+        assert "no full campaign in" in text  # none in the test's working directory
     if name == "own_robot.ipynb":
         out = tmp_path / "out"
         assert len(list(out.glob("scenario_*.npz"))) == 9

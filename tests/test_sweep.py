@@ -77,6 +77,47 @@ def test_plan_seeds_grid_and_order():
     assert sorted({r.scenario.seed for r in based}) == [5, 1005]
 
 
+def test_plan_with_laws():
+    """Every law on every scenario and seed; the paper law's runs are the plain campaign's (same
+    keys, so campaigns share them); a baseline keeps its own gains under a Kp grid."""
+    laws = ["io_decoupling", "gjm_rmrc", "joint_pd"]
+    runs = plan(Campaign(scenarios=[0, 4], seeds=2, laws=laws, kp=[10.0, 20.0]))
+    assert len(runs) == 2 * 2 * (2 + 1 + 1)  # the Kp grid multiplies io_decoupling only
+    assert len({r.key for r in runs}) == len(runs)
+    assert [r.law for r in runs[:4]] == ["io_decoupling", "io_decoupling", "gjm_rmrc", "joint_pd"]
+    baseline = next(r for r in runs if r.law == "gjm_rmrc")
+    assert (baseline.kp, baseline.kd) == ("-", "-") and baseline.group[1] == "gjm_rmrc"
+    plain = plan(Campaign(scenarios=[0, 4], seeds=2, kp=[10.0, 20.0]))
+    assert {r.key for r in plain} == {r.key for r in runs if r.law == "io_decoupling"}
+
+
+def test_law_comparison_from_known_rows(tmp_path):
+    """Made-up rows: under large state noise law B's error is exactly 2x law A's (same spread),
+    so the ranking names A, with ratio 2 and an interval above 1; conclusion.md says so."""
+    from ffsat_drake.campaigns import comparison
+
+    runs = plan(Campaign(scenarios=[0, 4, 5], seeds=4, laws=["gjm_rmrc", "gjm_transpose"]))
+    spread = [1.0, 1.5, 0.7, 1.2]
+    level = {"gjm_rmrc": 1e-3, "gjm_transpose": 2e-3}
+    metrics = {m: 1.0 for m in comparison.COMPARED}
+    rows = [
+        {"run_key": r.key, "status": "ok", **metrics,
+         "rms_e_steady": level[r.law] * spread[r.seed_index] * (0.1 if r.scenario.id == 0 else 1)}
+        for r in runs
+    ]  # fmt: skip
+    ranking = {r["noise_class"]: r for r in comparison.rank_by_noise_class(runs, rows)}
+    large = ranking[next(name for name in comparison.NOISE_CLASSES if name.startswith("large"))]
+    assert large["best"] == "gjm_rmrc" and large["counts"] == {"gjm_rmrc": 8, "gjm_transpose": 8}
+    ratio = large["ratios"]["gjm_transpose"]
+    assert ratio["ratio"] == pytest.approx(2.0, rel=1e-13)
+    assert 1.0 < ratio["ci_low"] < 2.0 < ratio["ci_high"]  # resolved, and it holds the truth
+    assert set(ranking) == {"no noise", large["noise_class"]}  # no run of the other classes
+    text = (write_conclusion(tmp_path, runs, rows), (tmp_path / CONCLUSION_FILE).read_text())
+    assert "**gjm_rmrc** has the smallest steady RMS |e|" in text[1]
+    assert "gjm_transpose 2x (95 % CI" in text[1]
+    assert "gjm_rmrc tracks best" in text[0]
+
+
 def test_run_key_is_the_full_configuration():
     (run,) = plan(Campaign(scenarios=[4], seeds=1, duration=2.0))
     s = run.scenario
@@ -438,6 +479,8 @@ def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys, wai
         (["--campaign", "/nonexistent/c.yaml"], "no such file (expected a campaign YAML file)"),
         (["--seeds", "1", "--config", "/nonexistent/s.yaml"], "/nonexistent/s.yaml"),
         (["--seeds", "1", "--dask-timeout", "0"], "--dask-timeout must be a number > 0"),
+        (["--seeds", "1", "--laws", "pid"], "argument --laws: invalid choice: 'pid'"),
+        (["--seeds", "1", "--laws", "joint_pd", "joint_pd"], "--laws lists 'joint_pd' more"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(args, message, tmp_path, capsys):

@@ -239,9 +239,10 @@ def plan(campaign: Campaign) -> list[Run]:
             base = with_changes(
                 base, duration=campaign.duration, compensation=campaign.compensation, law=law
             )
+            gains = isinstance(base.controller, IoDecoupling)  # the grids are the paper law's
             for scale in campaign.scale_noise:
-                for kp in campaign.kp or [None]:
-                    for kd in campaign.kd or [None]:
+                for kp in (campaign.kp if gains else None) or [None]:
+                    for kd in (campaign.kd if gains else None) or [None]:
                         scenario = with_changes(
                             base,
                             seed=seed_of(base, k, campaign.seed),
