@@ -112,6 +112,7 @@ def test_law_comparison_from_known_rows(tmp_path):
     assert ratio["ratio"] == pytest.approx(2.0, rel=1e-13)
     assert 1.0 < ratio["ci_low"] < 2.0 < ratio["ci_high"]  # resolved, and it holds the truth
     assert set(ranking) == {"no noise", large["noise_class"]}  # no run of the other classes
+    assert large["growth"]["gjm_rmrc"] == pytest.approx(10.0, rel=1e-13)  # 0.1x in scenario 0
     text = (write_conclusion(tmp_path, runs, rows), (tmp_path / CONCLUSION_FILE).read_text())
     assert "**gjm_rmrc** has the smallest steady RMS |e|" in text[1]
     assert "gjm_transpose 2x (95 % CI" in text[1]

@@ -78,8 +78,10 @@ def rank_by_noise_class(
 ) -> list[dict]:
     """Per noise class (:data:`NOISE_CLASSES`) present in the campaign: every law's geometric
     mean of ``metric`` over the class's successful runs (pooled over its scenarios) with its
-    95 % interval, the best (smallest) law, and each other law's ratio to the best with Welch's
-    interval on the log values (``statistics.ratio_of_geometric_means``)."""
+    95 % interval, the best (smallest) law, each other law's ratio to the best with Welch's
+    interval on the log values (``statistics.ratio_of_geometric_means``), and ``growth``: each
+    law's geometric mean over that of its own noiseless runs (scenario 0), how much the noise
+    class degrades it."""
     values = _values(runs, latest_rows(runs, rows), metric)
     laws = laws_of(runs)
     ranking = []
@@ -100,8 +102,14 @@ def rank_by_noise_class(
                 ratio = gmeans[law][0] / gmeans[best][0]
                 ratios[law] = {"ratio": ratio, "ci_low": math.nan, "ci_high": math.nan,
                                "p_value": math.nan}  # fmt: skip
+        # Robustness proper: how much the class's noise raises each law's own noiseless error.
+        growth = {
+            law: gmeans[law][0] / statistics.geometric_mean(values[(law, 0)])
+            for law in pooled
+            if values.get((law, 0)) and ids != (0,)
+        }
         ranking.append({"noise_class": name, "scenarios": ids, "metric": metric, "best": best,
-                        "gmeans": gmeans, "ratios": ratios,
+                        "gmeans": gmeans, "ratios": ratios, "growth": growth,
                         "counts": {law: len(v) for law, v in pooled.items()}})  # fmt: skip
     return ranking
 
@@ -133,6 +141,13 @@ def comparison_markdown(table: Sequence[dict], ranking: Sequence[dict], laws: Se
             f"**{best}** has the smallest steady RMS |e|, geometric mean {g:.3g} m (95 % CI "
             f"{low:.3g}-{high:.3g}, {r['counts'][best]} runs); the others' error is {others} "
             "that."
+            + (
+                " The noise raises each law's own noiseless error by "
+                + ", ".join(f"{law} {g:.3g}x" for law, g in r["growth"].items())
+                + "."
+                if r["growth"]
+                else ""
+            )
         )
     costs = [
         f"{law}: RMS torque {_cost(table, law, 'rms_u'):.3g} N·m, "
