@@ -178,7 +178,9 @@ def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
 
 def run_key(scenario: Scenario) -> str:
     """The identity of a run: a hash of its full configuration (every field but the
-    description, which is only a label)."""
+    description, which is only a label). A field added to ``Scenario`` changes every run's key
+    (and so stops existing campaigns from resuming) unless this drops it while it holds the
+    value that leaves the run as it was (a feature that is off)."""
     data = scenario_to_dict(scenario)
     data.pop("description", None)
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
