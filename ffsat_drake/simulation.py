@@ -23,7 +23,12 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus, System
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import (
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    Saturation,
+    VectorLogSink,
+)
 
 from ffsat_drake.baselines import (
     GjmRmrcController,
@@ -229,6 +234,19 @@ def build_diagram(
     trajectory = builder.AddNamedSystem("trajectory", trajectory_source(scenario))
     builder.Connect(plant.get_state_output_port(), measurement_noise.GetInputPort("signal"))
     measured_state = measurement_noise.GetOutputPort("noisy_signal")
+    if scenario.measurement_delay:  # the measurement reaches the controller k periods late
+        # A delay of k - 1 steps: sampled at the ticks, it is read at the next tick, which adds
+        # the k-th period (a tick's updates read each other's states from before the tick).
+        delay = builder.AddNamedSystem(
+            "measurement_delay",
+            DiscreteTimeDelay(
+                update_sec=scenario.controller.period,
+                delay_time_steps=scenario.measurement_delay - 1,
+                vector_size=plant.num_multibody_states(),
+            ),
+        )
+        builder.Connect(measured_state, delay.get_input_port())
+        measured_state = delay.get_output_port()
     compensation = make_compensation(scenario)  # None for NoCompensation (the paper)
     if compensation is not None:  # a filter or estimator between the sensors and the controller
         compensation = builder.AddNamedSystem("compensation", compensation)
@@ -244,13 +262,21 @@ def build_diagram(
         controller.GetInputPort("desired_trajectory"),
     )
     builder.Connect(controller.GetOutputPort("actuation"), torque_noise.GetInputPort("signal"))
-    builder.Connect(torque_noise.GetOutputPort("noisy_signal"), plant.get_actuation_input_port())
+    applied = torque_noise.GetOutputPort("noisy_signal")
+    if scenario.torque_limit:  # the actuators' limit, after the noise: u is what is applied
+        n, limit = plant.num_actuators(), scenario.torque_limit
+        saturation = builder.AddNamedSystem(
+            "torque_limit", Saturation(np.full(n, -limit), np.full(n, limit))
+        )
+        builder.Connect(applied, saturation.get_input_port())
+        applied = saturation.get_output_port()
+    builder.Connect(applied, plant.get_actuation_input_port())
 
     logged = {
         "state": plant.get_state_output_port(),
         "e_controller": controller.GetOutputPort("tracking_error"),
         "u_cmd": controller.GetOutputPort("actuation"),
-        "u": torque_noise.GetOutputPort("noisy_signal"),
+        "u": applied,
         "measurement_noise": measurement_noise.GetOutputPort("noise"),
         "noise_u": torque_noise.GetOutputPort("noise"),
         "cond_G": controller.GetOutputPort("condition_number"),
@@ -274,7 +300,16 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
     (the one place both are applied). Not yet initialised."""
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
-    seed_context(built.diagram, simulator.get_mutable_context(), scenario.seed)
+    root = simulator.get_mutable_context()
+    seed_context(built.diagram, root, scenario.seed)
+    if built.diagram.HasSubsystemNamed("measurement_delay"):
+        # Until k periods have passed, the delay holds the initial state (not Drake's zeros, a
+        # state with a zero quaternion): the robot was at rest there before t = 0.
+        delay = built.diagram.GetSubsystemByName("measurement_delay")
+        x0 = built.plant.GetPositionsAndVelocities(built.plant.GetMyContextFromRoot(root))
+        delay.GetMyMutableContextFromRoot(root).SetDiscreteState(
+            np.tile(x0, scenario.measurement_delay)  # its k slots
+        )
     return simulator
 
 

@@ -31,6 +31,7 @@ from ffsat_drake.config import (
     Scenario,
     law_name,
     load_scenarios,
+    neutral_fields,
     read_yaml,
     scenario_to_dict,
     select,
@@ -178,11 +179,14 @@ def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
 
 def run_key(scenario: Scenario) -> str:
     """The identity of a run: a hash of its full configuration (every field but the
-    description, which is only a label). A field added to ``Scenario`` changes every run's key
-    (and so stops existing campaigns from resuming) unless this drops it while it holds the
-    value that leaves the run as it was (a feature that is off)."""
+    description, which is only a label). A field added to ``Scenario`` later is left out while
+    it holds its neutral value (``config.types.neutral_fields``: its feature is off), so a
+    campaign begun before it still resumes."""
     data = scenario_to_dict(scenario)
     data.pop("description", None)
+    for name, value in neutral_fields().items():
+        if data.get(name) == value:
+            del data[name]
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -28,10 +28,11 @@ SEED_BASE = 1000
 """A scenario without an explicit seed gets ``SEED_BASE + id`` (the paper's use the same rule)."""
 
 
-def _number(default, *, bound: str = "", unit: str = "", **kwargs):
+def _number(default, *, bound: str = "", unit: str = "", metadata_extra=None, **kwargs):
     """A dataclass field with its allowed range: ``bound`` is "" (any finite number), "> 0",
-    ">= 0", "> 1" or "[0, 1)"; ``unit`` is shown in error messages."""
-    metadata = {"bound": bound, "unit": unit}
+    ">= 0", "> 1" or "[0, 1)"; ``unit`` is shown in error messages; ``metadata_extra`` adds
+    metadata (``"neutral"``: the value that leaves a run as it was, see :func:`neutral_fields`)."""
+    metadata = {"bound": bound, "unit": unit, **(metadata_extra or {})}
     if callable(default):
         return field(default_factory=default, metadata=metadata, **kwargs)
     return field(default=default, metadata=metadata, **kwargs)
@@ -375,6 +376,11 @@ class Scenario(_Normalised):
             ``!NoCompensation`` (the paper, default), ``!LowPass`` or ``!Kalman``.
         robot: the model, its initial joint positions and its end effectors' tasks and paths
             (:class:`Robot`).
+        measurement_delay: the measured state reaches the controller this many control
+            periods late (an integer >= 0; Drake's ``DiscreteTimeDelay``; 0: the paper's, none).
+        torque_limit: every joint's torque is saturated at ± this [N m] after the torque noise
+            (Drake's ``Saturation``; the logged ``u`` is what was applied); 0: no limit (the
+            paper's).
         log_period: period of the logged samples [s] (10 ms).
         steady_fraction: the steady window is t >= steady_fraction * duration.
         simulator_config: Drake's ``SimulatorConfig`` (integrator, accuracy, max step size [s],
@@ -389,6 +395,8 @@ class Scenario(_Normalised):
     controller: Controller = field(default_factory=IoDecoupling)
     compensation: Compensation = field(default_factory=NoCompensation)
     robot: Robot = field(default_factory=Robot)
+    measurement_delay: int = field(default=0, metadata={"bound": ">= 0", "neutral": 0})
+    torque_limit: float = _number(0.0, bound=">= 0", unit="N m", metadata_extra={"neutral": 0.0})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
@@ -413,6 +421,17 @@ class Scenario(_Normalised):
         if isinstance(state["simulator_config"], dict):
             state["simulator_config"] = SimulatorConfig(**state["simulator_config"])
         self.__dict__.update(state)
+
+
+def neutral_fields() -> dict[str, object]:
+    """Top-level Scenario fields added after campaigns existed -> the value at which the field
+    changes nothing (its feature is off): ``campaigns.plan.run_key`` leaves a field out while it
+    holds that value, so campaigns begun before it resume."""
+    return {
+        f.name: f.metadata["neutral"]
+        for f in dataclasses.fields(Scenario)
+        if "neutral" in f.metadata
+    }
 
 
 def scenario_to_dict(scenario: Scenario) -> dict:
