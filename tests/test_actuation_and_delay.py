@@ -58,6 +58,7 @@ def test_delay_is_the_measurement_shifted_by_k_periods(paper, k):
     assert np.array_equal(delayed[k:, base], measured[:-k, base])
 
 
+@pytest.mark.slow
 def test_delay_slows_the_loop_but_keeps_momentum(paper):
     s = dataclasses.replace(paper[0], duration=3.0)
     plain = simulate(validate(s))

@@ -97,6 +97,7 @@ def test_damped_pseudo_inverse():
     assert np.allclose(damped_pseudo_inverse(J, 0.01), expected, rtol=1e-14, atol=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("law", LAWS)
 def test_each_law_converges_on_scenario_0(law, paper):
     """Noiseless, 8 s: the 0.11 m initial offset falls below 5 % of itself (the baselines track
@@ -110,6 +111,7 @@ def test_each_law_converges_on_scenario_0(law, paper):
     assert np.abs(results["momentum"] - results["momentum"][0]).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_resolved_joint_path_puts_the_end_effector_on_the_circle(paper):
     """The offline path is consistent with the plant's zero-momentum dynamics: a stiff joint PD
     on it (Drake's forward dynamics, base free) brings the end effector onto the desired circle
