@@ -37,6 +37,7 @@ from ffsat_drake.baselines import (
     resolve_joint_path,
 )
 from ffsat_drake.config import (
+    Encoder,
     GjmRmrc,
     GjmTranspose,
     JointPd,
@@ -60,6 +61,7 @@ from ffsat_drake.plant import (
     make_satellite_plant,
     set_default_joint_positions,
 )
+from ffsat_drake.sensors import JointEncoders
 from ffsat_drake.tasks import (
     desired_starts,
     num_outputs,
@@ -148,6 +150,24 @@ def make_controller(scenario: Scenario) -> System:
     )
 
 
+def make_joint_sensor(scenario: Scenario, plant: MultibodyPlant) -> System:
+    """The joints' measurement model (``Scenario.joint_sensor``) on ``plant``'s state: the
+    paper's additive uniform noise, or encoders."""
+    sensor, noise = scenario.joint_sensor, scenario.noise
+    if isinstance(sensor, Encoder):
+        return JointEncoders(
+            plant=plant,
+            ticks_per_revolution=sensor.ticks_per_revolution,
+            offset=sensor.offset,
+            velocity=sensor.velocity,
+            delta_v=noise.delta_v,
+            period=scenario.controller.period,
+        )
+    return make_measurement_noise(
+        plant, delta_q=noise.delta_q, delta_v=noise.delta_v, sample_period=noise.period
+    )
+
+
 def make_compensation(scenario: Scenario) -> System | None:
     """The system ``scenario.compensation`` names, built for the scenario's model, noise bounds
     and noise period, or None for the paper's ``NoCompensation``."""
@@ -223,11 +243,7 @@ def build_diagram(
     set_default_joint_positions(plant, scenario.robot.initial_joint_positions)
     controller = builder.AddNamedSystem("controller", controller or make_controller(scenario))
     noise = scenario.noise
-    measurement_noise = builder.AddSystem(
-        make_measurement_noise(
-            plant, delta_q=noise.delta_q, delta_v=noise.delta_v, sample_period=noise.period
-        )
-    )
+    measurement_noise = builder.AddSystem(make_joint_sensor(scenario, plant))
     torque_noise = builder.AddSystem(
         make_torque_noise(plant, delta_u=noise.delta_u, sample_period=noise.period)
     )
@@ -302,6 +318,9 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     root = simulator.get_mutable_context()
     seed_context(built.diagram, root, scenario.seed)
+    sensor = built.diagram.GetSubsystemByName("measurement_noise")
+    if isinstance(sensor, JointEncoders):  # its calibration offset is a parameter
+        sensor.set_offsets(root)
     if built.diagram.HasSubsystemNamed("measurement_delay"):
         # Until k periods have passed, the delay holds the initial state (not Drake's zeros, a
         # state with a zero quaternion): the robot was at rest there before t = 0.

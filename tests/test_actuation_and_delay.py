@@ -90,7 +90,7 @@ def test_off_leaves_the_run_key(paper):
 
     s = paper[4]
     data = scenario_to_dict(s)
-    for name in ("description", "measurement_delay", "torque_limit"):
+    for name in ("description", "measurement_delay", "torque_limit", "joint_sensor"):
         data.pop(name)
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     assert run_key(s) == hashlib.sha256(text.encode()).hexdigest()[:16]

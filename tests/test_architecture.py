@@ -22,6 +22,7 @@ LAYERS = {
     "ffsat_drake.baselines": 1,
     "ffsat_drake.io_decoupling": 1,
     "ffsat_drake.noise": 1,
+    "ffsat_drake.sensors": 1,
     "ffsat_drake.trajectory": 1,
     "ffsat_drake.estimators": 1,
     "ffsat_drake.config": 2,

@@ -3,6 +3,14 @@ validator, and their YAML files. Imports only the systems layer (for its constan
 checks the systems define)."""
 
 from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.controllers import (
+    LAWS,
+    GjmRmrc,
+    GjmTranspose,
+    IoDecoupling,
+    JointPd,
+    law_name,
+)
 from ffsat_drake.config.files import (
     MOVED_KEYS,
     ROBOTS,
@@ -15,14 +23,11 @@ from ffsat_drake.config.files import (
 from ffsat_drake.config.reading import read_yaml
 from ffsat_drake.config.types import (
     COMPENSATIONS,
-    LAWS,
     SEED_BASE,
+    AdditiveNoise,
     CircleTrajectory,
+    Encoder,
     EndEffector,
-    GjmRmrc,
-    GjmTranspose,
-    IoDecoupling,
-    JointPd,
     Kalman,
     LowPass,
     NoCompensation,
@@ -32,7 +37,6 @@ from ffsat_drake.config.types import (
     UniformNoise,
     compensation_name,
     default_simulator_config,
-    law_name,
     neutral_fields,
     scenario_to_dict,
     with_changes,
@@ -40,12 +44,14 @@ from ffsat_drake.config.types import (
 )
 
 __all__ = [
+    "AdditiveNoise",
     "COMPENSATIONS",
     "LAWS",
     "MOVED_KEYS",
     "SEED_BASE",
     "CircleTrajectory",
     "ConfigError",
+    "Encoder",
     "EndEffector",
     "GjmRmrc",
     "GjmTranspose",

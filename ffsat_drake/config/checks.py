@@ -12,7 +12,8 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import io_decoupling
-from ffsat_drake.config.types import IoDecoupling, LowPass, Scenario
+from ffsat_drake.config.controllers import IoDecoupling
+from ffsat_drake.config.types import LowPass, Scenario
 from ffsat_drake.estimators import lowpass_is_stable
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
@@ -73,6 +74,8 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
         if bound == "seed":
             if not (is_integer(value) and 0 <= value <= MAX_SEED):
                 _fail(f"must be an integer in [0, {MAX_SEED}]", key=key, value=value, where=where)
+        elif bound == "> 0" and not (is_integer(value) and value >= 1):
+            _fail("must be an integer >= 1", key=key, value=value, where=where)
         elif not (is_integer(value) and value >= 0):
             _fail("must be an integer >= 0", key=key, value=value, where=where)
     elif f.type is str:

@@ -15,58 +15,22 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
+from ffsat_drake.config.controllers import (
+    LAWS,
+    Controller,
+    IoDecoupling,
+)
+from ffsat_drake.config.fields import _Normalised, _number
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
-from ffsat_drake.io_decoupling import MODES, NULL_SPACE_MODES
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
+from ffsat_drake.sensors import VELOCITY_SOURCES
 from ffsat_drake.tasks import TASK_KINDS, Task
-from ffsat_drake.util import is_real
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types, which
 # must be real types, not strings.
 
 SEED_BASE = 1000
 """A scenario without an explicit seed gets ``SEED_BASE + id`` (the paper's use the same rule)."""
-
-
-def _number(default, *, bound: str = "", unit: str = "", metadata_extra=None, **kwargs):
-    """A dataclass field with its allowed range: ``bound`` is "" (any finite number), "> 0",
-    ">= 0", "> 1" or "[0, 1)"; ``unit`` is shown in error messages; ``metadata_extra`` adds
-    metadata (``"neutral"``: the value that leaves a run as it was, see :func:`neutral_fields`)."""
-    metadata = {"bound": bound, "unit": unit, **(metadata_extra or {})}
-    if callable(default):
-        return field(default_factory=default, metadata=metadata, **kwargs)
-    return field(default=default, metadata=metadata, **kwargs)
-
-
-def _normalise(obj) -> None:
-    """Coerces ints to floats in float fields, sequences of numbers to list[float] and gains to
-    float ndarrays (so ``dataclasses.replace(s, duration=5)`` is typed like a loaded value).
-    Values that do not convert are left for the validator to report."""
-    for f in dataclasses.fields(obj):
-        value = getattr(obj, f.name)
-        if f.type is float and is_real(value):
-            setattr(obj, f.name, float(value))
-        elif f.type is int and isinstance(value, np.integer):
-            setattr(obj, f.name, int(value))
-        elif f.type == list[float]:
-            try:
-                items = list(value)
-            except TypeError:
-                continue
-            if all(is_real(x) for x in items):
-                setattr(obj, f.name, [float(x) for x in items])
-        elif f.type == dict[str, float] and isinstance(value, dict):
-            setattr(obj, f.name, {k: float(v) if is_real(v) else v for k, v in value.items()})
-        elif f.type is np.ndarray:
-            try:
-                setattr(obj, f.name, np.array(value, dtype=float))
-            except (TypeError, ValueError):
-                pass
-
-
-class _Normalised:
-    def __post_init__(self):
-        _normalise(self)
 
 
 @dataclass
@@ -88,116 +52,29 @@ class UniformNoise(_Normalised):
 
 
 @dataclass
-class IoDecoupling(_Normalised):
-    """The paper's input-output decoupling law (eqs. 28-39), ``io_decoupling``.
-
-    Fields:
-        kp, kd: the PD gains of eq. (39) [1/s², 1/s], per task output (m of them: 3 per
-            position task, 6 per pose task): a positive scalar (times the m x m identity), a
-            list of m positive numbers (a diagonal), or an m x m list of lists (symmetric
-            positive definite). Stored as a float ``numpy.ndarray`` of shape (), (m,) or
-            (m, m). Paper: 10 and 50.
-        mode: "sampled" (zero-order hold every ``period``) or "continuous" (the paper's ideal
-            law, evaluated at every integrator stage).
-        period: the sampled controller's period [s].
-        max_condition_number: the largest cond(Ḡ) = σ_max/σ_min the controller accepts;
-            beyond it the run stops as a (dynamic) singularity.
-        min_singular_value: the smallest σ_min(Ḡ) accepted [(m/s²)/(N m)] (0: no such check).
-        null_space: for a robot with more joints than outputs (n > m), what the joints do
-            that the task leaves free: "damp_joints" (the internal motion is damped) or
-            "base_rate" (it is used to keep the base's angular velocity small); see
-            ``io_decoupling``.
-        null_space_gain: k [1/s], the rate at which the internal motion follows that choice.
-    """
-
-    kp: np.ndarray = field(default_factory=lambda: np.array(10.0), metadata={"gain": True})
-    kd: np.ndarray = field(default_factory=lambda: np.array(50.0), metadata={"gain": True})
-    mode: str = field(default="sampled", metadata={"choices": MODES})
-    period: float = _number(1e-3, bound="> 0", unit="s")
-    max_condition_number: float = _number(1e4, bound="> 1")
-    min_singular_value: float = _number(0.0, bound=">= 0")
-    null_space: str = field(default="damp_joints", metadata={"choices": NULL_SPACE_MODES})
-    null_space_gain: float = _number(1.0, bound=">= 0", unit="1/s")
+class AdditiveNoise:
+    """The paper's joint sensing: the true joint angles and rates plus ``noise``'s δ0 and δ1."""
 
 
 @dataclass
-class GjmRmrc(_Normalised):
-    """Resolved-motion-rate control through the Generalized Jacobian
-    (``baselines.GjmRmrcController``): q̇_d = J*⁺(ẏ_d - k e), u = kv (q̇_d - q̇_r). Sampled at
-    ``period``. Defaults tuned once on the paper's robot, scenario 0 (README), and used for
-    every scenario.
+class Encoder(_Normalised):
+    """Joint encoders (``sensors.JointEncoders``): Drake's ``RotaryEncoders`` in place of the
+    angle noise δ0.
 
     Fields:
-        k: the task-error rate [1/s].
-        kv: the joint-rate servo gain [N m s/rad], every joint.
-        period: the control period [s].
-        min_singular_value: the smallest σ_min(J*) accepted; below it the run stops.
+        ticks_per_revolution: the encoder's resolution (an integer >= 1; 4096 = 12 bits).
+        offset: its calibration offset [rad]: the reading is of q_r - offset (a bias).
+        velocity: "measured" (the true rate plus the uniform noise δ1 of ``noise``) or
+            "differentiated" (Drake's ``DiscreteDerivative`` of the readings at the
+            controller's period).
     """
 
-    k: float = _number(1.0, bound="> 0", unit="1/s")
-    kv: float = _number(50.0, bound="> 0", unit="N m s/rad")
-    period: float = _number(1e-3, bound="> 0", unit="s")
-    min_singular_value: float = _number(1e-3, bound=">= 0")
+    ticks_per_revolution: int = field(default=4096, metadata={"bound": "> 0"})
+    offset: float = _number(0.0, unit="rad")
+    velocity: str = field(default="measured", metadata={"choices": VELOCITY_SOURCES})
 
 
-@dataclass
-class GjmTranspose(_Normalised):
-    """The transposed generalized Jacobian PD (``baselines.GjmTransposeController``):
-    u = -J*ᵀ(kp e + kd ė) - kv q̇_r, no model inversion. Sampled at ``period``; defaults as
-    :class:`GjmRmrc`'s.
-
-    Fields:
-        kp: the task stiffness [N/m] (a pose task's orientation rows: N m/rad).
-        kd: the task damping [N s/m] (N m s/rad).
-        kv: the joint damping [N m s/rad].
-        period: the control period [s].
-        min_singular_value: the smallest σ_min(J*) accepted.
-    """
-
-    kp: float = _number(200.0, bound="> 0", unit="N/m")
-    kd: float = _number(100.0, bound="> 0", unit="N s/m")
-    kv: float = _number(1.0, bound="> 0", unit="N m s/rad")
-    period: float = _number(1e-3, bound="> 0", unit="s")
-    min_singular_value: float = _number(1e-3, bound=">= 0")
-
-
-@dataclass
-class JointPd(_Normalised):
-    """Joint-space PD on the joint path resolved offline through J*
-    (``baselines.JointPdController``, ``baselines.resolve_joint_path``):
-    u = kp (q_d - q_r) + kd (q̇_d - q̇_r). Sampled at ``period``; defaults as :class:`GjmRmrc`'s.
-
-    Fields:
-        kp: joint stiffness [N m/rad], every joint.
-        kd: joint damping [N m s/rad].
-        path_gain: the rate [1/s] at which the resolved path's end-effector error decays.
-        path_step: the resolution's integration step [s].
-        period: the control period [s].
-        min_singular_value: the smallest σ_min(J*) accepted (along the resolved path too).
-    """
-
-    kp: float = _number(100.0, bound="> 0", unit="N m/rad")
-    kd: float = _number(50.0, bound="> 0", unit="N m s/rad")
-    path_gain: float = _number(1.0, bound="> 0", unit="1/s")
-    path_step: float = _number(1e-2, bound="> 0", unit="s")
-    period: float = _number(1e-3, bound="> 0", unit="s")
-    min_singular_value: float = _number(1e-3, bound=">= 0")
-
-
-Controller = typing.Union[IoDecoupling, GjmRmrc, GjmTranspose, JointPd]  # noqa: UP007
-
-#: The command line's names of the control laws (``--law NAME``, ``--laws NAME...``).
-LAWS = {
-    "io_decoupling": IoDecoupling,
-    "gjm_rmrc": GjmRmrc,
-    "gjm_transpose": GjmTranspose,
-    "joint_pd": JointPd,
-}
-
-
-def law_name(controller) -> str:
-    """The command-line name of a controller value ("io_decoupling", "gjm_rmrc", ...)."""
-    return next(k for k, v in LAWS.items() if isinstance(controller, v))
+JointSensor = typing.Union[AdditiveNoise, Encoder]  # noqa: UP007 (yaml_load_typed)
 
 
 @dataclass
@@ -370,6 +247,9 @@ class Scenario(_Normalised):
             loaded without one gets 1000 + id.
         duration: simulated time [s] (100 s: 1.5 laps of the circle).
         noise: the disturbances (:class:`UniformNoise`).
+        joint_sensor: how the joints are measured: ``!AdditiveNoise`` (the paper's, default:
+            ``noise``'s δ0 and δ1 added) or ``!Encoder`` (quantised angles; rates measured with
+            δ1 or differentiated).
         controller: the control law: :class:`IoDecoupling` (the paper's, default; YAML tag
             ``!IoDecoupling``), or a baseline, ``!GjmRmrc``, ``!GjmTranspose`` or ``!JointPd``.
         compensation: what sits between the noisy measurement and the controller:
@@ -392,6 +272,7 @@ class Scenario(_Normalised):
     seed: int = field(default=SEED_BASE, metadata={"bound": "seed"})
     duration: float = _number(100.0, bound="> 0", unit="s")
     noise: UniformNoise = field(default_factory=UniformNoise)
+    joint_sensor: JointSensor = field(default_factory=AdditiveNoise, metadata={"neutral": {}})
     controller: Controller = field(default_factory=IoDecoupling)
     compensation: Compensation = field(default_factory=NoCompensation)
     robot: Robot = field(default_factory=Robot)

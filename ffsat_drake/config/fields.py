@@ -1,0 +1,54 @@
+"""What every configuration dataclass shares: a numeric field with its bound and unit
+(:func:`_number`) and the coercion of loaded values to the declared types (:class:`_Normalised`).
+"""
+
+import dataclasses
+from dataclasses import field
+
+import numpy as np
+
+from ffsat_drake.util import is_real
+
+# No `from __future__ import annotations` in the configuration modules: yaml_load_typed reads
+# the field types, which must be real types, not strings.
+
+
+def _number(default, *, bound: str = "", unit: str = "", metadata_extra=None, **kwargs):
+    """A dataclass field with its allowed range: ``bound`` is "" (any finite number), "> 0",
+    ">= 0", "> 1" or "[0, 1)"; ``unit`` is shown in error messages; ``metadata_extra`` adds
+    metadata (``"neutral"``: the value that leaves a run as it was, see :func:`neutral_fields`)."""
+    metadata = {"bound": bound, "unit": unit, **(metadata_extra or {})}
+    if callable(default):
+        return field(default_factory=default, metadata=metadata, **kwargs)
+    return field(default=default, metadata=metadata, **kwargs)
+
+
+def _normalise(obj) -> None:
+    """Coerces ints to floats in float fields, sequences of numbers to list[float] and gains to
+    float ndarrays (so ``dataclasses.replace(s, duration=5)`` is typed like a loaded value).
+    Values that do not convert are left for the validator to report."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.type is float and is_real(value):
+            setattr(obj, f.name, float(value))
+        elif f.type is int and isinstance(value, np.integer):
+            setattr(obj, f.name, int(value))
+        elif f.type == list[float]:
+            try:
+                items = list(value)
+            except TypeError:
+                continue
+            if all(is_real(x) for x in items):
+                setattr(obj, f.name, [float(x) for x in items])
+        elif f.type == dict[str, float] and isinstance(value, dict):
+            setattr(obj, f.name, {k: float(v) if is_real(v) else v for k, v in value.items()})
+        elif f.type is np.ndarray:
+            try:
+                setattr(obj, f.name, np.array(value, dtype=float))
+            except (TypeError, ValueError):
+                pass
+
+
+class _Normalised:
+    def __post_init__(self):
+        _normalise(self)
