@@ -30,6 +30,10 @@ from ffsat_drake.results import save_results
 from ffsat_drake.util import write_atomically
 
 
+def _write_campaign_yaml(out: Path, campaign: Campaign) -> None:
+    write_atomically(out / "campaign.yaml", lambda f: f.write(campaign_yaml(campaign)), mode="w")
+
+
 def run_campaign(
     *,
     runs: Sequence[Run],
@@ -67,6 +71,8 @@ def run_campaign(
     varying_names = varying(runs)
     ran = 0
     writer = CampaignWriter(path)
+    if campaign is not None:  # first, so that a killed campaign's folder still says what it is
+        _write_campaign_yaml(out, campaign)
     times = None
     try:
         by_key, finished = {run.key: run for run in todo}, set()
@@ -118,9 +124,7 @@ def run_campaign(
         writer.close()
         written = write_outputs(out, runs, rows, figures=figures)
         if campaign is not None:
-            write_atomically(
-                out / "campaign.yaml", lambda f: f.write(campaign_yaml(campaign)), mode="w"
-            )
+            _write_campaign_yaml(out, campaign)
     latest = latest_rows(runs, rows)
     ok = len(latest) == len(runs) and all(r["status"] == "ok" for r in latest.values())
     return {
