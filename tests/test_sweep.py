@@ -18,7 +18,7 @@ import pytest
 
 from ffsat_drake import sweep as W
 from ffsat_drake.analysis import statistics
-from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.analysis.metrics import METRICS, TIMING_METRICS
 from ffsat_drake.campaigns.executors import LOST, evaluate
 from ffsat_drake.campaigns.plan import Campaign, load_campaign, plan, run_key
 from ffsat_drake.campaigns.report import (
@@ -216,8 +216,10 @@ def test_conclusions_from_known_rows(tmp_path):
 
 
 def _metrics_by_key(path):
+    """The reproducible part of each row (the timing metrics are wall time: left out)."""
+    metrics = [m for m in METRICS if m not in TIMING_METRICS]
     return {
-        row["run_key"]: (row["scenario"], row["seed"], row["status"], [row[m] for m in METRICS])
+        row["run_key"]: (row["scenario"], row["seed"], row["status"], [row[m] for m in metrics])
         for row in _rows(path)
     }
 

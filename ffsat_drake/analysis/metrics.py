@@ -28,6 +28,11 @@ METRICS = {
 }
 
 
+#: The metrics that are wall time on the machine that ran the run, not functions of the
+#: configuration: the same run gives other values on another run or worker.
+TIMING_METRICS = ("tick_time",)
+
+
 def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(x * x, axis=-1)))) if len(x) else float("nan")
 
