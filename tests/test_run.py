@@ -33,6 +33,8 @@ CONTRACT = {  # key -> shape, with K log samples (the README's list of what each
     "momentum": ("K", 6),
     "cond_G": ("K",),
     "sigma_min_G": ("K",),
+    "gjm_manipulability": ("K",),
+    "gjm_min_singular_value": ("K",),
     "task_names": (3,),  # m outputs: the paper's one position task
     "joint_names": (3,),
 }
