@@ -32,7 +32,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, Value
 from pydrake.trajectories import PiecewisePolynomial
 
 from ffsat_drake.decoupling_law import generalized_jacobian
-from ffsat_drake.io_decoupling import SingularityError, check_task_count
+from ffsat_drake.io_decoupling import SingularityError, check_task_count, singularity_error
 from ffsat_drake.plant import (
     base_body_of,
     base_velocity_indices,
@@ -213,11 +213,7 @@ class _GjmController(LeafSystem):
         self._seconds += time.perf_counter() - start
 
     def _raise(self, context: Context, x: np.ndarray, what: str) -> None:
-        q_r = x[self._q_r]
-        raise SingularityError(
-            f"{type(self).__name__} at t = {context.get_time():.9g} s: {what}; estimated joint "
-            f"positions q_r = [{', '.join(f'{p:.6f}' for p in q_r)}]"
-        )
+        raise singularity_error(self, context, x[self._q_r], what)
 
 
 class GjmRmrcController(_GjmController):

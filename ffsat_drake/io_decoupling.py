@@ -92,6 +92,17 @@ def gain_matrix(value: npt.ArrayLike, *, name: str = "gain", size: int = 3) -> n
     return K
 
 
+def singularity_error(
+    controller: LeafSystem, context: Context, q_r: np.ndarray, what: str
+) -> SingularityError:
+    """The error every controller raises when its law cannot give a meaningful torque: which
+    controller, when, ``what`` happened and at which estimated joint positions."""
+    return SingularityError(
+        f"{type(controller).__name__} at t = {context.get_time():.9g} s: {what}; "
+        f"estimated joint positions q_r = [{', '.join(f'{p:.6f}' for p in q_r)}]"
+    )
+
+
 def check_task_count(num_outputs: int, num_actuators: int) -> None:
     """ModelError (a ValueError) when the robot has fewer actuated joints than the task has
     outputs."""
@@ -425,11 +436,7 @@ class InputOutputDecouplingController(LeafSystem):
             self._raise(context, x, what)
 
     def _raise(self, context: Context, x: np.ndarray, what: str) -> None:
-        q_r = x[self._q_r_indices]
-        raise SingularityError(
-            f"InputOutputDecouplingController at t = {context.get_time():.9g} s: {what}; "
-            f"estimated joint positions q_r = [{', '.join(f'{p:.6f}' for p in q_r)}]"
-        )
+        raise singularity_error(self, context, x[self._q_r_indices], what)
 
     def _output_calc(self, part: int):
         def calc(context, output) -> None:
