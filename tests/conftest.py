@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 
 import pytest
@@ -15,6 +16,16 @@ def paper():
     """The paper's nine scenarios (Table 1), by id. Scenarios are values: a test that needs a
     variant makes one (``config.with_changes``, ``dataclasses.replace``), never mutates these."""
     return load_scenarios()
+
+
+@pytest.fixture
+def interruptible():
+    """The test's subprocesses start with Ctrl-C (SIGINT) at its default action, as from a
+    terminal, even when pytest itself inherited it ignored (a shell starts a background job so:
+    ``pytest &``, ``nohup``), which a subprocess would inherit: the interrupt tests need it."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture

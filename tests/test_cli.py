@@ -5,12 +5,13 @@ uses (``cli.error_line``)."""
 
 import math
 import os
+import signal
 from concurrent.futures.process import BrokenProcessPool
 
 import pytest
 
 from ffsat_drake import cli
-from ffsat_drake.campaigns.executors import local_pool, map_unordered
+from ffsat_drake.campaigns.executors import interrupt_deferred, local_pool, map_unordered
 from ffsat_drake.util import write_atomically
 
 
@@ -62,3 +63,23 @@ def test_an_error_is_one_line_with_the_exit_code(capsys):
         "prog: error: scenario 4: noise.delta_q = -1.0 expected >= 0",
         "prog: error: failed: twice",
     ]
+
+
+def test_ctrl_c_is_held_back_to_the_end_of_a_write(interruptible):
+    written = []
+    with pytest.raises(KeyboardInterrupt):
+        with interrupt_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            written.append("row")  # still runs: the interrupt waits for the block's end
+    assert written == ["row"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_ignored_ctrl_c_stays_ignored_during_a_write(interruptible):
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a background job's (the fixture restores)
+    try:
+        with interrupt_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+    except KeyboardInterrupt:
+        pytest.fail("an ignored Ctrl-C interrupted")
+    assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN

@@ -258,7 +258,7 @@ def test_failed_scenario_is_recorded_and_the_rest_kept(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_interrupted_run_keeps_what_finished(tmp_path, wait_for):
+def test_interrupted_run_keeps_what_finished(tmp_path, wait_for, interruptible):
     out = tmp_path / "out"
     process = subprocess.Popen(
         [sys.executable, "-m", "ffsat_drake.run", "--scenarios", "0", "1", "2"]

@@ -427,7 +427,9 @@ def test_a_lost_run_is_recorded_and_redone_on_resume(tmp_path):
 
 
 @pytest.mark.slow
-def test_interrupted_campaign_resumes_without_redoing_runs(tmp_path, capsys, wait_for):
+def test_interrupted_campaign_resumes_without_redoing_runs(
+    tmp_path, capsys, wait_for, interruptible
+):
     out = tmp_path / "out"
     args = ["--scenarios", "0", "7", "--seeds", "4", "--duration", "1", "--jobs", "1"]
     args += ["--no-figures", "--out", str(out)]

@@ -28,8 +28,11 @@ from ffsat_drake.util import package_version
 @contextlib.contextmanager
 def interrupt_deferred():
     """Holds back Ctrl-C while a finished simulation's files and its summary row are written,
-    so the two always agree; the interrupt is raised right after."""
-    if threading.current_thread() is not threading.main_thread():
+    so the two always agree; the interrupt is raised right after. Ctrl-C ignored (a shell
+    starts a background job so) stays ignored, here as everywhere else."""
+    if threading.current_thread() is not threading.main_thread() or not callable(
+        signal.getsignal(signal.SIGINT)
+    ):
         yield
         return
     received = []
