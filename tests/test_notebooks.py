@@ -9,6 +9,7 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+SHIPPED_LAWS = NOTEBOOKS.parent / "studies" / "laws"  # the measured comparison (README)
 NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
 SHORT_DURATION = 1.0  # simulated seconds per run: the notebooks' code paths, not their numbers
 CELL_TIMEOUT = 600  # [s] for one cell on a loaded 2-core machine
@@ -39,7 +40,8 @@ def test_notebook_executes(name, tmp_path):
     nb.cells.insert(
         _parameters_index(nb) + 1,
         nbformat.v4.new_code_cell(
-            f"DURATION = {SHORT_DURATION!r}\nJOBS = 2\nOUT_DIR = {str(tmp_path / 'out')!r}"
+            f"DURATION = {SHORT_DURATION!r}\nJOBS = 2\nOUT_DIR = {str(tmp_path / 'out')!r}\n"
+            f"FULL_CAMPAIGN = {str(SHIPPED_LAWS)!r}"  # read from anywhere (the kernel is in tmp)
         ),
     )
     client = NotebookClient(
@@ -67,7 +69,7 @@ def test_notebook_executes(name, tmp_path):
         assert "failed" not in text
     if name == "compare_laws.ipynb":
         assert "has the smallest steady RMS |e|" in text  # the comparison's statement per class
-        assert "no full campaign in" in text  # none in the test's working directory
+        assert "720 of 720 runs done" in text  # the shipped campaign, read in full
     if name == "disturbances.ipynb":
         assert "smallest stable velocity_cutoff: 516 rad/s" in text  # the model's bound
         assert "delay margin: 30.8 ms" in text  # 31.3 ms less half a period

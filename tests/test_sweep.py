@@ -11,6 +11,7 @@ import sys
 import textwrap
 from concurrent.futures import Executor, Future
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,6 +80,19 @@ def test_plan_with_laws():
     assert (baseline.kp, baseline.kd) == ("-", "-") and baseline.group[1] == "gjm_rmrc"
     plain = plan(Campaign(scenarios=[0, 4], seeds=2, kp=[10.0, 20.0]))
     assert {r.key for r in plain} == {r.key for r in runs if r.law == "io_decoupling"}
+
+
+def test_the_shipped_comparison_is_what_this_code_plans():
+    """studies/laws/ holds the measured comparison of the README: its rows are exactly the runs
+    its campaign.yaml plans today, each once and ok. A run key hashes the run's full
+    configuration, so a change to a scenario, a law's gains or a default that would alter a run
+    shows here (the numbers' own guard is the paper's saved run)."""
+    shipped = Path(__file__).resolve().parents[1] / "studies" / "laws"
+    runs = plan(load_campaign(shipped / "campaign.yaml"))
+    rows = read_campaign(shipped / "campaign.csv")
+    assert len(runs) == 720
+    assert sorted(row["run_key"] for row in rows) == sorted(run.key for run in runs)
+    assert all(row["status"] == "ok" for row in rows)
 
 
 def test_law_comparison_from_known_rows(tmp_path):

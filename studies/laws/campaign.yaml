@@ -1,0 +1,5 @@
+# the effective campaign: python -m ffsat_drake.sweep --campaign this_file
+scenarios: [0, 1, 2, 3, 4, 5, 6, 7, 8]
+seeds: 20
+scale_noise: [1.0]
+laws: [io_decoupling, gjm_rmrc, gjm_transpose, joint_pd]
