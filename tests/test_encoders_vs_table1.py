@@ -1,5 +1,5 @@
 """``studies/disturbances/encoders_vs_table1.py``: the encoder study's errors against Table 1's
-scenarios 4 and 1, on campaign files built here with a known answer (seeded log-normal errors
+scenarios 4, 1, 5 and 2, on campaign files built here with a known answer (seeded log-normal errors
 whose geometric means are chosen): the ratios, their intervals and where they match."""
 
 import importlib.util
@@ -42,13 +42,13 @@ def _errors(rng, gmean: float) -> np.ndarray:
 
 @pytest.fixture
 def folders(tmp_path):
-    """A laws campaign (io_decoupling on scenarios 4 and 1 at 2e-4 and 2e-6 m, a baseline's rows
-    that must be ignored) and an encoder study from 12 to 20 bits: the error halves per bit
-    down to a floor of 9e-5 m (so it equals scenario 4's at 16 bits and never reaches
-    scenario 1's), and the 12-bit point loses 5 of its runs."""
+    """A laws campaign (io_decoupling on scenarios 4 and 1 at 2e-4 and 2e-6 m, 5 and 2 at 4e-4
+    and 8e-6 m, a baseline's rows that must be ignored) and an encoder study from 12 to 20
+    bits: the error halves per bit down to a floor of 9e-5 m (so it equals scenario 4's at 16
+    bits and never reaches scenario 1's), and the 12-bit point loses 5 of its runs."""
     rng = np.random.default_rng(16)
     laws = []
-    for scenario, gmean in ((4, 2e-4), (1, 2e-6)):
+    for scenario, gmean in ((4, 2e-4), (1, 2e-6), (5, 4e-4), (2, 8e-6)):
         for law, scale in (("io_decoupling", 1.0), ("joint_pd", 7.0)):
             laws += [{"scenario": scenario, "law": law, "status": "ok", "rms_e_steady": float(e)}
                      for e in _errors(rng, scale * gmean)]  # fmt: skip
@@ -69,7 +69,8 @@ def folders(tmp_path):
 def test_ratios_and_the_resolution_that_matches(folders):
     encoders, laws = folders
     references = {s: script.reference_errors(laws, s) for s in script.REFERENCES}
-    assert [len(r) for r in references.values()] == [SEEDS, SEEDS]  # io_decoupling rows only
+    assert list(references) == [4, 1, 5, 2]
+    assert [len(r) for r in references.values()] == [SEEDS] * 4  # io_decoupling rows only
     rows = script.comparison(script.encoder_errors(encoders), references)
     assert [r["bits"] for r in rows] == list(range(12, 21))
     assert (rows[0]["ok"], rows[0]["runs"]) == (SEEDS - 5, SEEDS)
@@ -82,11 +83,16 @@ def test_ratios_and_the_resolution_that_matches(folders):
     assert rows[3]["to_4"]["ci_low"] > 1.0  # 15 bits: significantly worse
     assert rows[-1]["to_4"]["ratio"] == pytest.approx(9e-5 / 2e-4, rel=1e-12)
     assert rows[-1]["to_1"]["ratio"] == pytest.approx(45.0, rel=1e-12)
+    assert rows[-1]["to_5"]["ratio"] == pytest.approx(9e-5 / 4e-4, rel=1e-12)
+    assert rows[-1]["to_2"]["ratio"] == pytest.approx(9e-5 / 8e-6, rel=1e-12)
     assert script.first_match(rows, 4)["bits"] == 16
+    assert script.first_match(rows, 5)["bits"] == 15  # 4e-4 m: reached a bit sooner
     assert script.first_match(rows, 1) is None
+    assert script.first_match(rows, 2) is None
     text = script.markdown(rows, references)
     assert "match scenario 4 from 16 bits" in text
     assert "do not match scenario 1 at any resolution" in text
+    assert "match scenario 5 from 15 bits" in text
 
 
 def test_a_match_must_hold_at_every_finer_resolution(folders):

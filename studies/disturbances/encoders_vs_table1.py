@@ -4,7 +4,9 @@ each resolution of the encoder study (``encoders.yaml``: rates differentiated fr
 angles, 12 to 20 bits per revolution), its steady RMS error divided by that of Table 1's
 scenario 4 (δ0 = 1e-2 rad, δ1 = 1e-3 rad/s) and of scenario 1 (δ0 = 1e-4, δ1 = 1e-5), the
 paper's law in the laws' comparison campaign (its ``io_decoupling`` rows): ratios of geometric
-means with Welch's 95 % interval on the logs (``statistics.ratio_of_geometric_means``).
+means with Welch's 95 % interval on the logs (``statistics.ratio_of_geometric_means``). The
+encoder study also has scenario 7's torque noise (δu = 1e-3, so that its seeds differ), and so
+it is divided by scenarios 5 and 2 too: the same two state noises with that torque noise.
 
 Differentiation *matches* a scenario from the coarsest resolution at which, and at every finer
 one, the ratio's interval reaches down to 1 or below (not significantly worse).
@@ -22,8 +24,9 @@ from ffsat_drake.analysis.statistics import ratio_of_geometric_means
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 
 TICKS = "joint_sensor.ticks_per_revolution"
-#: Table 1's scenarios the encoders are compared with: large and small measured noise.
-REFERENCES = (4, 1)
+#: Table 1's scenarios the encoders are compared with: large and small measured noise, alone
+#: (4, 1) and with the encoder study's torque noise δu = 1e-3 (5, 2).
+REFERENCES = (4, 1, 5, 2)
 
 
 def _rows(folder: Path) -> list[dict]:
