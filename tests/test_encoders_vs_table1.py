@@ -91,7 +91,7 @@ def test_ratios_and_the_resolution_that_matches(folders):
     assert script.first_match(rows, 2) is None
     text = script.markdown(rows, references)
     assert "match scenario 4 from 16 bits" in text
-    assert "do not match scenario 1 at any resolution" in text
+    assert "do not match scenario 1 at any resolution studied; at 20 bits the ratio is 45 (" in text
     assert "match scenario 5 from 15 bits" in text
 
 
@@ -104,11 +104,31 @@ def test_a_match_must_hold_at_every_finer_resolution(folders):
     assert script.first_match([{"to_4": None}, row], 4) is row
 
 
+def test_geometric_interval_is_the_t_interval_of_the_logs():
+    logs = np.array([0.0, 0.2, -0.1, 0.3])
+    mean, low, high = script.geometric_interval(list(np.exp(logs)))
+    half = 3.182446 * logs.std(ddof=1) / 2  # t(0.975, 3) x s / sqrt(4)
+    assert (mean, low, high) == pytest.approx(
+        (math.exp(0.1), math.exp(0.1 - half), math.exp(0.1 + half)), rel=1e-6
+    )
+
+
 def test_command_line(folders, capsys, tmp_path):
     encoders, laws = folders
-    assert script.main([str(encoders), str(laws)]) == 0
+    figure = tmp_path / "figure.png"
+    assert script.main([str(encoders), str(laws), "--figure", str(figure)]) == 0
     assert "| 16 | 65536 | 20/20 | 1 (" in capsys.readouterr().out
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit) as info:
         script.main([str(tmp_path / "nowhere"), str(laws)])
     assert info.value.code == 2
     assert "nowhere: no campaign.csv there" in capsys.readouterr().err
+
+
+def test_the_shipped_comparison_is_what_the_script_prints(capsys):
+    """studies/disturbances/encoders/vs_table1.md (the README's table) is this script's output
+    on the shipped encoder study and laws' comparison."""
+    studies = SCRIPT.parents[1]
+    encoders = studies / "disturbances" / "encoders"
+    assert script.main([str(encoders), str(studies / "laws")]) == 0
+    assert capsys.readouterr().out == (encoders / "vs_table1.md").read_text()

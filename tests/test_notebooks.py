@@ -10,6 +10,8 @@ from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 SHIPPED_LAWS = NOTEBOOKS.parent / "studies" / "laws"  # the measured comparison (README)
+SHIPPED_STUDIES = NOTEBOOKS.parent / "studies" / "disturbances"  # the measured studies (README)
+STUDY_NAMES = ("encoders", "delay", "payload", "base_attitude", "base_rate")
 NAMES = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
 SHORT_DURATION = 1.0  # simulated seconds per run: the notebooks' code paths, not their numbers
 CELL_TIMEOUT = 600  # [s] for one cell on a loaded 2-core machine
@@ -41,7 +43,8 @@ def test_notebook_executes(name, tmp_path):
         _parameters_index(nb) + 1,
         nbformat.v4.new_code_cell(
             f"DURATION = {SHORT_DURATION!r}\nJOBS = 2\nOUT_DIR = {str(tmp_path / 'out')!r}\n"
-            f"FULL_CAMPAIGN = {str(SHIPPED_LAWS)!r}"  # read from anywhere (the kernel is in tmp)
+            f"FULL_CAMPAIGN = {str(SHIPPED_LAWS)!r}\n"  # read from anywhere (the kernel is in tmp)
+            f"STUDIES = {str(SHIPPED_STUDIES)!r}"
         ),
     )
     client = NotebookClient(
@@ -74,7 +77,11 @@ def test_notebook_executes(name, tmp_path):
         assert "smallest stable velocity_cutoff: 516 rad/s" in text  # the model's bound
         assert "delay margin: 30.8 ms" in text  # 31.3 ms less half a period
         assert "payload 10.50 kg: eigenvalues of Γ [-0.0008" in text  # indefinite
-        assert text.count("no study in") == 5  # none in the test's working directory
+        shipped = [s for s in STUDY_NAMES if (SHIPPED_STUDIES / s / "conclusion.md").exists()]
+        assert "encoders" in shipped
+        assert all(f"### {study}\n" in text for study in shipped)  # each one's table
+        assert text.count("no study in") == len(STUDY_NAMES) - len(shipped)
+        assert "differentiated rates match scenario 4 from" in text  # vs_table1.md
     if name == "own_robot.ipynb":
         out = tmp_path / "out"
         assert len(list(out.glob("scenario_*.npz"))) == 9

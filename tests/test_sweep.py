@@ -82,15 +82,24 @@ def test_plan_with_laws():
     assert {r.key for r in plain} == {r.key for r in runs if r.law == "io_decoupling"}
 
 
-def test_the_shipped_comparison_is_what_this_code_plans():
-    """studies/laws/ holds the measured comparison of the README: its rows are exactly the runs
-    its campaign.yaml plans today, each once and ok. A run key hashes the run's full
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+@pytest.mark.parametrize(
+    "folder, campaign_file, size",
+    [
+        ("laws", "laws/campaign.yaml", 9 * 4 * 20),  # scenarios x laws x seeds
+        ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20),  # resolutions x seeds
+    ],
+)
+def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size):
+    """studies/ holds the measured campaigns of the README: each folder's rows are exactly the
+    runs its campaign file plans today, each once and ok. A run key hashes the run's full
     configuration, so a change to a scenario, a law's gains or a default that would alter a run
     shows here (the numbers' own guard is the paper's saved run)."""
-    shipped = Path(__file__).resolve().parents[1] / "studies" / "laws"
-    runs = plan(load_campaign(shipped / "campaign.yaml"))
-    rows = read_campaign(shipped / "campaign.csv")
-    assert len(runs) == 720
+    runs = plan(load_campaign(STUDIES / campaign_file))
+    rows = read_campaign(STUDIES / folder / "campaign.csv", columns=None)
+    assert len(runs) == size
     assert sorted(row["run_key"] for row in rows) == sorted(run.key for run in runs)
     assert all(row["status"] == "ok" for row in rows)
 

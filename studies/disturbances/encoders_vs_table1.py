@@ -11,7 +11,10 @@ it is divided by scenarios 5 and 2 too: the same two state noises with that torq
 Differentiation *matches* a scenario from the coarsest resolution at which, and at every finer
 one, the ratio's interval reaches down to 1 or below (not significantly worse).
 
-    python studies/disturbances/encoders_vs_table1.py ENCODERS_DIR LAWS_DIR
+    python studies/disturbances/encoders_vs_table1.py ENCODERS_DIR LAWS_DIR [--figure F.png]
+
+prints the table (markdown) and with ``--figure`` draws each resolution's geometric mean
+against the references' (95 % intervals of the mean log).
 """
 
 from __future__ import annotations
@@ -20,8 +23,12 @@ import argparse
 import math
 from pathlib import Path
 
-from ffsat_drake.analysis.statistics import ratio_of_geometric_means
+import numpy as np
+
+from ffsat_drake.analysis.statistics import describe, ratio_of_geometric_means
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
+from ffsat_drake.config import load_scenarios
+from ffsat_drake.util import save_figure
 
 TICKS = "joint_sensor.ticks_per_revolution"
 #: Table 1's scenarios the encoders are compared with: large and small measured noise, alone
@@ -96,25 +103,72 @@ def markdown(rows: list[dict], references: dict[int, list[float]]) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     for s in references:
-        match = first_match(rows, s)
+        match, finest = first_match(rows, s), rows[-1]
+        r = finest[f"to_{s}"]
+        at_finest = (
+            f"; at {finest['bits']:g} bits the ratio is {r['ratio']:.3g} "
+            f"({r['ci_low']:.3g}-{r['ci_high']:.3g})"
+            if r
+            else ""
+        )
         lines.append(
             f"- differentiated rates match scenario {s} from {match['bits']:g} bits per revolution"
+            f" (not significantly worse){at_finest}"
             if match
             else f"- differentiated rates do not match scenario {s} at any resolution studied"
+            f"{at_finest}"
         )
     return "\n".join(lines)
+
+
+def geometric_interval(errors: list[float]) -> tuple[float, float, float]:
+    """(geometric mean, low, high): exp of the mean log and of its 95 % Student-t interval."""
+    d = describe(np.log(errors))
+    return math.exp(d["mean"]), math.exp(d["ci_low"]), math.exp(d["ci_high"])
+
+
+def plot(rows: list[dict], references: dict[int, list[float]], path: Path) -> Path:
+    """The encoders' steady error against bits per revolution, each reference a band."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.4))
+    ax = fig.subplots()
+    done = [r for r in rows if len(r["errors"]) >= 2]
+    g = np.array([geometric_interval(r["errors"]) for r in done]).reshape(-1, 3)
+    bits = [r["bits"] for r in done]
+    label = "encoders, differentiated rates (scenario 60)"
+    ax.errorbar(bits, g[:, 0], yerr=[g[:, 0] - g[:, 1], g[:, 2] - g[:, 0]], marker="o",
+                capsize=3, color="k", label=label)  # fmt: skip
+    table_1 = load_scenarios()
+    for i, (s, ref) in enumerate(references.items()):
+        color, n = f"C{i}", table_1[s].noise
+        mean, low, high = geometric_interval(ref)
+        noise = f"δ0 {n.delta_q:g}, δ1 {n.delta_v:g}" + (f", δu {n.delta_u:g}" if n.delta_u else "")
+        ax.axhline(mean, color=color, lw=1, ls="--", label=f"Table 1 scenario {s} ({noise})")
+        ax.axhspan(low, high, color=color, alpha=0.2)
+    ax.set_yscale("log")
+    ax.set(xlabel="encoder resolution [bits per revolution]",
+           ylabel="steady RMS |e| [m] (geometric mean, 95 % CI)",
+           title="Differentiated encoder rates against Table 1's rate noise")  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    return save_figure(fig, path)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("encoders", type=Path, help="the encoder study's --out folder")
     parser.add_argument("laws", type=Path, help="the laws' comparison campaign's --out folder")
+    parser.add_argument("--figure", type=Path, help="also draw the comparison as this PNG")
     args = parser.parse_args(argv)
     for folder in (args.encoders, args.laws):
         if not (folder / CAMPAIGN_FILE).is_file():
             parser.error(f"{folder}: no {CAMPAIGN_FILE} there")
     references = {s: reference_errors(args.laws, s) for s in REFERENCES}
-    print(markdown(comparison(encoder_errors(args.encoders), references), references))
+    rows = comparison(encoder_errors(args.encoders), references)
+    print(markdown(rows, references))
+    if args.figure:
+        plot(rows, references, args.figure)
     return 0
 
 
