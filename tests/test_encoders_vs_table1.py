@@ -104,15 +104,6 @@ def test_a_match_must_hold_at_every_finer_resolution(folders):
     assert script.first_match([{"to_4": None}, row], 4) is row
 
 
-def test_geometric_interval_is_the_t_interval_of_the_logs():
-    logs = np.array([0.0, 0.2, -0.1, 0.3])
-    mean, low, high = script.geometric_interval(list(np.exp(logs)))
-    half = 3.182446 * logs.std(ddof=1) / 2  # t(0.975, 3) x s / sqrt(4)
-    assert (mean, low, high) == pytest.approx(
-        (math.exp(0.1), math.exp(0.1 - half), math.exp(0.1 + half)), rel=1e-6
-    )
-
-
 def test_command_line(folders, capsys, tmp_path):
     encoders, laws = folders
     figure = tmp_path / "figure.png"

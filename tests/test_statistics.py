@@ -186,3 +186,15 @@ def test_geometric_mean():
 def test_bad_arguments_raise(call):
     with pytest.raises(ValueError):
         call()
+
+
+def test_geometric_interval_is_the_t_interval_of_the_logs():
+    logs = np.array([0.0, 0.2, -0.1, 0.3])
+    half = 3.182446 * logs.std(ddof=1) / 2  # t(0.975, 3) x s / sqrt(4), from a t table
+    expected = (math.exp(0.1), math.exp(0.1 - half), math.exp(0.1 + half))
+    assert st.geometric_interval(np.exp(logs)) == pytest.approx(expected, rel=1e-6)
+    one = st.geometric_interval([2.0])
+    assert one[0] == 2.0 and math.isnan(one[1]) and math.isnan(one[2])
+    assert all(math.isnan(x) for x in st.geometric_interval([]))
+    with pytest.raises(ValueError, match="positive"):
+        st.geometric_interval([1.0, 0.0])

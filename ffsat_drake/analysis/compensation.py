@@ -96,15 +96,13 @@ def compare(runs: Iterable[dict], references: Mapping[str, dict]) -> list[dict]:
                 [v[metric] for v in by_seed.values()]
             )
             common = [seed for seed in by_seed if seed in baseline]
-            logs = [
-                math.log(by_seed[seed][metric] / baseline[seed][metric])
+            ratios = [
+                by_seed[seed][metric] / baseline[seed][metric]
                 for seed in common
                 if by_seed[seed][metric] > 0 and baseline[seed][metric] > 0
             ]
-            d = statistics.describe(logs)
-            row[f"{metric}_ratio"] = math.exp(d["mean"]) if logs else math.nan
-            row[f"{metric}_ratio_low"] = math.exp(d["ci_low"]) if len(logs) > 1 else math.nan
-            row[f"{metric}_ratio_high"] = math.exp(d["ci_high"]) if len(logs) > 1 else math.nan
+            (row[f"{metric}_ratio"], row[f"{metric}_ratio_low"],
+             row[f"{metric}_ratio_high"]) = statistics.geometric_interval(ratios)  # fmt: skip
         rows.append(row)
     return rows
 

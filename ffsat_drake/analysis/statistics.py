@@ -110,6 +110,20 @@ def geometric_mean(values: Iterable[float]) -> float:
     return float(stats.gmean(x))
 
 
+def geometric_interval(
+    values: Iterable[float], *, confidence: float = CONFIDENCE
+) -> tuple[float, float, float]:
+    """(geometric mean, low, high) of the finite values (all must be > 0): exp of the mean log
+    and of its Student-t confidence interval (:func:`describe` of the logs), the interval of a
+    log-normal quantity such as a steady error. With fewer than 2 values the interval is NaN;
+    with none, the mean too."""
+    x = _finite(values)
+    if np.any(x <= 0):
+        raise ValueError("a geometric interval needs positive values")
+    d = describe(np.log(x), confidence=confidence)
+    return math.exp(d["mean"]), math.exp(d["ci_low"]), math.exp(d["ci_high"])
+
+
 def ratio_of_geometric_means(
     a: Iterable[float], b: Iterable[float], *, confidence: float = CONFIDENCE
 ) -> dict[str, float]:

@@ -66,11 +66,9 @@ def law_table(runs: Sequence[Run], rows: Iterable[dict]) -> list[dict]:
 
 
 def _gmean_interval(values: Sequence[float]) -> tuple[float, float, float]:
-    d = statistics.describe(np.log(values))
-    centre = math.exp(d["mean"])
-    if d["count"] < 2:
-        return centre, centre, centre
-    return centre, math.exp(d["ci_low"]), math.exp(d["ci_high"])
+    """The geometric interval, one value's a single point (the table shows it so)."""
+    centre, low, high = statistics.geometric_interval(values)
+    return (centre, centre, centre) if len(values) < 2 else (centre, low, high)
 
 
 def rank_by_noise_class(

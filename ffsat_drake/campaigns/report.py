@@ -334,11 +334,11 @@ def plot_error_vs_noise(runs: Sequence[Run], rows: Iterable[dict], path: Path) -
     for (scenario_id, law, kp, kd, varied), points in lines.items():
         xs = sorted(x for x in points if x > 0)
         centre, low, high = [], [], []
-        for x in xs:
-            d = statistics.describe(np.log(points[x]))
-            centre.append(math.exp(d["mean"]))
-            low.append(math.exp(d["ci_low"]) if d["count"] > 1 else centre[-1])
-            high.append(math.exp(d["ci_high"]) if d["count"] > 1 else centre[-1])
+        for x in xs:  # one value: a point without a bar
+            g, g_low, g_high = statistics.geometric_interval(points[x])
+            centre.append(g)
+            low.append(g_low if len(points[x]) > 1 else g)
+            high.append(g_high if len(points[x]) > 1 else g)
         centre, low, high = map(np.array, (centre, low, high))
         label = f"scenario {scenario_id}" + (f", {law}, Kp {kp}, Kd {kd}" if gains_vary else "")
         label += f", {_vary_label(dict(varied))}" if points_vary else ""

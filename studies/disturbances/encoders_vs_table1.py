@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ffsat_drake.analysis.statistics import describe, ratio_of_geometric_means
+from ffsat_drake.analysis.statistics import geometric_interval, ratio_of_geometric_means
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 from ffsat_drake.config import load_scenarios
 from ffsat_drake.util import save_figure
@@ -119,12 +119,6 @@ def markdown(rows: list[dict], references: dict[int, list[float]]) -> str:
             f"{at_finest}"
         )
     return "\n".join(lines)
-
-
-def geometric_interval(errors: list[float]) -> tuple[float, float, float]:
-    """(geometric mean, low, high): exp of the mean log and of its 95 % Student-t interval."""
-    d = describe(np.log(errors))
-    return math.exp(d["mean"]), math.exp(d["ci_low"]), math.exp(d["ci_high"])
 
 
 def plot(rows: list[dict], references: dict[int, list[float]], path: Path) -> Path:
