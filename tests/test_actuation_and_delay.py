@@ -12,7 +12,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from ffsat_drake.campaigns.plan import run_key
 from ffsat_drake.config import ConfigError, scenario_to_dict, validate
-from ffsat_drake.control import SingularityError
+from ffsat_drake.control import SingularityError, delay_margin
 from ffsat_drake.simulation import build_diagram, make_simulator, simulate
 
 
@@ -104,10 +104,15 @@ def test_the_loop_stops_tracking_at_its_delay_margin(paper):
     (-0.63 1/s; measured -0.53, the plant's hold not exactly the model's), at k = 33 (model
     +1.43 1/s) the loop diverges to its dynamic singularity within seconds."""
     kp, kd, h = paper[0].controller.kp, paper[0].controller.kd, paper[0].controller.period
-    w = np.sqrt((kd**2 + np.sqrt(kd**4 + 4 * kp**2)) / 2)
-    margin = np.arctan2(kd * w, kp) / w - h / 2
+    margin = delay_margin(kp=kp, kd=kd, period=h)
+    assert margin == pytest.approx(0.0308, abs=5e-5)  # atan(250) = 1.5668 rad at 50.0 rad/s, - h/2
     assert 30 * h < margin < 31 * h
     assert _oscillation_rate(kp, kd, h, 30) < 0 < _oscillation_rate(kp, kd, h, 31)
+    # The other gains' margins agree with the sampled model likewise (the first unstable k).
+    for gains in ((4.0, 4.0), (10.0, 10.0), (100.0, 20.0)):
+        k = int(delay_margin(kp=gains[0], kd=gains[1], period=h) / h)
+        assert _oscillation_rate(*gains, h, k) < 0 < _oscillation_rate(*gains, h, k + 1), gains
+    assert delay_margin(kp=[10.0, 4.0], kd=[50.0, 4.0], period=h) == margin  # the smaller
 
     stable = simulate(validate(dataclasses.replace(
         paper[0], duration=8.0, measurement_delay=30, log_period=1e-3)))  # fmt: skip
