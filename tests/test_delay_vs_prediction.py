@@ -37,12 +37,6 @@ def test_the_model_is_scenario_61s():
         assert script.chord(tau, radius=R, omega=W) == pytest.approx(_chord(tau), rel=1e-12)
 
 
-def test_the_stop_time_is_read_from_the_error():
-    error = "InputOutputDecouplingController at t = 13.922 s: dynamic singularity: cond(Gbar)"
-    assert script.stop_time(error) == 13.922
-    assert math.isnan(script.stop_time("")) and math.isnan(script.stop_time("timeout"))
-
-
 @pytest.fixture
 def folder(tmp_path):
     """Seeds with e₀ = 1, 2, ... x 1e-4 m; at 10 ms every error is exactly 1.1 √(D² + e₀²),

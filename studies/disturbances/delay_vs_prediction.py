@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import statistics as stdlib_statistics
 from pathlib import Path
 
 import numpy as np
 
 from ffsat_drake.analysis.statistics import geometric_interval
+from ffsat_drake.campaigns.grid import stopped_at
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 from ffsat_drake.config import load_scenarios
 from ffsat_drake.control import delay_margin
@@ -37,7 +37,6 @@ from ffsat_drake.util import save_figure
 HERE = Path(__file__).parent
 DELAY = "measurement_delay"
 SCENARIO = 61
-_STOP_TIME = re.compile(r" at t = ([0-9.eE+-]+) s")
 
 
 def loop(scenario_id: int = SCENARIO) -> dict:
@@ -55,13 +54,6 @@ def chord(delay: float, *, radius: float, omega: float) -> float:
     return 2.0 * radius * abs(math.sin(omega * delay / 2.0))
 
 
-def stop_time(error: str) -> float:
-    """The simulated time at which a failed run stopped, from its error message (NaN if it
-    gives none)."""
-    match = _STOP_TIME.search(error or "")
-    return float(match.group(1)) if match else math.nan
-
-
 def comparison(folder: Path, model: dict) -> list[dict]:
     """Per delay k [periods] of ``folder``'s campaign.csv, ascending: {"k", "delay" [s], "runs",
     "ok", "errors" (the successful runs' steady RMS errors [m]), "stops" (the failed runs' stop
@@ -75,7 +67,7 @@ def comparison(folder: Path, model: dict) -> list[dict]:
         if row["status"] == "ok":
             point["by_seed"][row["seed"]] = row["rms_e_steady"]
         else:
-            point["stops"].append(stop_time(row["error"]))
+            point["stops"].append(stopped_at(row["error"]))
     undelayed = points.get(0, {"by_seed": {}})["by_seed"]
     out = []
     for k, point in sorted(points.items()):
