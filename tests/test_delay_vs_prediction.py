@@ -2,6 +2,7 @@
 prediction, on a campaign file built here with a known answer (errors exactly √(D² + e₀²)
 times a chosen factor, the runs past the margin failed), and on the shipped study itself."""
 
+import dataclasses
 import importlib.util
 import math
 from pathlib import Path
@@ -102,3 +103,85 @@ def test_command_line(folder, capsys, tmp_path):
         script.main([str(tmp_path / "nowhere")])
     assert exit_info.value.code == 2
     assert "no campaign.csv there" in capsys.readouterr().err
+
+
+SHIPPED = STUDY / "delay"  # the measured study (README, "Measured: the delay")
+
+
+def _noise_amplification(k: int, kp: float = 10.0, kd: float = 50.0, h: float = H) -> float:
+    """The RMS of one output's error under white measurement noise (on y and on ẏ alike) with
+    the measurement k periods late, over that with none: the sampled loop ÿ = v held, v_n =
+    -K_p m_y,(n-k) - K_d m_v,(n-k), its stationary covariance (the test's own numpy model)."""
+    import scipy.linalg
+
+    def variance(k):
+        n = 2 + 2 * k  # y, ẏ, then the k measured y and the k measured ẏ in the delay line
+        A, B = np.zeros((n, n)), np.zeros((n, 2))
+        read_y, read_v = (0, 1) if k == 0 else (1 + k, 1 + 2 * k)
+        hold = np.array([h * h / 2, h])
+        A[:2, :2] = [[1.0, h], [0.0, 1.0]]
+        A[:2, read_y] -= kp * hold
+        A[:2, read_v] -= kd * hold
+        if k == 0:
+            B[:2] = -np.outer(hold, [kp, kd])
+        else:
+            A[2, 0] = A[2 + k, 1] = 1.0  # this period's measurement enters the line
+            B[2, 0] = B[2 + k, 1] = 1.0
+            for j in range(1, k):
+                A[2 + j, 1 + j] = A[2 + k + j, 1 + k + j] = 1.0
+        return scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)[0, 0]
+
+    return math.sqrt(variance(k) / variance(0))
+
+
+def test_the_noise_is_as_without_delay_up_to_20_ms():
+    """STEADY_NOISE's claim, on the linear model: the delay changes the noise's error by less
+    than 1 % up to 20 ms (0.5 %), and amplifies it nearer the margin (9 % at 30 ms)."""
+    assert script.STEADY_NOISE == 0.020
+    assert all(1.0 <= _noise_amplification(k) < 1.01 for k in (1, 4, 10, 20))
+    assert _noise_amplification(30) > 1.05
+
+
+@pytest.mark.slow
+def test_without_noise_the_delay_costs_its_chord():
+    """A noiseless pair of runs, 30 s, without delay and 30 ms late: their errors differ by the
+    chord vector y_d(t + τ) - y_d(t), within 0.5 % of D from t = 25 s (the start-up transient,
+    shifted by τ, decays as e^(-K_p t/K_d): 2 % at 15 s, 0.3 % at 25 s; in the study's steady
+    window of 100 s, 0.06 %)."""
+    from ffsat_drake.config import load_scenarios, validate
+    from ffsat_drake.simulation import simulate
+
+    base = load_scenarios(STUDY / "scenarios.yaml")[61]
+    quiet = dataclasses.replace(base, duration=30.0, noise=dataclasses.replace(
+        base.noise, delta_q=0.0, delta_v=0.0, delta_u=0.0))  # fmt: skip
+    plain, late = (simulate(validate(dataclasses.replace(quiet, measurement_delay=k)))
+                   for k in (0, 30))  # fmt: skip
+    t, tau = plain["t"], 30 * H
+    chord = R * np.c_[np.cos(W * (t + tau)) - np.cos(W * t), np.sin(W * (t + tau)) - np.sin(W * t),
+                      0 * t]  # fmt: skip
+    m = t >= 25.0
+    miss = np.linalg.norm(late["e"][m] - plain["e"][m] - chord[m], axis=1)
+    assert miss.max() < 0.005 * _chord(tau)
+
+
+def test_the_shipped_study_meets_the_prediction():
+    """The measured delay study (scenario 61, 20 seeds of 100 s). Inside the margin every run
+    tracked. Each run's e² - e₀² - D² = 2 D n̄_t + (what the delay changes in the noise): n̄_t,
+    the run's mean error along the motion, is the same at every delay up to 20 ms within
+    1e-6 m, 2 % of the seeds' own spread of n̄_t, so the delay adds its chord to the same
+    noise. Past the margin every run stopped (the shipped-campaign test in test_sweep)."""
+    rows = script.comparison(SHIPPED, script.loop())
+    delayed = [r for r in rows if r["stable"] and r["k"] > 0]
+    assert [r["k"] for r in delayed] == [1, 2, 4, 6, 8, 10, 15, 20, 25, 28, 30]
+    assert all(r["ok"] == r["runs"] == len(r["offsets"]) == 20 for r in delayed)
+    early = [r for r in delayed if r["delay"] <= script.STEADY_NOISE + 1e-12]
+    seeds = list(early[0]["offsets"])
+    spread = np.std([np.mean([r["offsets"][s] for r in early]) for s in seeds], ddof=1)
+    assert spread > 2e-5  # the seeds do differ (the check below is not of nothing)
+    for s in seeds:
+        assert np.ptp([r["offsets"][s] for r in early]) < min(1e-6, 0.02 * spread), s
+
+
+def test_the_shipped_comparison_is_this_scripts_output(capsys):
+    assert script.main([str(SHIPPED)]) == 0
+    assert (SHIPPED / "vs_prediction.md").read_text() == capsys.readouterr().out

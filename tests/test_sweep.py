@@ -34,6 +34,7 @@ from ffsat_drake.campaigns.report import (
 from ffsat_drake.campaigns.runner import run_campaign
 from ffsat_drake.campaigns.store import RUN_COLUMNS, CampaignWriter, format_value, read_campaign
 from ffsat_drake.config import ConfigError, default_simulator_config
+from ffsat_drake.control import delay_margin
 from ffsat_drake.results import load_results
 
 SWEEP = [sys.executable, "-m", "ffsat_drake.sweep"]
@@ -85,23 +86,34 @@ def test_plan_with_laws():
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 
+def _past_the_delay_margin(row: dict) -> bool:
+    """Scenario 61's gains (K_p 10, K_d 50, 1 ms periods) have a delay margin of 30.8 ms
+    (``control.delay_margin``, checked against a sampled model in test_actuation_and_delay)."""
+    return float(row["measurement_delay"]) * 1e-3 > delay_margin(kp=10.0, kd=50.0, period=1e-3)
+
+
 @pytest.mark.parametrize(
-    "folder, campaign_file, size",
+    "folder, campaign_file, size, must_stop",
     [
-        ("laws", "laws/campaign.yaml", 9 * 4 * 20),  # scenarios x laws x seeds
-        ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20),  # resolutions x seeds
+        ("laws", "laws/campaign.yaml", 9 * 4 * 20, None),  # scenarios x laws x seeds
+        ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20, None),  # resolutions
+        ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _past_the_delay_margin),
     ],
 )
-def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size):
+def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, must_stop):
     """studies/ holds the measured campaigns of the README: each folder's rows are exactly the
-    runs its campaign file plans today, each once and ok. A run key hashes the run's full
-    configuration, so a change to a scenario, a law's gains or a default that would alter a run
-    shows here (the numbers' own guard is the paper's saved run)."""
+    runs its campaign file plans today, each once, and ok, except where the loop's linear model
+    says it cannot track (``must_stop``): there every run stopped at its dynamic singularity. A
+    run key hashes the run's full configuration, so a change to a scenario, a law's gains or a
+    default that would alter a run shows here (the numbers' own guard is the paper's saved
+    run)."""
     runs = plan(load_campaign(STUDIES / campaign_file))
     rows = read_campaign(STUDIES / folder / "campaign.csv", columns=None)
     assert len(runs) == size
     assert sorted(row["run_key"] for row in rows) == sorted(run.key for run in runs)
-    assert all(row["status"] == "ok" for row in rows)
+    stops = [row for row in rows if must_stop and must_stop(row)]
+    assert all(row["status"] == "ok" for row in rows if row not in stops)
+    assert all("dynamic singularity" in row["error"] for row in stops)
 
 
 def test_law_comparison_from_known_rows(tmp_path):

@@ -6,11 +6,12 @@ Where it stops tracking: ``control.delay_margin`` of scenario 61's gains (K_p = 
 What a stable delay costs: the controller compares the end effector's position of τ = k h ago
 with today's y_d (its feed-forward ÿ_d is today's), so in the steady state the delayed
 position follows y_d and the true one leads it by τ. On the circle (radius r, rate ω), that is
-the chord D = 2 r sin(ω τ / 2) ≈ r ω τ. The noise adds its own error e₀, and the two are
-uncorrelated, so the steady RMS error is predicted as √(D² + e₀²), with e₀ the same seed's
-error without delay (the same noise streams). The prediction leaves out what a delay does to
-the noise's own error, which grows as the margin nears; the measured-to-predicted ratio shows
-that part.
+the chord D = 2 r sin(ω τ / 2) ≈ r ω τ (a noiseless run gives it to 0.06 %). With noise the
+error is D + n, and its mean square D² + 2 D n̄_t + |n|², with n̄_t the run's mean error along
+the motion. The prediction √(D² + e₀²) takes e₀ from the same seed without delay (the same
+noise streams: |n|² as at k = 0) and n̄_t = 0, its expectation over seeds, which the 20 seeds
+only estimate. So the table gives n̄_t too, per run (e² − e₀² − D²)/(2 D): the same at every
+delay, if a delay only adds its chord to the same noise.
 
     python studies/disturbances/delay_vs_prediction.py DELAY_DIR [--figure F.png]
 
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ffsat_drake.analysis.statistics import geometric_interval
+from ffsat_drake.analysis.statistics import describe, geometric_interval
 from ffsat_drake.campaigns.grid import stopped_at
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 from ffsat_drake.config import load_scenarios
@@ -37,6 +38,9 @@ from ffsat_drake.util import save_figure
 HERE = Path(__file__).parent
 DELAY = "measurement_delay"
 SCENARIO = 61
+#: Up to this delay [s] the loop's linear model leaves the noise's own error as at k = 0
+#: (within 1 %: tests/test_delay_vs_prediction.py); nearer the margin the delay amplifies it.
+STEADY_NOISE = 0.020
 
 
 def loop(scenario_id: int = SCENARIO) -> dict:
@@ -59,7 +63,7 @@ def comparison(folder: Path, model: dict) -> list[dict]:
     "ok", "errors" (the successful runs' steady RMS errors [m]), "stops" (the failed runs' stop
     times [s]), "stable" (k h below the margin), "chord" [m], "predicted" (per successful seed
     with a run at k = 0: √(D² + e₀²); none at k = 0 itself), "ratios" (measured / predicted,
-    those seeds)}."""
+    those seeds), "offsets" (seed -> n̄_t [m])}."""
     points: dict[int, dict] = {}
     for row in read_campaign(folder / CAMPAIGN_FILE, columns=None):
         point = points.setdefault(int(row[DELAY]), {"runs": 0, "by_seed": {}, "stops": []})
@@ -79,7 +83,9 @@ def comparison(folder: Path, model: dict) -> list[dict]:
                     "errors": list(point["by_seed"].values()), "stops": point["stops"],
                     "stable": delay < model["margin"], "chord": d,
                     "predicted": list(predicted.values()),
-                    "ratios": [point["by_seed"][s] / p for s, p in predicted.items()]})  # fmt: skip
+                    "ratios": [point["by_seed"][s] / p for s, p in predicted.items()],
+                    "offsets": {s: (point["by_seed"][s] ** 2 - undelayed[s] ** 2 - d * d)
+                                / (2 * d) for s in seeds}})  # fmt: skip
     return out
 
 
@@ -93,8 +99,9 @@ def _interval(values: list[float], digits: int = 3) -> str:
 def markdown(rows: list[dict], model: dict) -> str:
     lines = [
         "| delay [ms] | ok/runs | steady RMS \\|e\\| [m] | chord D [m] | predicted √(D² + e₀²) [m] "
-        "| measured ÷ predicted | failed runs stopped at t [s] (median, range) |",
-        "|---|---|---|---|---|---|---|",
+        "| measured ÷ predicted | n̄_t [m] (mean ± s.e. over the seeds) "
+        "| failed runs stopped at t [s] (median, range) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         stops = [t for t in r["stops"] if math.isfinite(t)]
@@ -104,8 +111,10 @@ def markdown(rows: list[dict], model: dict) -> str:
             else "-"
         )
         predicted = f"{np.mean(r['predicted']):.3g}" if r["predicted"] else "-"
+        d = describe(list(r["offsets"].values()))
+        offset = f"{d['mean']:.2g} ± {d['sem']:.2g}" if d["count"] > 1 else "-"
         lines.append(f"| {1e3 * r['delay']:g} | {r['ok']}/{r['runs']} | {_interval(r['errors'])} "
-                     f"| {r['chord']:.3g} | {predicted} | {_interval(r['ratios'])} "
+                     f"| {r['chord']:.3g} | {predicted} | {_interval(r['ratios'])} | {offset} "
                      f"| {stopped} |")  # fmt: skip
     lines += ["", *statements(rows, model)]
     return "\n".join(lines)
@@ -145,6 +154,18 @@ def statements(rows: list[dict], model: dict) -> list[str]:
             f"- measured ÷ predicted: geometric means {min(x[0] for x in g):.3g} to "
             f"{max(x[0] for x in g):.3g} over the stable delays, the 95 % interval containing 1 "
             f"at {len(inside)} of {len(compared)}; single runs {min(every):.3g} to {max(every):.3g}"
+        )
+    early = [r for r in compared if r["delay"] <= STEADY_NOISE + 1e-12]  # the noise as at k = 0
+    seeds = set.intersection(*(set(r["offsets"]) for r in early)) if early else set()
+    if len(seeds) >= 2:
+        spread = max(np.ptp([r["offsets"][s] for r in early]) for s in seeds)
+        per_seed = describe([np.mean([r["offsets"][s] for r in early]) for s in seeds])
+        out.append(
+            f"- a delay adds its chord to the same noise: each run's n̄_t is the same at every "
+            f"delay up to {1e3 * early[-1]['delay']:g} ms within {spread:.2g} m, while the "
+            f"seeds spread by {per_seed['std']:.2g} m; their mean, {per_seed['mean']:.2g} ± "
+            f"{per_seed['sem']:.2g} m (± s.e.), is what sets measured ÷ predicted apart from 1, "
+            "at every delay alike (the same seeds)"
         )
     return out
 
