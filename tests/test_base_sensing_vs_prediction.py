@@ -78,6 +78,7 @@ def folders(tmp_path):
 
 def test_comparison_with_a_known_answer(folders):
     model = script.loop()
+    assert [script.study_of(f) for f in folders] == ["attitude", "rate"]
     attitude = script.comparison(folders[0], "attitude", model)
     rate = script.comparison(folders[1], "rate", model)
     assert [r["level"] for r in attitude] == [0.0, 1e-4, 5e-4]
@@ -85,20 +86,57 @@ def test_comparison_with_a_known_answer(folders):
     assert attitude[1]["ratios"] == pytest.approx([1.0] * SEEDS, rel=1e-12)
     assert attitude[2]["ratios"] == pytest.approx([1.2] * SEEDS, rel=1e-12)
     assert rate[2]["ratios"] == pytest.approx(SPREAD, rel=1e-12)
-    text = script.markdown({"attitude": attitude, "rate": rate}, model)
+    # ⟨e²⟩ - ⟨e₀²⟩ at 1e-4: exactly the predicted part², the e₀² cancelling
+    part = script.predicted_noise(1e-4, "attitude", model)
+    assert script.measured_part(attitude, attitude[1]) == pytest.approx(part, rel=1e-9)
+    text = script.markdown("attitude", attitude, model)
     assert "g_y = 0.01, g_v = 0.05 s; RMS lever arm r = 2.44 m." in text
-    assert "| 0.0005 | 4/4 |" in text and "| 0.001 | 4/4 |" in text
-    assert "- `base_sensor.rate`: every run tracked" in text
-    assert "geometric means 0.997 to 1, the 95 % interval containing 1 at 2 of 2 levels" in text
+    assert "| 0.0005 | 4/4 |" in text and "- every run tracked" in text
     assert "geometric means 1 to 1.2, the 95 % interval containing 1 at 1 of 2 levels" in text
+    text = script.markdown("rate", rate, model)
+    assert "geometric means 0.997 to 1, the 95 % interval containing 1 at 2 of 2 levels" in text
+    assert "the sensor part grows as σ: ×" in text and "(×10)" in text
+
+
+def test_a_folder_must_vary_one_of_the_two(tmp_path, capsys):
+    folder = tmp_path / "other"
+    _campaign(folder, "base_sensor.rate", [0.0], {})
+    (folder / CAMPAIGN_FILE).write_text("run_key,seed\n")
+    with pytest.raises(SystemExit) as exit_info:
+        script.main([str(folder)])
+    assert exit_info.value.code == 2
+    assert "varies neither of" in capsys.readouterr().err
 
 
 def test_command_line(folders, capsys, tmp_path):
     figure = tmp_path / "figure.png"
-    assert script.main([str(folders[0]), str(folders[1]), "--figure", str(figure)]) == 0
-    assert "`base_sensor.attitude`:" in capsys.readouterr().out
+    assert script.main([str(folders[0]), "--figure", str(figure)]) == 0
+    assert "`base_sensor.attitude` (scenario 63)" in capsys.readouterr().out
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit) as exit_info:
-        script.main([str(folders[0]), str(tmp_path / "nowhere")])
+        script.main([str(tmp_path / "nowhere")])
     assert exit_info.value.code == 2
     assert "no campaign.csv there" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("study, size", [("base_attitude", 5 * 20), ("base_rate", 4 * 20)])
+def test_the_shipped_studies_meet_the_prediction(study, size):
+    """The measured studies (scenario 63, 20 seeds of 100 s, every run ok: test_sweep): where
+    the sensor's part is at least e₀, it grows in proportion to σ (the loop is linear in the
+    noise; within 10 %, the sampling error of two RMS over 20 runs each) and measured ÷
+    predicted has a 95 % interval containing 1, family-wise over these levels (Bonferroni)."""
+    folder = STUDY / study
+    name = script.study_of(folder)
+    rows = script.comparison(folder, name, script.loop())
+    assert sum(r["runs"] for r in rows) == size
+    exact = script.geometric_interval(rows[0]["errors"])[0]
+    strong = [r for r in rows if r["noise"] >= exact]
+    assert len(strong) >= 2
+    first = strong[0]
+    for r in strong[1:]:
+        grown = script.measured_part(rows, r) / script.measured_part(rows, first)
+        assert grown == pytest.approx(r["level"] / first["level"], rel=0.10)
+    for r in strong:
+        _, low, high = script.geometric_interval(r["ratios"], confidence=1 - 0.05 / len(strong))
+        assert low <= 1.0 <= high, r["level"]
+    assert (folder / "vs_prediction.md").read_text() == script.markdown(name, rows, script.loop())

@@ -83,6 +83,7 @@ def test_notebook_executes(name, tmp_path):
         assert text.count("no study in") == len(STUDY_NAMES) - len(shipped)
         assert "differentiated rates match scenario 4 from" in text  # vs_table1.md
         assert "the loop stops tracking between 30 and 31 ms" in text  # delay/vs_prediction.md
+        assert "the sensor part grows as σ" in text  # base_*/vs_prediction.md
     if name == "own_robot.ipynb":
         out = tmp_path / "out"
         assert len(list(out.glob("scenario_*.npz"))) == 9

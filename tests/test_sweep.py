@@ -98,6 +98,8 @@ def _past_the_delay_margin(row: dict) -> bool:
         ("laws", "laws/campaign.yaml", 9 * 4 * 20, None),  # scenarios x laws x seeds
         ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20, None),  # resolutions
         ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _past_the_delay_margin),
+        ("disturbances/base_attitude", "disturbances/base_attitude.yaml", 5 * 20, None),
+        ("disturbances/base_rate", "disturbances/base_rate.yaml", 4 * 20, None),
     ],
 )
 def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, must_stop):

@@ -12,7 +12,9 @@ paper's gains). So the steady RMS error is predicted as √(e₀² + 2 (g σ r)�
 seed's error with the true base state (the study's torque noise), and r the RMS lever arm over
 the steady window with the base at its start (its motion is left out: 1.3 % on r, simulated).
 
-    python studies/disturbances/base_sensing_vs_prediction.py ATTITUDE_DIR RATE_DIR [--figure F.png]
+    python studies/disturbances/base_sensing_vs_prediction.py STUDY_DIR [--figure F.png]
+
+for the base_attitude or the base_rate study's folder (the one its campaign.csv varies)
 
 prints the table (markdown) and what it shows, and with ``--figure`` draws the measured error
 (geometric means, 95 % intervals) over the prediction.
@@ -110,38 +112,64 @@ def _interval(values: list[float]) -> str:
     return f"{g:.3g} ({low:.3g}-{high:.3g})"
 
 
-def markdown(studies: dict[str, list[dict]], model: dict) -> str:
+def study_of(folder: Path) -> str:
+    """Which study ``folder``'s campaign.csv is: the one whose field it varies (ValueError if
+    neither or both)."""
+    with open(folder / CAMPAIGN_FILE) as f:
+        columns = f.readline().strip().split(",")
+    found = [study for study, (path, _, _) in STUDIES.items() if path in columns]
+    if len(found) != 1:
+        raise ValueError(
+            f"{folder}: varies {found or 'neither'} of {[p for p, *_ in STUDIES.values()]}"
+        )
+    return found[0]
+
+
+def measured_part(rows: list[dict], row: dict) -> float:
+    """The sensor's part of ``row``'s error, √(⟨e²⟩ - ⟨e₀²⟩) over the seeds (NaN if ≤ 0)."""
+    exact = rows[0]["errors"] if rows and rows[0]["level"] == 0 else []
+    if not exact or not row["errors"]:
+        return math.nan
+    excess = np.mean(np.square(row["errors"])) - np.mean(np.square(exact))
+    return math.sqrt(excess) if excess > 0 else math.nan
+
+
+def markdown(study: str, rows: list[dict], model: dict) -> str:
+    path, unit, _ = STUDIES[study]
     g_y, g_v = model["gains"]
-    lines = [f"Noise gains of the sampled loop: g_y = {g_y:.4g}, g_v = {g_v:.4g} s; RMS lever "
-             f"arm r = {model['lever']:.3g} m.", ""]  # fmt: skip
-    for study, rows in studies.items():
-        path, unit, _ = STUDIES[study]
-        lines += [f"`{path}`:", "",
-                  f"| σ [{unit}] | ok/runs | steady RMS \\|e\\| [m] | ÷ true base state "
-                  "| predicted sensor part √2 g σ r [m] | predicted √(e₀² + part²) [m] "
-                  "| measured ÷ predicted |",
-                  "|---|---|---|---|---|---|---|"]  # fmt: skip
-        exact = rows[0]["errors"] if rows and rows[0]["level"] == 0 else []
-        for r in rows:
-            to_exact = (
-                f"{geometric_interval(r['errors'])[0] / geometric_interval(exact)[0]:.3g}"
-                if r["errors"] and exact
-                else "-"
-            )
-            predicted = f"{np.mean(r['predicted']):.3g}" if r["predicted"] else "-"
-            lines.append(f"| {r['level']:g} | {r['ok']}/{r['runs']} | {_interval(r['errors'])} "
-                         f"| {to_exact} | {r['noise']:.3g} | {predicted} "
-                         f"| {_interval(r['ratios'])} |")  # fmt: skip
-        lines += ["", *statements(study, rows), ""]
-    return "\n".join(lines).rstrip() + "\n"
+    lines = [f"`{path}` (scenario {SCENARIO}); noise gains of the sampled loop g_y = {g_y:.4g}, "
+             f"g_v = {g_v:.4g} s; RMS lever arm r = {model['lever']:.3g} m.", "",
+             f"| σ [{unit}] | ok/runs | steady RMS \\|e\\| [m] | ÷ true base state "
+             "| sensor part √(⟨e²⟩ − ⟨e₀²⟩) [m] | predicted part √2 g σ r [m] "
+             "| predicted √(e₀² + part²) [m] | measured ÷ predicted |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    exact = rows[0]["errors"] if rows and rows[0]["level"] == 0 else []
+    for r in rows:
+        to_exact = (
+            f"{geometric_interval(r['errors'])[0] / geometric_interval(exact)[0]:.3g}"
+            if r["errors"] and exact
+            else "-"
+        )
+        part = measured_part(rows, r) if r["level"] else math.nan
+        predicted = f"{np.mean(r['predicted']):.3g}" if r["predicted"] else "-"
+        lines.append(f"| {r['level']:g} | {r['ok']}/{r['runs']} | {_interval(r['errors'])} "
+                     f"| {to_exact} | {'-' if math.isnan(part) else f'{part:.3g}'} "
+                     f"| {r['noise']:.3g} | {predicted} | {_interval(r['ratios'])} |")  # fmt: skip
+    lines += ["", *statements(study, rows)]
+    return "\n".join(lines) + "\n"
 
 
 def statements(study: str, rows: list[dict]) -> list[str]:
-    """Per study: the largest level's cost, and how the measurement meets the prediction."""
-    path = STUDIES[study][0]
-    out = []
+    """What the table shows: the runs, the sensor part's growth, the prediction."""
     failed = sum(r["runs"] - r["ok"] for r in rows)
-    out.append(f"- `{path}`: " + (f"{failed} runs stopped" if failed else "every run tracked"))
+    out = [f"- {'every run tracked' if not failed else f'{failed} runs stopped'}"]
+    top = [r for r in rows if r["level"] > 0][-2:]
+    if len(top) == 2 and not any(math.isnan(measured_part(rows, r)) for r in top):
+        grown = measured_part(rows, top[1]) / measured_part(rows, top[0])
+        out.append(
+            f"- the sensor part grows as σ: ×{grown:.3g} from σ = {top[0]['level']:g} to "
+            f"{top[1]['level']:g} (×{top[1]['level'] / top[0]['level']:g})"
+        )
     compared = [r for r in rows if len(r["ratios"]) >= 2]
     if compared:
         g = [geometric_interval(r["ratios"]) for r in compared]
@@ -154,50 +182,54 @@ def statements(study: str, rows: list[dict]) -> list[str]:
     return out
 
 
-def plot(studies: dict[str, list[dict]], path: Path) -> Path:
-    """Per study a panel: the steady error against σ (log-log), measured and predicted."""
+def plot(study: str, rows: list[dict], path: Path) -> Path:
+    """The steady error against σ (log-log): measured, predicted, the sensor part alone and
+    the true base state's band."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(10.0, 4.2))
-    axes = fig.subplots(1, len(studies), squeeze=False)[0]
-    for ax, (study, rows) in zip(axes, studies.items(), strict=True):
-        field, unit, _ = STUDIES[study]
-        done = [r for r in rows if r["level"] > 0 and len(r["errors"]) >= 2]
-        g = np.array([geometric_interval(r["errors"]) for r in done]).reshape(-1, 3)
-        x = [r["level"] for r in done]
-        ax.errorbar(x, g[:, 0], yerr=[g[:, 0] - g[:, 1], g[:, 2] - g[:, 0]], marker="o",
-                    capsize=3, color="k", ls="none", label="measured (scenario 63)")  # fmt: skip
-        ax.plot(x, [geometric_interval(r["predicted"])[0] for r in done], color="C0",
-                label="predicted √(e₀² + 2 (g σ r)²)")  # fmt: skip
-        ax.plot(x, [r["noise"] for r in done], color="C1", ls=":", label="sensor part alone")
-        exact = [r for r in rows if r["level"] == 0 and len(r["errors"]) >= 2]
-        if exact:
-            mean, low, high = geometric_interval(exact[0]["errors"])
-            ax.axhline(mean, color="C2", ls="--", lw=1, label="true base state (e₀)")
-            ax.axhspan(low, high, color="C2", alpha=0.2)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set(xlabel=f"{field}: σ per axis [{unit}]", ylabel="steady RMS |e| [m]",
-               title=f"Base sensing: {study} noise")  # fmt: skip
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize="small")
+    field, unit, _ = STUDIES[study]
+    fig = Figure(figsize=(6.4, 4.4))
+    ax = fig.subplots()
+    done = [r for r in rows if r["level"] > 0 and len(r["errors"]) >= 2]
+    g = np.array([geometric_interval(r["errors"]) for r in done]).reshape(-1, 3)
+    x = [r["level"] for r in done]
+    ax.errorbar(x, g[:, 0], yerr=[g[:, 0] - g[:, 1], g[:, 2] - g[:, 0]], marker="o", capsize=3,
+                color="k", ls="none", label=f"measured (scenario {SCENARIO})")  # fmt: skip
+    ax.plot(x, [geometric_interval(r["predicted"])[0] if r["predicted"] else math.nan
+                for r in done], color="C0", label="predicted √(e₀² + 2 (g σ r)²)")  # fmt: skip
+    ax.plot(x, [r["noise"] for r in done], color="C1", ls=":", label="sensor part alone")
+    exact = [r for r in rows if r["level"] == 0 and len(r["errors"]) >= 2]
+    if exact:
+        mean, low, high = geometric_interval(exact[0]["errors"])
+        ax.axhline(mean, color="C2", ls="--", lw=1, label="true base state (e₀)")
+        ax.axhspan(low, high, color="C2", alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    sensor = "star tracker" if study == "attitude" else "gyro"
+    ax.set(xlabel=f"{field}: σ per axis [{unit}]", ylabel="steady RMS |e| [m]",
+           title=f"Base sensing: {sensor} noise")  # fmt: skip
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
     return save_figure(fig, path)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("attitude", type=Path, help="the base_attitude study's --out folder")
-    parser.add_argument("rate", type=Path, help="the base_rate study's --out folder")
+    parser.add_argument(
+        "study", type=Path, help="the base_attitude or base_rate study's --out folder"
+    )
     parser.add_argument("--figure", type=Path, help="also draw the comparison as this PNG")
     args = parser.parse_args(argv)
-    for folder in (args.attitude, args.rate):
-        if not (folder / CAMPAIGN_FILE).is_file():
-            parser.error(f"{folder}: no {CAMPAIGN_FILE} there")
-    model = loop()
-    studies = {s: comparison(getattr(args, s), s, model) for s in STUDIES}
-    print(markdown(studies, model), end="")
+    if not (args.study / CAMPAIGN_FILE).is_file():
+        parser.error(f"{args.study}: no {CAMPAIGN_FILE} there")
+    try:
+        study = study_of(args.study)
+    except ValueError as error:
+        parser.error(str(error))
+    rows = comparison(args.study, study, loop())
+    print(markdown(study, rows, loop()), end="")
     if args.figure:
-        plot(studies, args.figure)
+        plot(study, rows, args.figure)
     return 0
 
 
