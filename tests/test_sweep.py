@@ -3,6 +3,7 @@ statistics.csv, local and Dask executors agreeing run for run, resuming an inter
 failed runs, and bad input (one line, exit code 2)."""
 
 import dataclasses
+import functools
 import math
 import os
 import signal
@@ -21,6 +22,7 @@ from sweep_helpers import run_sweep as _main
 from ffsat_drake import sweep as W
 from ffsat_drake.analysis import statistics
 from ffsat_drake.analysis.metrics import METRICS, TIMING_METRICS
+from ffsat_drake.builders import model_acceleration_gain
 from ffsat_drake.campaigns.executors import LOST, evaluate
 from ffsat_drake.campaigns.plan import Campaign, load_campaign, plan, run_key
 from ffsat_drake.campaigns.report import (
@@ -33,7 +35,7 @@ from ffsat_drake.campaigns.report import (
 )
 from ffsat_drake.campaigns.runner import run_campaign
 from ffsat_drake.campaigns.store import RUN_COLUMNS, CampaignWriter, format_value, read_campaign
-from ffsat_drake.config import ConfigError, default_simulator_config
+from ffsat_drake.config import ConfigError, default_simulator_config, load_scenarios, with_paths
 from ffsat_drake.control import delay_margin
 from ffsat_drake.results import load_results
 
@@ -86,36 +88,59 @@ def test_plan_with_laws():
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 
-def _past_the_delay_margin(row: dict) -> bool:
-    """Scenario 61's gains (K_p 10, K_d 50, 1 ms periods) have a delay margin of 30.8 ms
-    (``control.delay_margin``, checked against a sampled model in test_actuation_and_delay)."""
-    return float(row["measurement_delay"]) * 1e-3 > delay_margin(kp=10.0, kd=50.0, period=1e-3)
+def _delay_outcome(row: dict) -> str:
+    """Past the delay margin of scenario 61's gains (K_p 10, K_d 50, 1 ms periods: 30.8 ms,
+    ``control.delay_margin``, checked against a sampled model in test_actuation_and_delay) the
+    loop stops; inside it, it tracks."""
+    late = float(row["measurement_delay"]) * 1e-3 > delay_margin(kp=10.0, kd=50.0, period=1e-3)
+    return "stop" if late else "ok"
+
+
+@functools.cache
+def _payload_gamma_indefinite(mass: float) -> bool:
+    """Γ = Ḡ Ḡ_model⁻¹ of scenario 62 with an unknown payload of ``mass`` has an eigenvalue with
+    real part ≤ 0 at the start (test_payload checks Γ against Drake's forward dynamics)."""
+    base = load_scenarios(STUDIES / "disturbances" / "scenarios.yaml")[62]
+    gamma = model_acceleration_gain(with_paths(base, {"payload.mass": mass}))
+    return bool(np.linalg.eigvals(gamma).real.min() <= 0)
+
+
+def _payload_outcome(row: dict) -> str | None:
+    """Without a payload the loop tracks; with Γ indefinite the linearised loop is unstable and
+    it stops; in between the linearisation at the start says nothing of the lap (None: either
+    outcome; the README gives what was measured)."""
+    mass = float(row["payload.mass"])
+    if mass == 0.0:
+        return "ok"
+    return "stop" if _payload_gamma_indefinite(mass) else None
 
 
 @pytest.mark.parametrize(
-    "folder, campaign_file, size, must_stop",
+    "folder, campaign_file, size, outcome",
     [
         ("laws", "laws/campaign.yaml", 9 * 4 * 20, None),  # scenarios x laws x seeds
         ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20, None),  # resolutions
-        ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _past_the_delay_margin),
+        ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _delay_outcome),
         ("disturbances/base_attitude", "disturbances/base_attitude.yaml", 5 * 20, None),
         ("disturbances/base_rate", "disturbances/base_rate.yaml", 4 * 20, None),
     ],
 )
-def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, must_stop):
+def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, outcome):
     """studies/ holds the measured campaigns of the README: each folder's rows are exactly the
-    runs its campaign file plans today, each once, and ok, except where the loop's linear model
-    says it cannot track (``must_stop``): there every run stopped at its dynamic singularity. A
-    run key hashes the run's full configuration, so a change to a scenario, a law's gains or a
+    runs its campaign file plans today, each once, and ok, except where the loop's model says it
+    cannot track (``outcome`` "stop"): there every run stopped at its dynamic singularity. A run
+    key hashes the run's full configuration, so a change to a scenario, a law's gains or a
     default that would alter a run shows here (the numbers' own guard is the paper's saved
     run)."""
     runs = plan(load_campaign(STUDIES / campaign_file))
     rows = read_campaign(STUDIES / folder / "campaign.csv", columns=None)
     assert len(runs) == size
     assert sorted(row["run_key"] for row in rows) == sorted(run.key for run in runs)
-    stops = [row for row in rows if must_stop and must_stop(row)]
-    assert all(row["status"] == "ok" for row in rows if row not in stops)
+    expected = [outcome(row) if outcome else "ok" for row in rows]
+    assert all(row["status"] == "ok" for row, x in zip(rows, expected, strict=True) if x == "ok")
+    stops = [row for row, x in zip(rows, expected, strict=True) if x == "stop"]
     assert all("dynamic singularity" in row["error"] for row in stops)
+    assert all(row["status"] == "ok" or "dynamic singularity" in row["error"] for row in rows)
 
 
 def test_law_comparison_from_known_rows(tmp_path):

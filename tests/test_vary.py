@@ -452,7 +452,7 @@ STUDIES = Path(__file__).resolve().parent.parent / "studies" / "disturbances"
 
 @pytest.mark.parametrize(
     ("study", "points"),
-    [("encoders", 9), ("delay", 16), ("payload", 14), ("base_attitude", 5), ("base_rate", 4)],
+    [("encoders", 9), ("delay", 16), ("payload", 22), ("base_attitude", 5), ("base_rate", 4)],
 )
 def test_the_disturbance_studies_plan(study, points):
     """The shipped study files (README "Disturbances") stay valid as the code moves: each plans
