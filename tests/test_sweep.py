@@ -123,6 +123,7 @@ def _payload_outcome(row: dict) -> str | None:
         ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _delay_outcome),
         ("disturbances/base_attitude", "disturbances/base_attitude.yaml", 5 * 20, None),
         ("disturbances/base_rate", "disturbances/base_rate.yaml", 4 * 20, None),
+        ("disturbances/payload", "disturbances/payload.yaml", 11 * 2 * 20, _payload_outcome),
     ],
 )
 def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, outcome):
