@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, run_columns
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, read_campaign, run_columns
 
 STUDY = Path(__file__).parents[1] / "studies/disturbances"
 spec = importlib.util.spec_from_file_location(
@@ -86,6 +86,19 @@ def test_comparison_with_a_known_answer(folder):
     e0 = [(s + 1) * 1e-4 for s in range(SEEDS)]
     grown = g([1.1 * math.hypot(_chord(0.01), x) for x in e0]) / g(e0)
     assert f"({grown:.3g}×)" in text
+
+
+def test_one_delay_gives_n_t_over_its_seeds(folder):
+    """With a single delay the statement is n̄_t's mean over the seeds: here the errors are
+    exactly 1.1 √(D² + e₀²) at 10 ms, so n̄_t = ((1.21 - 1) (D² + e₀²))/(2 D) per seed."""
+    model = script.loop()
+    rows = [r for r in script.comparison(folder, model) if r["k"] in (0, 10)]
+    text = "\n".join(script.statements(rows, model))
+    assert "every delay studied is inside it, and every run tracked" in text
+    d = _chord(0.010)
+    expected = [0.21 * (d * d + ((s + 1) * 1e-4) ** 2) / (2 * d) for s in range(SEEDS)]
+    assert rows[1]["offsets"] == pytest.approx(dict(enumerate(expected)), rel=1e-9)
+    assert f"n̄_t at 10 ms over 5 seeds: {np.mean(expected):.2g} ± " in text
 
 
 def test_a_run_that_disagrees_with_the_margin_is_said(folder):
@@ -185,3 +198,16 @@ def test_the_shipped_study_meets_the_prediction():
 def test_the_shipped_comparison_is_this_scripts_output(capsys):
     assert script.main([str(SHIPPED)]) == 0
     assert (SHIPPED / "vs_prediction.md").read_text() == capsys.readouterr().out
+
+
+def test_the_more_seeds_study_extends_the_delay_study(capsys):
+    """studies/disturbances/delay_seeds: 60 seeds at 0 and 20 ms, the first 20 the delay
+    study's own runs (same keys, same numbers), and its vs_prediction.md the script's output."""
+    more = STUDY / "delay_seeds"
+    rows = {r["run_key"]: r for r in read_campaign(more / CAMPAIGN_FILE, columns=None)}
+    shipped = [r for r in read_campaign(SHIPPED / CAMPAIGN_FILE, columns=None)
+               if r[script.DELAY] in (0, 20, "0", "20")]  # fmt: skip
+    assert len(shipped) == 40 and len(rows) == 120
+    assert all(rows[r["run_key"]]["rms_e_steady"] == r["rms_e_steady"] for r in shipped)
+    assert script.main([str(more)]) == 0
+    assert (more / "vs_prediction.md").read_text() == capsys.readouterr().out

@@ -121,6 +121,7 @@ def _payload_outcome(row: dict) -> str | None:
         ("laws", "laws/campaign.yaml", 9 * 4 * 20, None),  # scenarios x laws x seeds
         ("disturbances/encoders", "disturbances/encoders.yaml", 9 * 20, None),  # resolutions
         ("disturbances/delay", "disturbances/delay.yaml", 16 * 20, _delay_outcome),
+        ("disturbances/delay_seeds", "disturbances/delay_seeds.yaml", 2 * 60, _delay_outcome),
         ("disturbances/base_attitude", "disturbances/base_attitude.yaml", 5 * 20, None),
         ("disturbances/base_rate", "disturbances/base_rate.yaml", 4 * 20, None),
         ("disturbances/payload", "disturbances/payload.yaml", 11 * 2 * 20, _payload_outcome),

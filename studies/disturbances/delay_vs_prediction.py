@@ -133,12 +133,14 @@ def statements(rows: list[dict], model: dict) -> list[str]:
             f"singularity: the loop stops tracking between {1e3 * ok[-1]['delay']:g} and "
             f"{1e3 * failed[0]['delay']:g} ms"
             if agree and ok and failed
+            else "every delay studied is inside it, and every run tracked"
+            if agree and not failed
             else "the runs do not all agree with it (see the table)"
         )
     ]
     by_k = {r["k"]: r for r in rows}
-    if 0 in by_k and by_k[0]["errors"]:
-        last = max((r for r in ok if r["delay"] <= 0.010 + 1e-12), key=lambda r: r["k"])
+    last = max((r for r in ok if r["delay"] <= 0.010 + 1e-12), key=lambda r: r["k"], default=None)
+    if 0 in by_k and by_k[0]["errors"] and last and last["k"] > 0:
         g0, g1 = geometric_interval(by_k[0]["errors"])[0], geometric_interval(last["errors"])[0]
         out.append(
             f"- from 0 to {1e3 * last['delay']:g} ms the steady error grows from {g0:.3g} m to "
@@ -157,7 +159,15 @@ def statements(rows: list[dict], model: dict) -> list[str]:
         )
     early = [r for r in compared if r["delay"] <= STEADY_NOISE + 1e-12]  # the noise as at k = 0
     seeds = set.intersection(*(set(r["offsets"]) for r in early)) if early else set()
-    if len(seeds) >= 2:
+    if len(seeds) >= 2 and len(early) == 1:  # one delay: n̄_t alone, over many seeds
+        per_seed = describe([early[0]["offsets"][s] for s in seeds])
+        out.append(
+            f"- n̄_t at {1e3 * early[0]['delay']:g} ms over {per_seed['count']} seeds: "
+            f"{per_seed['mean']:.2g} ± {per_seed['sem']:.2g} m (± s.e.; the seeds spread by "
+            f"{per_seed['std']:.2g} m), {abs(per_seed['mean']) / per_seed['sem']:.2g} standard "
+            "errors from 0"
+        )
+    elif len(seeds) >= 2:
         spread = max(np.ptp([r["offsets"][s] for r in early]) for s in seeds)
         per_seed = describe([np.mean([r["offsets"][s] for r in early]) for s in seeds])
         out.append(
