@@ -226,8 +226,9 @@ def main(argv=None) -> int:
         study = study_of(args.study)
     except ValueError as error:
         parser.error(str(error))
-    rows = comparison(args.study, study, loop())
-    print(markdown(study, rows, loop()), end="")
+    model = loop()
+    rows = comparison(args.study, study, model)
+    print(markdown(study, rows, model), end="")
     if args.figure:
         plot(study, rows, args.figure)
     return 0
