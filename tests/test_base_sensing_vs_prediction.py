@@ -127,7 +127,8 @@ def test_the_shipped_studies_meet_the_prediction(study, size):
     predicted has a 95 % interval containing 1, family-wise over these levels (Bonferroni)."""
     folder = STUDY / study
     name = script.study_of(folder)
-    rows = script.comparison(folder, name, script.loop())
+    model = script.loop()
+    rows = script.comparison(folder, name, model)
     assert sum(r["runs"] for r in rows) == size
     exact = script.geometric_interval(rows[0]["errors"])[0]
     strong = [r for r in rows if r["noise"] >= exact]
@@ -139,4 +140,4 @@ def test_the_shipped_studies_meet_the_prediction(study, size):
     for r in strong:
         _, low, high = script.geometric_interval(r["ratios"], confidence=1 - 0.05 / len(strong))
         assert low <= 1.0 <= high, r["level"]
-    assert (folder / "vs_prediction.md").read_text() == script.markdown(name, rows, script.loop())
+    assert (folder / "vs_prediction.md").read_text() == script.markdown(name, rows, model)
