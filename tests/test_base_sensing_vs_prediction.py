@@ -2,21 +2,17 @@
 sampled loop's linear model, on campaign files built here with a known answer (errors exactly
 the prediction times chosen factors), its noise gains against their continuous-time limits."""
 
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, run_columns
 
 STUDY = Path(__file__).parents[1] / "studies/disturbances"
-spec = importlib.util.spec_from_file_location(
-    "base_sensing_vs_prediction", STUDY / "base_sensing_vs_prediction.py"
-)
-script = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(script)
+script = load_script("studies/disturbances/base_sensing_vs_prediction.py")
 
 SEEDS = 4
 SPREAD = [0.9, 1.1, 1.0, 1.0]  # geometric mean 0.9975, its 95 % interval 0.87-1.15

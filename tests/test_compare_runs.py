@@ -5,20 +5,16 @@ found; a column only the newer folder has is listed, not compared."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from ffsat_drake import run as R
 
-_SPEC = importlib.util.spec_from_file_location(
-    "compare_runs", Path(__file__).parents[1] / "benchmarks" / "compare_runs.py"
-)
-compare_runs = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(compare_runs)
+compare_runs = load_script("benchmarks/compare_runs.py")
 
 
 @pytest.fixture(scope="module")

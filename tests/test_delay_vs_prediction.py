@@ -3,21 +3,17 @@ prediction, on a campaign file built here with a known answer (errors exactly âˆ
 times a chosen factor, the runs past the margin failed), and on the shipped study itself."""
 
 import dataclasses
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, read_campaign, run_columns
 
 STUDY = Path(__file__).parents[1] / "studies/disturbances"
-spec = importlib.util.spec_from_file_location(
-    "delay_vs_prediction", STUDY / "delay_vs_prediction.py"
-)
-script = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(script)
+script = load_script("studies/disturbances/delay_vs_prediction.py")
 
 R, W, H = 0.5, 0.03 * math.pi, 1e-3  # scenario 61's circle and period (models/, scenarios.yaml)
 SEEDS = 5

@@ -2,19 +2,16 @@
 scenarios 4, 1, 5 and 2, on campaign files built here with a known answer (seeded log-normal errors
 whose geometric means are chosen): the ratios, their intervals and where they match."""
 
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, run_columns
 
-SCRIPT = Path(__file__).parents[1] / "studies/disturbances/encoders_vs_table1.py"
-spec = importlib.util.spec_from_file_location("encoders_vs_table1", SCRIPT)
-script = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(script)
+script = load_script("studies/disturbances/encoders_vs_table1.py")
 
 SEEDS = 20
 SPREAD = 0.1  # σ of log(error) within a point: ratios of 2 are far outside their intervals
@@ -119,7 +116,7 @@ def test_command_line(folders, capsys, tmp_path):
 def test_the_shipped_comparison_is_what_the_script_prints(capsys):
     """studies/disturbances/encoders/vs_table1.md (the README's table) is this script's output
     on the shipped encoder study and laws' comparison."""
-    studies = SCRIPT.parents[1]
+    studies = Path(__file__).parents[1] / "studies"
     encoders = studies / "disturbances" / "encoders"
     assert script.main([str(encoders), str(studies / "laws")]) == 0
     assert capsys.readouterr().out == (encoders / "vs_table1.md").read_text()

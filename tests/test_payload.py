@@ -14,6 +14,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+from scripts import load_script
 
 from ffsat_drake.builders import make_robot_plant, model_context
 from ffsat_drake.campaigns.plan import run_key
@@ -213,9 +214,6 @@ def test_acceleration_gain_is_what_the_plant_does_with_the_controllers_command(p
     whose task accelerations in Drake's forward dynamics of the true plant (payload attached)
     differ by Γ Δv; Γ = I for a known payload. And the payload study's prediction: Γ's smallest
     eigenvalue falls from 1 and turns negative between 7 and 10.5 kg (20-30 % of the base)."""
-    import importlib.util
-    from pathlib import Path
-
     from ffsat_drake.builders import apply_payload, make_controller
     from ffsat_drake.gjm import GeneralizedJacobian
 
@@ -249,10 +247,6 @@ def test_acceleration_gain_is_what_the_plant_does_with_the_controllers_command(p
             np.testing.assert_allclose(gamma, np.eye(3), atol=1e-9)
         else:
             assert np.linalg.eigvals(gamma).real.min() < 0.1  # the heavier tip barely moves
-    spec = importlib.util.spec_from_file_location(
-        "predict_payload", Path(__file__).parents[1] / "studies/disturbances/predict_payload.py"
-    )
-    predict = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(predict)
+    predict = load_script("studies/disturbances/predict_payload.py")
     stable = {p["mass"]: p["stable"] for p in predict.predictions([0.0, 7.0, 10.5])}
     assert stable == {0.0: True, 7.0: True, 10.5: False}
