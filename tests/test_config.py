@@ -12,6 +12,7 @@ import pickle
 import re
 import textwrap
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,10 +24,14 @@ from ffsat_drake import config
 from ffsat_drake.config import (
     COMPENSATIONS,
     MOVED_KEYS,
+    ROBOTS,
     SEED_BASE,
+    BaseNoise,
     CircleTrajectory,
     ConfigError,
+    Encoder,
     EndEffector,
+    GaussianNoise,
     IoDecoupling,
     Kalman,
     LowPass,
@@ -558,6 +563,35 @@ def test_plain_data_round_trips(paper, compensation):
     assert back == s and scenario_to_dict(back) == data
     assert type(back.compensation) is type(compensation)
     assert back != paper[6]
+
+
+def _every_shipped_scenario():
+    from ffsat_drake.campaigns.plan import load_campaign, plan
+
+    top = Path(__file__).parents[1]
+    for robot in ROBOTS:
+        yield from load_scenarios(None, robot=robot).values()
+    for path in ("examples/own_robot/own_robot.yaml", "studies/disturbances/scenarios.yaml"):
+        yield from load_scenarios(top / path).values()
+    for path in sorted(top.glob("studies/**/*.yaml")):
+        if path.name != "scenarios.yaml":
+            yield from (run.scenario for run in plan(load_campaign(path)))
+
+
+def test_plain_data_is_drakes_yaml_form(paper):
+    """scenario_to_dict walks the types itself (planning is fast): it gives exactly pydrake's
+    typed YAML round trip, on every scenario the project ships or plans and on every
+    alternative of every part."""
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_data
+
+    extra = [custom_scenario(paper[6], compensation=c) for c in (LowPass(), Kalman())]
+    extra += [replace(paper[4], joint_sensor=Encoder(), base_sensor=BaseNoise(attitude=1e-5))]
+    extra += [replace(paper[4], joint_sensor=GaussianNoise(sigma_q=1e-3))]
+    count = 0
+    for s in [*_every_shipped_scenario(), *extra]:
+        assert scenario_to_dict(s) == yaml_load_data(yaml_dump_typed(s))
+        count += 1
+    assert count > 2000
 
 
 @pytest.mark.parametrize("compensation", [NoCompensation(), LowPass(cutoff=300.0)])

@@ -1,11 +1,15 @@
 """What every configuration dataclass shares: a numeric field with its bound and unit
-(:func:`_number`) and the coercion of loaded values to the declared types (:class:`_Normalised`).
+(:func:`_number`), the coercion of loaded values to the declared types (:class:`_Normalised`)
+and their plain data (:func:`plain_data`).
 """
 
 import dataclasses
+import functools
+import typing
 from dataclasses import field
 
 import numpy as np
+from pydrake.systems.analysis import SimulatorConfig
 
 from ffsat_drake.util import is_real
 
@@ -52,3 +56,49 @@ def _normalise(obj) -> None:
 class _Normalised:
     def __post_init__(self):
         _normalise(self)
+
+
+@functools.cache
+def _form(kind) -> tuple:
+    """What :func:`plain_data` needs of a declared type, worked out once per type."""
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if origin is typing.Union:
+        return ("union", args[0])
+    if origin is list:
+        return ("list", args[0])
+    if origin is dict:
+        return ("dict", args[1])
+    return ("float",) if kind is float else ("other",)
+
+
+@functools.cache
+def _field_types(cls) -> tuple[tuple[str, object], ...]:
+    return tuple((f.name, f.type) for f in dataclasses.fields(cls))
+
+
+def plain_data(value, kind):
+    """``value`` of the declared type ``kind`` (a dataclass, a Union of them, a field's type) as
+    plain data in pydrake's ``yaml_dump_typed`` form: every field, an alternative other than a
+    Union's first tagged under ``_tag`` (``tests/test_config.py`` checks the two agree on every
+    shipped scenario)."""
+    form = _form(kind)
+    if form[0] == "union":
+        data = plain_data(value, type(value))
+        if type(value) is not form[1] and isinstance(data, dict):
+            data["_tag"] = f"!{type(value).__name__}"
+        return data
+    if dataclasses.is_dataclass(value):
+        return {name: plain_data(getattr(value, name), t) for name, t in _field_types(type(value))}
+    if isinstance(value, SimulatorConfig):
+        return {f.name: getattr(value, f.name) for f in SimulatorConfig.__fields__}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if form[0] == "list" and isinstance(value, list | tuple):
+        return [plain_data(x, form[1]) for x in value]
+    if form[0] == "dict" and isinstance(value, dict):
+        return {k: plain_data(v, form[1]) for k, v in value.items()}
+    if form[0] == "float" and isinstance(value, int | float | np.floating | np.integer):
+        return float(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -8,12 +8,12 @@ validator (``config.checks``) reads them, so a new field is checked by declaring
 
 import copy
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
 from ffsat_drake.config.controllers import (
@@ -21,7 +21,7 @@ from ffsat_drake.config.controllers import (
     Controller,
     IoDecoupling,
 )
-from ffsat_drake.config.fields import _Normalised, _number
+from ffsat_drake.config.fields import _Normalised, _number, plain_data
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
@@ -401,20 +401,18 @@ class Scenario(_Normalised):
         self.__dict__.update(state)
 
 
+@functools.cache
 def neutral_fields() -> dict[str, object]:
     """The Scenario fields added after campaigns existed, by dotted path (``"torque_limit"``;
     ``"controller.ki"``: a field of an alternative) -> the plain data (``scenario_to_dict``'s
     form) at which the field changes nothing, its feature off. A field declares it with the
-    metadata ``"neutral"`` (``"default"``: its default value)."""
+    metadata ``"neutral"`` (``"default"``: its default value). Computed once: the caller must
+    not change the mapping."""
     found = {}
     for f in dataclasses.fields(Scenario):
         if "neutral" in f.metadata:
             value = f.metadata["neutral"]
-            found[f.name] = (
-                yaml_load_data(yaml_dump_typed(f.default_factory()))
-                if (value == "default")
-                else value
-            )
+            found[f.name] = plain_data(f.default_factory(), f.type) if value == "default" else value
         for kind in typing.get_args(f.type) or (f.type,):
             for g in dataclasses.fields(kind) if dataclasses.is_dataclass(kind) else ():
                 if "neutral" in g.metadata:
@@ -422,11 +420,12 @@ def neutral_fields() -> dict[str, object]:
     return found
 
 
-def without_neutral(data: dict) -> dict:
+def without_neutral(data: dict, *, copy_data: bool = True) -> dict:
     """A scenario's plain data without the fields that hold their neutral value
     (:func:`neutral_fields`): ``campaigns.plan.run_key`` hashes this, so a campaign begun before
-    a field existed still resumes."""
-    data = copy.deepcopy(data)
+    a field existed still resumes. ``copy_data=False`` removes them from ``data`` itself (a
+    caller's own fresh copy)."""
+    data = copy.deepcopy(data) if copy_data else data
     for path, value in neutral_fields().items():
         *parents, name = path.split(".")
         holder = data
@@ -441,8 +440,10 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     """The scenario as plain data (dicts, lists, str, int, float, bool): JSON- and YAML-ready,
     every field included, an alternative other than a Union's first marked by its tag under the
     key ``_tag`` (pydrake's raw YAML form, e.g. ``{"_tag": "!LowPass", "cutoff": 200.0}``).
-    ``config.files.scenario_from_dict`` inverts it exactly."""
-    return yaml_load_data(yaml_dump_typed(scenario))
+    ``config.files.scenario_from_dict`` inverts it exactly. A direct walk over the types (the
+    same data as ``yaml_load_data(yaml_dump_typed(scenario))`` at a hundredth of the cost:
+    planning a campaign computes it for every run)."""
+    return plain_data(scenario, Scenario)
 
 
 def with_trajectory(
