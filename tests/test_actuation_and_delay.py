@@ -13,6 +13,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from ffsat_drake.campaigns.plan import run_key
 from ffsat_drake.config import ConfigError, scenario_to_dict, validate
 from ffsat_drake.control import SingularityError, delay_margin
+from ffsat_drake.model_files import model_digest
 from ffsat_drake.simulation import build_diagram, make_simulator, simulate
 
 
@@ -155,6 +156,7 @@ def test_off_leaves_the_run_key(paper):
     for name in ("base_sensor", "payload", "model_error"):
         data.pop(name)
     data["controller"].pop("ki")
+    data["robot"]["model_file"] = f"sha256:{model_digest(None)}"  # its bytes (test_model_files)
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     assert run_key(s) == hashlib.sha256(text.encode()).hexdigest()[:16]
     assert run_key(dataclasses.replace(s, torque_limit=1.0)) != run_key(s)

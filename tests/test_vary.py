@@ -9,13 +9,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import load_script
 from sweep_helpers import read_rows as _rows
 from sweep_helpers import run_sweep as _main
 
 from ffsat_drake import sweep as W
 from ffsat_drake.analysis.metrics import METRICS
 from ffsat_drake.campaigns import plan as P
-from ffsat_drake.campaigns.plan import Campaign, load_campaign, parse_vary, plan, run_key
+from ffsat_drake.campaigns.plan import Campaign, load_campaign, parse_vary, plan
 from ffsat_drake.campaigns.report import (
     STATISTICS_COLUMNS,
     VARY_METRICS,
@@ -46,10 +47,12 @@ replace = dataclasses.replace
 
 def test_the_run_key_of_a_campaign_without_vary_is_unchanged():
     """A campaign begun before --vary existed must resume: these are the keys the code before
-    this change (commit ac4aedd) computed, hard-coded."""
-    assert run_key(Scenario()) == "6046544b066bb1e3"  # the key before this change
+    that change (commit ac4aedd) computed, hard-coded; since run keys hash the model's bytes,
+    studies/migrate_run_keys.py recognises them (its legacy_run_key) and rekeys the rows."""
+    legacy_run_key = load_script("studies/migrate_run_keys.py").legacy_run_key
+    assert legacy_run_key(Scenario()) == "6046544b066bb1e3"  # the key before --vary
     (run,) = plan(Campaign(scenarios=[4], seeds=1))
-    assert run.key == "369c987333375340"  # the key before this change
+    assert legacy_run_key(run.scenario) == "369c987333375340"  # the key before --vary
     assert run.group == (4, "io_decoupling", 1.0, "10.0", "50.0") and run.varied == ()
     # A varied neutral value (no delay) is the very run of the plain campaign: they share it.
     (same, delayed) = plan(Campaign(scenarios=[4], seeds=1, vary={"measurement_delay": [0, 1]}))

@@ -12,8 +12,8 @@ else the scenario's own seed (the paper's 1000 + id, so k = 0 is exactly the run
 ``python -m ffsat_drake.run``, and scenarios 0-999 never share a seed).
 
 A run is identified by :func:`run_key`, a hash of its full configuration (every Scenario field
-but the description: noise, seed, gains, duration, integrator, …), so running the same campaign
-again resumes it and a changed configuration is a new run.
+but the description: noise, seed, gains, duration, integrator, …) and of its model's bytes, so
+running the same campaign again resumes it and a changed configuration or model is a new run.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from ffsat_drake.config import (
     with_paths,
     without_neutral,
 )
+from ffsat_drake.model_files import model_digest
 from ffsat_drake.util import is_finite, is_integer, is_real
 
 SEED_STRIDE = 1000
@@ -217,11 +218,15 @@ def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
 
 def run_key(scenario: Scenario) -> str:
     """The identity of a run: a hash of its full configuration (every field but the
-    description, which is only a label). A field added to ``Scenario`` later is left out while
-    it holds its neutral value (``config.without_neutral``: its feature is off), so a campaign
-    begun before it still resumes."""
-    data = without_neutral(scenario_to_dict(scenario))
+    description, which is only a label) and of its model's content: ``robot.model_file``
+    stands there as the digest of the bytes of the model file and of every file it pulls in
+    (``model_files.model_digest``), so editing the model or a mesh makes a new run and moving
+    it does not. A field added to ``Scenario`` later is left out while it holds its neutral
+    value (``config.without_neutral``: its feature is off), so a campaign begun before it
+    still resumes."""
+    data = without_neutral(scenario_to_dict(scenario), copy_data=False)
     data.pop("description", None)
+    data["robot"]["model_file"] = f"sha256:{model_digest(scenario.robot.model_file)}"
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
