@@ -387,3 +387,13 @@ class JointPdController(_GjmController):
         q_d = self._path.value(t)[:, 0]
         qd_d = self._path_rate.value(t)[:, 0]
         return self._kp * (q_d - x[self._q_r]) + self._kd * (qd_d - self._B.T @ v)
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "GjmRmrcController",
+    "GjmTransposeController",
+    "JointPdController",
+    "resolve_joint_path",
+    "damped_pseudo_inverse",
+]

@@ -111,3 +111,10 @@ def manipulability(J_star: np.ndarray) -> tuple[float, float]:
     and the smallest singular value of J* (m x n, n >= m)."""
     s = np.linalg.svd(J_star, compute_uv=False)
     return float(np.prod(s)), float(s[-1])
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "GeneralizedJacobian",
+    "manipulability",
+]

@@ -453,3 +453,11 @@ class _Workspace:
         clone.result[:] = self.result
         clone.G[:] = self.G
         return clone
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "InputOutputDecouplingController",
+    "MODES",
+    "NULL_SPACE_MODES",
+]

@@ -296,3 +296,14 @@ def seed_context(diagram: Diagram, context: Context, seed: int) -> None:
     ):
         raise ValueError(f"seed = {seed!r}; must be an integer in [0, {MAX_SEED}]")
     diagram.SetRandomContext(context, RandomGenerator(int(seed)))
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "RandomNoise",
+    "make_measurement_noise",
+    "make_torque_noise",
+    "seed_context",
+    "MAX_SEED",
+    "DISTRIBUTIONS",
+]

@@ -43,3 +43,13 @@ def matching_results(path: Path, scenario: Scenario) -> dict | None:
     except (OSError, ValueError, KeyError):
         return None
     return results if recorded == scenario_to_dict(scenario) else None
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "save_results",
+    "load_results",
+    "meta",
+    "scenario_of",
+    "matching_results",
+]

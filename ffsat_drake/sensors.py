@@ -248,3 +248,11 @@ class BaseSensor(Diagram):
         builder.ExportOutput(errors.GetOutputPort("noise"), "noise")
         builder.BuildInto(self)
         self.set_name("base_sensor")
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "JointEncoders",
+    "BaseSensor",
+    "VELOCITY_SOURCES",
+]

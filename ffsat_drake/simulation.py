@@ -462,3 +462,14 @@ def _meta(scenario: Scenario, wall_time: float) -> dict:
             "python": platform.python_version(),
         },
     }
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "ScenarioDiagram",
+    "build_diagram",
+    "make_simulator",
+    "check_scenario",
+    "simulate",
+    "run_one",
+]

@@ -271,3 +271,15 @@ def check_reachable(
             f"{np.round(y_d[worst], 3).tolist()} m), beyond its reach {reach:.3f} m minus the "
             f"margin {margin:.3f} m"
         )
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "DesiredTrajectorySource",
+    "CircleTrajectorySource",
+    "OrientationTrajectorySource",
+    "UnreachableTrajectoryError",
+    "circle_basis",
+    "arm_reach",
+    "check_reachable",
+]

@@ -370,3 +370,17 @@ def campaign_yaml(campaign: Campaign) -> str:
     return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
         yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     )
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "Campaign",
+    "Run",
+    "load_campaign",
+    "plan",
+    "seed_of",
+    "run_key",
+    "parse_vary",
+    "varied_paths",
+    "campaign_yaml",
+]

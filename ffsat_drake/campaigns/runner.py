@@ -141,3 +141,9 @@ def run_campaign(
         "wall_time": time.perf_counter() - start,
         **written,
     }
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "run_campaign",
+]

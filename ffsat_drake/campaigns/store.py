@@ -169,3 +169,11 @@ def latest_rows(runs: Sequence[Run], rows: Iterable[dict]) -> dict[str, dict]:
         if row["run_key"] in planned:
             latest[row["run_key"]] = row
     return latest
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "read_campaign",
+    "latest_rows",
+    "CampaignWriter",
+]
