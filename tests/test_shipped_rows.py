@@ -1,0 +1,37 @@
+"""The shipped studies' numbers are this code's: one row of the laws comparison and one of a
+disturbance study, simulated again at their full duration, give every metric of the shipped row
+exactly (bit for bit: the CSV stores floats as their repr), but the timings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ffsat_drake.analysis.metrics import METRICS, TIMING_METRICS
+from ffsat_drake.campaigns.executors import evaluate
+from ffsat_drake.campaigns.plan import load_campaign, plan
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
+
+STUDIES = Path(__file__).parents[1] / "studies"
+
+
+@pytest.mark.slow  # 100 s simulated each
+@pytest.mark.parametrize(
+    "campaign_file, folder, match",
+    [  # the paper's law without noise; a 10 ms delay under Table 1's scenario 5 noise
+        ("laws/campaign.yaml", "laws", {"scenario": 0, "seed": 14000, "law": "io_decoupling"}),
+        ("disturbances/delay.yaml", "disturbances/delay",
+         {"scenario": 61, "seed": 16061, "measurement_delay": "10"}),
+    ],
+)  # fmt: skip
+def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
+    rows = read_campaign(STUDIES / folder / CAMPAIGN_FILE, columns=None)
+    (row,) = [r for r in rows if all(r[k] == v for k, v in match.items())]
+    assert row["status"] == "ok"
+    (run,) = [r for r in plan(load_campaign(STUDIES / campaign_file)) if r.key == row["run_key"]]
+    report = evaluate(run.scenario, run.scenario.seed)
+    assert report["status"] == "ok", report["error"]
+    for metric in METRICS:
+        if metric not in TIMING_METRICS:
+            assert report["metrics"][metric] == row[metric], metric
