@@ -11,7 +11,7 @@ model errors (:func:`scale_mass_properties`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -107,13 +107,18 @@ def add_satellite(
     model_file: str | Path | None = None,
     base_body: str = BASE_BODY,
     frames: Sequence[str] = (END_EFFECTOR_FRAME,),
+    before_finalize: Callable[[MultibodyPlant], object] | None = None,
 ):
     """Adds the finalised, checked robot plant (:func:`check_robot`) and a SceneGraph (so
     visualisers can attach) to ``builder``; returns ``(plant, scene_graph)``. ``time_step = 0``
-    is continuous time. ``model_file`` None or "" is the paper's model."""
+    is continuous time. ``model_file`` None or "" is the paper's model. ``before_finalize``, if
+    given, is called with the loaded plant before ``Finalize()`` to add to it (e.g.
+    ``actuators.add_reaction_wheels``)."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     plant.set_name("plant")
     _load_model(plant, model_file, frames)
+    if before_finalize is not None:
+        before_finalize(plant)
     plant.Finalize()
     check_robot(plant, base_body=base_body, model_file=model_file)
     return plant, scene_graph
@@ -125,11 +130,14 @@ def make_satellite_plant(
     model_file: str | Path | None = None,
     base_body: str = BASE_BODY,
     frames: Sequence[str] = (END_EFFECTOR_FRAME,),
+    before_finalize: Callable[[MultibodyPlant], object] | None = None,
 ) -> MultibodyPlant:
     """A standalone finalised, checked robot plant (no SceneGraph), e.g. a controller's
-    internal model."""
+    internal model; ``before_finalize`` as in :func:`add_satellite`."""
     plant = MultibodyPlant(time_step)
     _load_model(plant, model_file, frames)
+    if before_finalize is not None:
+        before_finalize(plant)
     plant.Finalize()
     check_robot(plant, base_body=base_body, model_file=model_file)
     return plant

@@ -16,6 +16,7 @@ PACKAGE = Path(ffsat_drake.__file__).parent
 LAYERS = {
     "ffsat_drake.util": 0,
     "ffsat_drake.plant": 1,
+    "ffsat_drake.actuators": 1,
     "ffsat_drake.tasks": 1,
     "ffsat_drake.decoupling_law": 1,
     "ffsat_drake.gjm": 1,
