@@ -1,14 +1,18 @@
 """Actuators on the base that make the free-floating satellite free-flying: reaction wheels
-(spinning discs inside the plant, with their torque and speed limits).
+(spinning discs inside the plant, with their torque and speed limits) and thrusters (forces on
+the base through the plant's applied spatial force input, their allocation and their
+propellant).
 
 Nothing here is on by default: a plant has wheels only when :func:`add_reaction_wheels` is
-passed to ``plant.add_satellite``/``plant.make_satellite_plant`` (``before_finalize``).
+passed to ``plant.add_satellite``/``plant.make_satellite_plant`` (``before_finalize``), and a
+diagram has thrusters only when a :class:`Thrusters` system is wired to the plant.
 
 The wheels are bodies of the plant on revolute joints in the base, so Drake's dynamics carry
 the gyroscopic coupling and the wheels' momentum; nothing here writes their equations. Wheel
 settings are the issue's ``reaction_wheels: {axes, inertia, max_torque, max_speed}``: ``axes``
 and ``inertia`` go to :func:`add_reaction_wheels`, ``max_torque`` and ``max_speed`` to
-:class:`WheelLimits`.
+:class:`WheelLimits`. Thruster settings (``thrusters: {positions, directions, max_force}``) go
+to :class:`Thrusters`, :func:`thrust_matrix` and :func:`allocate_thrust`.
 """
 
 from __future__ import annotations
@@ -16,8 +20,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant, Propeller, PropellerInfo
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
     Joint,
@@ -26,9 +30,11 @@ from pydrake.multibody.tree import (
     SpatialInertia,
     UnitInertia,
 )
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Saturation
+from scipy.optimize import lsq_linear, nnls
 
-from ffsat_drake.plant import BASE_BODY
+from ffsat_drake.plant import BASE_BODY, check_plant
 from ffsat_drake.util import is_finite, is_integer
 
 #: The model instance that holds the wheels (its own actuation input and state output ports).
@@ -39,6 +45,10 @@ DEFAULT_WHEEL_MASS = 2.0
 """Each wheel's mass [kg]. A uniform thin disc of 2 kg with the issue's axial inertia
 0.05 kg m² has the radius √(2 I / m) = 0.22 m: it fits in the paper's 0.5 m cube."""
 
+G0 = 9.80665
+"""Standard gravity [m/s²], the g0 of the specific impulse."""
+HYDRAZINE_ISP = 220.0
+"""Specific impulse [s] of a hydrazine monopropellant thruster (typical 220-230 s)."""
 _UNIT_TOLERANCE = 1e-6
 
 
@@ -199,3 +209,169 @@ class WheelLimits(LeafSystem):
     def _calc_at_limit(self, context, output: BasicVector) -> None:
         command, torque = self._limited(context)
         output.SetFromVector((torque != command).astype(float))
+
+
+# --- Thrusters -------------------------------------------------------------------------------
+
+
+def thrust_matrix(
+    *, positions: Sequence[Sequence[float]], directions: Sequence[Sequence[float]]
+) -> np.ndarray:
+    """The 6 x n map A from the thrusters' forces f (n, each ≥ 0) to the wrench they apply to
+    the base about its origin Bo, in the base frame B, in Drake's order [torque; force]: column
+    i is [p_i × d_i; d_i] for thruster i at p_i (``positions``, B) pushing the base along the
+    unit vector d_i (``directions``, B)."""
+    p = np.asarray(positions, dtype=float) if _is_numeric(positions) else None
+    d = _unit_vectors("directions", directions)
+    if p is None or p.shape != d.shape or not np.all(np.isfinite(p)):
+        raise ValueError(
+            f"positions = {positions!r}; expected {len(d)} finite 3-vectors, one per direction"
+        )
+    return np.vstack([np.cross(p, d).T, d.T])
+
+
+def wrench_deficiency(A: np.ndarray) -> str | None:
+    """None if the thrusters of ``A`` (:func:`thrust_matrix`) can produce every wrench with
+    non-negative forces (their columns positively span R⁶), else one line saying why not.
+
+    The columns positively span R⁶ if and only if they have rank 6 and each column's negative
+    is a non-negative combination of the columns (then the cone holds a whole basis and its
+    negatives)."""
+    rank = np.linalg.matrix_rank(A)
+    if rank < 6:
+        return f"the thrusters span only {rank} of the 6 wrench directions (rank {rank} < 6)"
+    for i, column in enumerate(A.T):
+        _, residual = nnls(A, -column)
+        if residual > 1e-9 * np.linalg.norm(column):
+            return (
+                f"the thrusters cannot produce the wrench -A[:, {i}] = "
+                f"{np.round(-column, 6).tolist()} (the opposite of thruster {i}'s): forces "
+                "act one way only"
+            )
+    return None
+
+
+def allocate_thrust(
+    wrench: Sequence[float],
+    *,
+    positions: Sequence[Sequence[float]],
+    directions: Sequence[Sequence[float]],
+    max_force: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The thrusters' forces f ∈ [0, ``max_force``]ⁿ [N] closest to the desired base
+    ``wrench`` (6: [torque; force] about the base origin, in the base frame) in least squares,
+    and the wrench A f they achieve (equal to ``wrench`` when it is reachable).
+
+    Bounded least squares (SciPy's ``lsq_linear``, BVLS): with only f ≥ 0 (``nnls``) a force
+    could exceed ``max_force``, which :class:`Thrusters` would clip, and the wrench returned
+    would not be the one applied. Among many exact solutions (redundant thrusters) it returns
+    one, not the fuel-optimal one."""
+    A = thrust_matrix(positions=positions, directions=directions)
+    w = np.asarray(wrench, dtype=float) if _is_numeric(wrench) else None
+    if w is None or w.shape != (6,) or not np.all(np.isfinite(w)):
+        raise ValueError(f"wrench = {wrench!r}; expected 6 finite numbers [torque; force]")
+    f_max = _positive("max_force", max_force)
+    f = lsq_linear(A, w, bounds=(0.0, f_max), method="bvls", tol=1e-14).x
+    f = np.clip(f, 0.0, f_max)  # exactly within the bounds
+    return f, A @ f
+
+
+class Thrusters(Diagram):
+    """Thrusters fixed to the base, as forces on it through the plant's applied spatial force
+    input: Drake's ``Propeller`` (one per thruster, thrust along the +z of its frame P placed
+    at the thruster with z along its force; no moment) behind a ``Saturation`` to
+    [0, ``max_force``] (a thruster pushes one way only).
+
+    .. pydrake_system::
+
+        name: Thrusters
+        input_ports:
+        - thrust_command
+        - body_poses
+        output_ports:
+        - spatial_forces
+        - thrust
+
+    ``thrust_command`` (n) is each thruster's commanded force [N]; ``thrust`` is the force
+    applied (clipped). Connect ``body_poses`` from ``plant.get_body_poses_output_port()`` and
+    ``spatial_forces`` to ``plant.get_applied_spatial_force_input_port()``. Thruster i sits at
+    ``positions[i]`` and pushes the base along ``directions[i]`` (unit), both in the base frame.
+    Inside (named): ``thrust_limit`` (Saturation), ``propellers`` (Propeller).
+    """
+
+    def __init__(
+        self,
+        plant: MultibodyPlant,
+        *,
+        positions: Sequence[Sequence[float]],
+        directions: Sequence[Sequence[float]],
+        max_force: float,
+        base_body: str = BASE_BODY,
+    ):
+        super().__init__()
+        check_plant(plant)
+        A = thrust_matrix(positions=positions, directions=directions)
+        f_max = _positive("max_force", max_force)
+        n = A.shape[1]
+        if not plant.HasBodyNamed(base_body):
+            raise ValueError(f"base_body = {base_body!r}; the plant has no body of that name")
+        body = plant.GetBodyByName(base_body).index()
+        infos = [
+            PropellerInfo(body, RigidTransform(RotationMatrix.MakeFromOneVector(d, 2), p), 1.0, 0.0)
+            for p, d in zip(np.asarray(positions, dtype=float), A[3:].T, strict=True)
+        ]
+        builder = DiagramBuilder()
+        limit = builder.AddNamedSystem("thrust_limit", Saturation(np.zeros(n), np.full(n, f_max)))
+        propellers = builder.AddNamedSystem("propellers", Propeller(infos))
+        builder.Connect(limit.get_output_port(), propellers.get_command_input_port())
+        builder.ExportInput(limit.get_input_port(), "thrust_command")
+        builder.ExportInput(propellers.get_body_poses_input_port(), "body_poses")
+        builder.ExportOutput(propellers.get_spatial_forces_output_port(), "spatial_forces")
+        builder.ExportOutput(limit.get_output_port(), "thrust")
+        builder.BuildInto(self)
+        self.set_name("thrusters")
+
+
+def propellant_mass(
+    time: Sequence[float], thrust: np.ndarray, *, specific_impulse: float = HYDRAZINE_ISP
+) -> float:
+    """The propellant [kg] the logged ``thrust`` (k x n forces [N] at the k instants ``time``
+    [s]) burns: ∫ Σ|F_i| dt / (Isp g0) (trapezoidal rule) at ``specific_impulse`` Isp [s]
+    (default hydrazine monopropellant, 220 s)."""
+    t = np.asarray(time, dtype=float)
+    F = np.asarray(thrust, dtype=float)
+    if t.ndim != 1 or len(t) < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError(f"time has shape {t.shape}; expected >= 2 increasing finite instants")
+    if F.ndim == 1:
+        F = F[:, None]
+    if F.ndim != 2 or len(F) != len(t) or not np.all(np.isfinite(F)):
+        raise ValueError(
+            f"thrust has shape {F.shape}; expected {len(t)} rows (one per instant) of finite forces"
+        )
+    isp = _positive("specific_impulse", specific_impulse)
+    return float(np.trapezoid(np.abs(F).sum(axis=1), t) / (isp * G0))
+
+
+def _paper_base_thrusters() -> dict:
+    """12 thrusters on the faces of the paper's base, a 0.5 m cube centred on its centre of
+    mass (``models/ffsat_3r.sdf``): for each axis k and sign s, two thrusters on the face
+    -s e_k pushing the base along s e_k, 0.2 m to either side of the face's centre. A pair
+    fired together is a pure force; fired crosswise (one of each opposed pair) a pure torque:
+    x pairs torque about z, y pairs about x, z pairs about y."""
+    h, r = 0.25, 0.2  # half the cube's edge, the thrusters' offset from a face's centre
+    positions, directions = [], []
+    for k in range(3):
+        lever = (k + 1) % 3  # the axis along which the pair is offset
+        for s in (1.0, -1.0):
+            for side in (1.0, -1.0):
+                p, d = np.zeros(3), np.zeros(3)
+                p[k], p[lever], d[k] = -s * h, side * r, s
+                positions.append(p.tolist())
+                directions.append(d.tolist())
+    return {"positions": positions, "directions": directions, "max_force": 2.0}
+
+
+#: The shipped thruster set for the paper's base (:func:`_paper_base_thrusters`), the settings
+#: of :class:`Thrusters` and :func:`allocate_thrust`: positions and directions in the base
+#: frame [m], ``max_force`` 2 N each.
+PAPER_BASE_THRUSTERS = _paper_base_thrusters()

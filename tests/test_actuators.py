@@ -1,15 +1,18 @@
-"""Reaction wheels on the base (ffsat_drake.actuators): the wheels in the plant, the momentum
-they exchange with the rest of the system (checked against Drake's momentum and,
-independently, a closed form), and their limits."""
+"""Reaction wheels and thrusters on the base (ffsat_drake.actuators): the wheels in the plant,
+the momentum they and the thrusters exchange with the rest of the system (checked against
+Drake's momentum and, independently, numpy integrals and closed forms), the limits, the
+allocation and the propellant."""
 
 import functools
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Sine
+from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Sine
+from scipy.integrate import simpson
 
 from ffsat_drake import actuators as A
 from ffsat_drake import plant as P
@@ -233,3 +236,177 @@ def test_wheels_need_an_unfinalised_plant_and_valid_limits():
         A.WheelLimits(num_wheels=3, max_torque=1.0, max_speed=0)
     with pytest.raises(ValueError, match="num_wheels = 0; expected an integer > 0"):
         A.WheelLimits(num_wheels=0, max_torque=1.0, max_speed=1.0)
+
+
+# --- Thrusters -------------------------------------------------------------------------------
+
+SHIPPED = A.PAPER_BASE_THRUSTERS
+SHIPPED_A = A.thrust_matrix(positions=SHIPPED["positions"], directions=SHIPPED["directions"])
+
+
+def _rotation_from_quaternion(w, x, y, z):
+    """R_WB of the unit quaternion (w, x, y, z) (Drake's base_qw..base_qz), in numpy."""
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_thrusters_change_the_momentum_by_the_integral_of_their_wrench():
+    """Drake's momentum about the world origin O at the end minus the start equals ∫ΣF_i dt and
+    ∫Σ p_WTi × F_i dt, computed in numpy from the logged base pose and thrust (Simpson's rule
+    on a 1 ms log of smooth signals: quadrature error ~1e-13). The arm moves meanwhile (its
+    torques are internal). Tolerance 1e-8 N s: the integrator's (RK3, 1e-10)."""
+    builder = DiagramBuilder()
+    plant, _ = P.add_satellite(builder)
+    thrusters = builder.AddSystem(A.Thrusters(plant, **SHIPPED))
+    n = len(SHIPPED["positions"])
+    rng = np.random.default_rng(7)  # commands 1 + 0.5 sin(...) N stay inside [0, 2]: smooth
+    wiggle = builder.AddSystem(Sine(np.full(n, 0.5), rng.uniform(0.5, 3, n), rng.uniform(0, 6, n)))
+    offset = builder.AddSystem(ConstantVectorSource(np.ones(n)))
+    command = builder.AddSystem(Adder(2, n))
+    builder.Connect(wiggle.get_output_port(0), command.get_input_port(0))
+    builder.Connect(offset.get_output_port(), command.get_input_port(1))
+    builder.Connect(command.get_output_port(), thrusters.GetInputPort("thrust_command"))
+    builder.Connect(plant.get_body_poses_output_port(), thrusters.GetInputPort("body_poses"))
+    builder.Connect(
+        thrusters.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+    )
+    arm = builder.AddSystem(Sine([0.3, -0.2, 0.25], [0.7, 1.1, 1.9], [0.5, 1.0, 0.0]))
+    builder.Connect(arm.get_output_port(0), plant.get_actuation_input_port())
+    state = LogVectorOutput(plant.get_state_output_port(), builder, 1e-3)
+    thrust = LogVectorOutput(thrusters.GetOutputPort("thrust"), builder, 1e-3)
+    T = 2.0
+    simulator = _simulate(builder.Build(), T)
+    context = simulator.get_context()
+    t, x = state.FindLog(context).sample_times(), state.FindLog(context).data().T
+    f = thrust.FindLog(context).data().T
+    assert t[0] == 0 and t[-1] == pytest.approx(T) and len(t) == 2001
+
+    d_B, p_B = np.asarray(SHIPPED["directions"]), np.asarray(SHIPPED["positions"])
+    force, moment = np.zeros((len(t), 3)), np.zeros((len(t), 3))
+    for k, (xk, fk) in enumerate(zip(x, f, strict=True)):
+        R = _rotation_from_quaternion(*xk[:4])
+        F_W = (R @ d_B.T * fk).T  # each thruster's force, world
+        p_W = xk[4:7] + (R @ p_B.T).T  # each thruster's point, world
+        force[k], moment[k] = F_W.sum(axis=0), np.cross(p_W, F_W).sum(axis=0)
+    impulse = simpson(np.hstack([moment, force]), x=t, axis=0)
+
+    plant_context = plant.CreateDefaultContext()
+
+    def momentum(xk):
+        plant.SetPositionsAndVelocities(plant_context, xk)
+        L = plant.CalcSpatialMomentumInWorldAboutPoint(plant_context, np.zeros(3))
+        return np.concatenate([L.rotational(), L.translational()])
+
+    change = momentum(x[-1]) - momentum(x[0])
+    assert np.linalg.norm(change[3:]) > 1.0 and np.linalg.norm(change[:3]) > 0.1
+    assert np.degrees(2 * np.arccos(min(1.0, abs(x[-1, 0])))) > 10  # the base turned
+    np.testing.assert_allclose(change, impulse, rtol=0, atol=1e-8)
+
+
+def test_thrusters_push_one_way_up_to_their_max_force():
+    plant = P.make_satellite_plant()
+    thrusters = A.Thrusters(
+        plant, positions=[[0, 0, 0.25]] * 3, directions=[[0, 0, -1]] * 3, max_force=2.0
+    )
+    context = thrusters.CreateDefaultContext()
+    thrusters.GetInputPort("thrust_command").FixValue(context, [-1.0, 0.5, 3.0])
+    np.testing.assert_array_equal(thrusters.GetOutputPort("thrust").Eval(context), [0, 0.5, 2])
+    with pytest.raises(ValueError, match="base_body = 'hull'; the plant has no body"):
+        A.Thrusters(
+            plant, positions=[[0, 0, 0]], directions=[[1, 0, 0]], max_force=1, base_body="hull"
+        )
+
+
+def test_the_shipped_thrusters_sit_on_the_base_and_push_into_it():
+    sdf = ET.parse(P.default_model_file()).getroot()
+    size = sdf.find(".//link[@name='base']/visual[@name='base_box']/geometry/box/size").text
+    half = np.array([float(s) for s in size.split()]) / 2
+    np.testing.assert_array_equal(P.make_satellite_plant().GetBodyByName("base").default_com(), 0)
+    assert len(SHIPPED["positions"]) == 12 and SHIPPED["max_force"] == 2.0
+    for p, d in zip(
+        np.asarray(SHIPPED["positions"]), np.asarray(SHIPPED["directions"]), strict=True
+    ):
+        face = np.flatnonzero(np.isclose(np.abs(p), half))
+        assert len(face) == 1 and np.all(np.abs(p) <= half)  # on one face, inside its edges
+        outward = np.sign(p[face[0]]) * np.eye(3)[face[0]]
+        np.testing.assert_array_equal(d, -outward)  # the exhaust leaves the face: force inward
+
+
+def test_the_shipped_thrusters_make_every_wrench():
+    assert np.linalg.matrix_rank(SHIPPED_A) == 6
+    assert A.wrench_deficiency(SHIPPED_A) is None
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        f_true = rng.uniform(0, SHIPPED["max_force"], 12)
+        wrench = SHIPPED_A @ f_true  # reachable within the max force by construction
+        f, achieved = A.allocate_thrust(wrench, **SHIPPED)
+        assert np.all(f >= 0) and np.all(f <= SHIPPED["max_force"])
+        np.testing.assert_allclose(achieved, wrench, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(SHIPPED_A @ f, achieved, rtol=0, atol=1e-15)
+    pure_torque = np.array([0, 0, 0.3, 0, 0, 0])  # a crosswise x pair
+    np.testing.assert_allclose(
+        A.allocate_thrust(pure_torque, **SHIPPED)[1], pure_torque, atol=1e-12
+    )
+
+
+def test_an_unreachable_wrench_gets_the_nearest_reachable_one():
+    wrench = np.array([0, 0, 0, 100.0, 0, 0])  # 100 N along x; two thrusters give at most 4
+    f, achieved = A.allocate_thrust(wrench, **SHIPPED)
+    np.testing.assert_allclose(achieved, [0, 0, 0, 4.0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(f[:2], 2.0, rtol=1e-12)  # the two +x thrusters at full force
+    np.testing.assert_allclose(f[2:], 0, atol=1e-9)
+
+
+def test_thruster_sets_that_miss_a_direction_are_reported():
+    through_com = A.thrust_matrix(
+        positions=np.zeros((6, 3)), directions=np.vstack([np.eye(3), -np.eye(3)])
+    )
+    assert A.wrench_deficiency(through_com) == (
+        "the thrusters span only 3 of the 6 wrench directions (rank 3 < 6)"
+    )
+    pushing_forward = SHIPPED_A[:, [0, 1, 4, 5, 8, 9]]  # along +x, +y, +z only: rank 6, but
+    assert np.linalg.matrix_rank(pushing_forward) == 6  # 6 one-way forces cannot span R⁶
+    message = A.wrench_deficiency(pushing_forward)
+    assert message.startswith("the thrusters cannot produce the wrench -A[:, ")
+    assert "\n" not in message
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"directions": [[1, 1, 0]]}, "directions[0] = [1.0, 1.0, 0.0]; expected a unit vector"),
+        ({"positions": [[0, 0]]}, "expected 1 finite 3-vectors, one per direction"),
+        ({"positions": [[0, 0, np.nan]]}, "expected 1 finite 3-vectors"),
+        ({"max_force": -1.0}, "max_force = -1.0; expected a finite number > 0"),
+        ({"wrench": [1, 2]}, "wrench = [1, 2]; expected 6 finite numbers"),
+    ],
+)
+def test_bad_thruster_settings_are_one_line_errors(settings, message):
+    arguments = {"positions": [[0, 0, 0]], "directions": [[1, 0, 0]], "max_force": 1.0}
+    arguments |= settings
+    wrench = arguments.pop("wrench", np.zeros(6))
+    with pytest.raises(ValueError, match="^[^\n]*$") as error:
+        A.allocate_thrust(wrench, **arguments)
+    assert message in str(error.value)
+
+
+def test_propellant_is_the_total_impulse_over_isp_g0():
+    t = np.linspace(0, 10, 11)
+    thrust = np.column_stack([np.full(11, 2.0), np.full(11, 0.5)])  # 25 N s in all
+    assert A.propellant_mass(t, thrust) == pytest.approx(25 / (220 * 9.80665), rel=1e-14)
+    assert A.propellant_mass(t, thrust, specific_impulse=300) == pytest.approx(
+        25 / (300 * 9.80665), rel=1e-14
+    )
+    ramp = np.linspace(0, 1, 11)  # one thruster ramping 0 -> 1 N: 5 N s (trapezoid exact)
+    assert A.propellant_mass(t, ramp) == pytest.approx(5 / (220 * 9.80665), rel=1e-14)
+    with pytest.raises(ValueError, match="expected >= 2 increasing finite instants"):
+        A.propellant_mass(t[::-1], thrust)
+    with pytest.raises(ValueError, match="expected 11 rows"):
+        A.propellant_mass(t, thrust[:5])
+    with pytest.raises(ValueError, match="specific_impulse = 0; expected a finite number > 0"):
+        A.propellant_mass(t, thrust, specific_impulse=0)
