@@ -12,7 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput, Sine
-from scipy.integrate import simpson
+from scipy.integrate import simpson, solve_ivp
 
 from ffsat_drake import actuators as A
 from ffsat_drake import plant as P
@@ -164,6 +164,52 @@ def test_base_rate_follows_the_closed_form_for_one_wheel():
     assert abs(impulse) > 0.1
     np.testing.assert_allclose(v[:3], [-impulse / I_b, 0, 0], rtol=0, atol=1e-9)
     assert v[6] == pytest.approx(impulse * (1 / I_w + 1 / I_b), abs=1e-8)
+
+
+def test_a_tumbling_base_with_three_wheels_follows_the_gyrostat_equations():
+    """The base alone and three wheels, tumbling, the wheels driven: Drake against the gyrostat
+    equations integrated in numpy. In the base frame, with J the composite inertia about the
+    common centre (the base's plus the wheels', constant as the wheels are axisymmetric) and
+    H = J ω + Σ I_a ω_i a_i the momentum: J ω̇ + Σ I_a ω̇_i a_i = -ω × H (no external torque),
+    and each wheel I_a (a_i · ω̇ + ω̇_i) = τ_i."""
+    axes = np.array([[1, 0, 0], [0, 0.6, 0.8], [0, -0.8, 0.6]])
+    I_a, I_t, mass = 0.05, 0.03, 2.0
+    builder = DiagramBuilder()
+    plant = _base_only_plant(builder, axes=axes, inertia=I_a, transverse_inertia=I_t, mass=mass)
+    wheels = A.wheels_instance(plant)
+    amplitude, frequency, phase = [0.3, -0.2, 0.25], [0.7, 1.1, 1.9], [0.5, 1.0, 0.0]
+    torque = builder.AddSystem(Sine(amplitude, frequency, phase))
+    builder.Connect(torque.get_output_port(0), plant.get_actuation_input_port(wheels))
+    omega0, wheel_rates0, T = np.array([0.4, -0.3, 0.5]), np.array([30.0, -20.0, 10.0]), 4.0
+
+    def spin(context):
+        plant.SetVelocities(
+            plant.GetMyMutableContextFromRoot(context),
+            np.concatenate([omega0, np.zeros(3), wheel_rates0]),  # R_WB = I: ω_W = ω_B
+        )
+
+    simulator = _simulate(builder.Build(), T, spin)
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    R_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("base")).rotation().matrix()
+    v = plant.GetVelocities(context)
+
+    I_base = plant.GetBodyByName("base").default_rotational_inertia().CopyToFullMatrix3()
+    J = I_base + sum(I_t * np.eye(3) + (I_a - I_t) * np.outer(a, a) for a in axes)
+    M = np.block([[J, I_a * axes.T], [I_a * axes, I_a * np.eye(3)]])  # [ω̇; ω̇_i] coefficients
+
+    def rates(t, y):
+        omega, wheel_rates = y[:3], y[3:]
+        H = J @ omega + I_a * axes.T @ wheel_rates
+        tau = np.asarray(amplitude) * np.sin(np.asarray(frequency) * t + np.asarray(phase))
+        return np.linalg.solve(M, np.concatenate([-np.cross(omega, H), tau]))
+
+    expected = solve_ivp(
+        rates, (0, T), np.concatenate([omega0, wheel_rates0]), rtol=1e-12, atol=1e-12
+    ).y[:, -1]
+    assert np.linalg.norm(expected[:3] - omega0) > 0.1  # the base's rate changed
+    np.testing.assert_allclose(R_WB.T @ v[:3], expected[:3], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(v[6:], expected[3:], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(v[3:6], 0, atol=1e-12)  # the centre of mass stays put
 
 
 def test_a_wheel_spun_up_stops_at_its_speed_limit_and_reports_it():
