@@ -490,6 +490,32 @@ def test_a_lost_run_is_recorded_and_redone_on_resume(tmp_path):
     assert (stats["7"]["ok"], stats["7"]["count"]) == ("2", "2")  # the lost row is superseded
 
 
+def test_damaged_rows_are_reported_and_their_runs_redone(tmp_path):
+    """A line of campaign.csv that is not UTF-8 or not a complete row (a disk error, a hand
+    edit) is reported in one line and its run redone; every other row stays and resumes."""
+    runs = plan(Campaign(scenarios=[4, 7], seeds=2, duration=1.0))
+    run_campaign(runs=runs, out=tmp_path, executor=_FakeExecutor(), figures=False, progress=print)
+    path = tmp_path / "campaign.csv"
+    header, *lines = path.read_bytes().splitlines(keepends=True)
+    seeds = [line.split(b",")[3] for line in lines]
+    lines[0] = lines[0][:10] + b"\xff" + lines[0][11:]  # not UTF-8
+    lines[2] = b",".join(lines[2].split(b",")[:-3]) + b"\n"  # cells missing
+    path.write_bytes(header + b"".join(lines))
+    notes, executor = [], _FakeExecutor()
+    result = run_campaign(
+        runs=runs, out=tmp_path, executor=executor, figures=False, progress=notes.append
+    )
+    assert sorted(seed for _, seed in executor.calls) == sorted(int(seeds[i]) for i in (0, 2))
+    assert result["ok"] and result["todo"] == 2
+    assert notes[0].endswith(
+        "campaign.csv: 2 damaged line(s) left out (line 2, 4: not UTF-8 or not a complete row); "
+        "their runs are simulated again"
+    )
+    assert "4 run(s) planned: 2 already in" in notes[1]
+    rows = read_campaign(path)
+    assert len(rows) == 4 and len({r["run_key"] for r in rows}) == 4
+
+
 @pytest.mark.slow
 def test_interrupted_campaign_resumes_without_redoing_runs(
     tmp_path, capsys, wait_for, interruptible

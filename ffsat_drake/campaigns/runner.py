@@ -22,8 +22,9 @@ from ffsat_drake.campaigns.store import (
     CAMPAIGN_FILE,
     DONE_STATUSES,
     CampaignWriter,
+    damaged_note,
     latest_rows,
-    read_campaign,
+    read_store,
     row_of,
     run_columns,
 )
@@ -60,7 +61,9 @@ def run_campaign(
     out.mkdir(parents=True, exist_ok=True)
     path = out / CAMPAIGN_FILE
     columns = run_columns(varied_paths(runs))
-    rows = read_campaign(path, columns)
+    rows, damaged = read_store(path, columns)
+    if damaged:
+        progress(damaged_note(path, damaged))
     done_statuses = ("ok",) if retry_failed else DONE_STATUSES
     latest = latest_rows(runs, rows)
     todo = [r for r in runs if r.key not in latest or latest[r.key]["status"] not in done_statuses]

@@ -115,20 +115,51 @@ def read_campaign(path: Path, columns: Sequence[str] | None = RUN_COLUMNS) -> li
     are not ``columns`` (:func:`run_columns` of the campaign's varied paths); ``None`` takes the
     file's own (a reader that knows no plan, such as an analysis script). A varied path's cells
     stay text."""
+    return read_store(path, columns)[0]
+
+
+def read_store(
+    path: Path, columns: Sequence[str] | None = RUN_COLUMNS
+) -> tuple[list[dict], list[int]]:
+    """:func:`read_campaign`'s rows and the numbers of the damaged lines it left out: a line that
+    is not UTF-8 or not a complete row of ``columns`` (a disk error, a hand edit). A last line
+    without its newline (a run killed mid-write) is incomplete, not damaged: it is not counted."""
     if not path.exists():
-        return []
-    text = path.read_text(encoding="utf-8")
-    text = text[: text.rfind("\n") + 1]  # a last line without its newline is incomplete
+        return [], []
+    data = path.read_bytes()
+    text = data[: data.rfind(b"\n") + 1].decode("utf-8", errors="surrogateescape")
     with io.StringIO(text, newline="") as f:
         reader = csv.DictReader(f)
         if reader.fieldnames is None:
-            return []
+            return [], []
         if columns is not None and list(reader.fieldnames) != list(columns):
             raise ConfigError(
                 f"{path} has other columns than this version writes for this campaign "
                 f"({', '.join(columns)}); choose another --out or move the file away"
             )
-        return [row for row in map(_parse_row, reader) if row is not None]
+        rows, damaged = [], []
+        for raw in reader:
+            row = None if _has_bad_bytes(raw) else _parse_row(raw)
+            if row is None:
+                damaged.append(reader.line_num)
+            else:
+                rows.append(row)
+        return rows, damaged
+
+
+def _has_bad_bytes(raw: dict) -> bool:
+    """Does a row hold bytes that were not UTF-8 (decoded as lone surrogates)?"""
+    cells = [*raw.values(), *(raw.get(None) or [])]
+    return any(isinstance(c, str) and any("\udc80" <= ch <= "\udcff" for ch in c) for c in cells)
+
+
+def damaged_note(path: Path, lines: Sequence[int]) -> str:
+    """The one line that reports :func:`read_store`'s damaged lines."""
+    shown = ", ".join(map(str, lines[:5])) + (", ..." if len(lines) > 5 else "")
+    return (
+        f"note: {path}: {len(lines)} damaged line(s) left out (line {shown}: not UTF-8 or not "
+        "a complete row); their runs are simulated again"
+    )
 
 
 class CampaignWriter:
