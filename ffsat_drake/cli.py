@@ -10,6 +10,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ffsat_drake.config import COMPENSATIONS, ROBOTS
@@ -147,6 +148,19 @@ class Progress:
 
     def close(self) -> None:
         self._clear()
+
+
+def runs_status(display: Progress, label: Callable) -> Callable[[int, int, list], None]:
+    """A ``campaigns.runner.run_campaign`` status callback that shows on ``display`` the runs
+    done of those to run, each running run (``label(run)``) with its simulated time, and the
+    time left from the share of the simulated time done."""
+
+    def status(done: int, todo: int, running: list) -> None:
+        extra = "  ".join(f"{label(r)} {t:.0f}/{r.scenario.duration:g} s" for r, t in running)
+        simulated = done + sum(t / r.scenario.duration for r, t in running)
+        display.status(done, todo, extra, fraction=simulated / max(todo, 1))
+
+    return status
 
 
 def _terminal_width() -> int:

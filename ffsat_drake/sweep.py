@@ -11,6 +11,9 @@ Files in ``--out DIR``:
 - ``statistics.csv``, ``conclusion.md`` and the figures (``campaigns.report``).
 - ``campaign.yaml``: the effective campaign (reusable with ``--campaign``).
 - ``runs/scenario_<id>_seed_<seed>_<run_key>.npz`` (the run's arrays) with ``--save-runs``.
+
+The folder is locked while the campaign runs (``campaigns.folder``: a second command on it is
+refused); a file that cannot be written (a full disk) stops it with one line and exit code 1.
 """
 
 from __future__ import annotations
@@ -24,6 +27,12 @@ from pathlib import Path
 
 from ffsat_drake import cli
 from ffsat_drake.campaigns.executors import dask_client, local_pool
+from ffsat_drake.campaigns.folder import (
+    FolderInUse,
+    OutputError,
+    describe_os_error,
+    folder_lock,
+)
 from ffsat_drake.campaigns.plan import (
     SEED_STRIDE,
     Campaign,
@@ -180,6 +189,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cli.error_line(PROG, e)
 
     with contextlib.ExitStack() as stack:
+        try:  # the folder first: a second command on it is refused before a cluster starts
+            stack.enter_context(folder_lock(args.out))
+        except FolderInUse as e:
+            return cli.error_line(PROG, e)
+        except OSError as e:
+            return cli.error_line(PROG, f"--out {str(args.out)!r}: {describe_os_error(e)}")
         try:
             if args.dask:
                 try:
@@ -204,15 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             display = cli.Progress()
             live = display.live and not args.dask  # Dask workers cannot reach our mapping
 
-            def status(done: int, todo: int, running: list) -> None:
-                extra = "  ".join(
-                    f"scenario {r.scenario.id} seed {r.scenario.seed} "
-                    f"{t:.0f}/{r.scenario.duration:g} s"
-                    for r, t in running
-                )
-                simulated = done + sum(t / r.scenario.duration for r, t in running)
-                display.status(done, todo, extra, fraction=simulated / max(todo, 1))
-
+            status = cli.runs_status(
+                display, lambda r: f"scenario {r.scenario.id} seed {r.scenario.seed}"
+            )
             if live:
                 stack.callback(display.close)
             result = run_campaign(
@@ -226,6 +235,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 progress=display.line,
                 status=status if live else None,
             )
+        except OutputError as e:
+            return cli.error_line(PROG, e, code=cli.EXIT_FAILED)
         except KeyboardInterrupt:
             print(
                 f"interrupted: finished runs are kept in {args.out / CAMPAIGN_FILE}; run the "

@@ -1,9 +1,16 @@
-"""The campaign loop: every planned run not yet in the store, on an executor, each row written as
-it finishes, then the report.
+"""The campaign loop: every planned run not yet done in the store, on an executor, each row
+written as it finishes, then the report; for ``sweep`` (:class:`CampaignFiles`) and ``run`` (a
+campaign of one seed per scenario, with its own files: ``run.ScenarioFiles``) alike.
+
+The output folder is locked for the whole loop (``campaigns.folder``: one command per folder);
+damaged lines of campaign.csv are reported and their runs redone; a file that cannot be written
+(a full disk) stops the loop with one :class:`~ffsat_drake.campaigns.folder.OutputError`, after
+every finished run's row is on disk.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
@@ -16,6 +23,7 @@ from ffsat_drake.campaigns.executors import (
     lost,
     map_unordered,
 )
+from ffsat_drake.campaigns.folder import OutputError, describe_os_error, folder_lock
 from ffsat_drake.campaigns.plan import Campaign, Run, campaign_yaml, varied_paths
 from ffsat_drake.campaigns.report import varying, write_outputs
 from ffsat_drake.campaigns.store import (
@@ -32,8 +40,62 @@ from ffsat_drake.results import save_results
 from ffsat_drake.util import format_duration, write_atomically
 
 
-def _write_campaign_yaml(out: Path, campaign: Campaign) -> None:
-    write_atomically(out / "campaign.yaml", lambda f: f.write(campaign_yaml(campaign)), mode="w")
+class CampaignFiles:
+    """What a campaign writes beside campaign.csv, and which stored runs count as done. This
+    class is ``sweep``'s: statistics.csv, conclusion.md and the figures (``campaigns.report``),
+    campaign.yaml (``campaign``, if given) and with ``save_runs`` each run's arrays in runs/;
+    a stored ``ok`` or ``failed`` run is done (``ok`` only with ``retry_failed``)."""
+
+    def __init__(
+        self,
+        *,
+        retry_failed: bool = False,
+        save_runs: bool = False,
+        figures: bool = True,
+        campaign: Campaign | None = None,
+    ):
+        self._done_statuses = ("ok",) if retry_failed else DONE_STATUSES
+        self.keep_results = save_runs  # whether the workers send each run's arrays back
+        self._figures = figures
+        self._campaign = campaign
+        self._varying: list[str] = []
+
+    def done(self, out: Path, run: Run, row: dict) -> bool:
+        """Is ``run``, whose latest row in the store is ``row``, done (not run again)?"""
+        return row["status"] in self._done_statuses
+
+    def start(self, out: Path, runs: Sequence[Run]) -> None:
+        """Before the first run: campaign.yaml, so that a killed campaign's folder says what it
+        is."""
+        self._varying = varying(runs)
+        self._write_campaign_yaml(out)
+
+    def label(self, run: Run) -> str:
+        """The run in a progress line."""
+        grid = "".join(f" {name} {run.point[name]}" for name in self._varying)
+        return f"scenario {run.scenario.id} seed {run.scenario.seed}{grid}"
+
+    def recorded(self, out: Path, run: Run, report: dict, rows: Sequence[dict]) -> None:
+        """A finished run's own files, after its row (the last of ``rows``) is in the store."""
+        if self.keep_results and "results" in report:
+            runs_dir = out / "runs"
+            runs_dir.mkdir(exist_ok=True)
+            name = f"scenario_{run.scenario.id}_seed_{run.scenario.seed}_{run.key}.npz"
+            save_results(runs_dir / name, report["results"])
+
+    def write(
+        self, out: Path, runs: Sequence[Run], rows: Sequence[dict], *, unfinished: Sequence[Run]
+    ) -> dict:
+        """The report from the rows so far (``unfinished``: the runs this loop did not get
+        to, interrupted); its values are part of :func:`run_campaign`'s result."""
+        written = write_outputs(out, runs, rows, figures=self._figures)
+        self._write_campaign_yaml(out)
+        return written
+
+    def _write_campaign_yaml(self, out: Path) -> None:
+        if self._campaign is not None:
+            text = campaign_yaml(self._campaign)
+            write_atomically(out / "campaign.yaml", lambda f: f.write(text), mode="w")
 
 
 def run_campaign(
@@ -45,42 +107,59 @@ def run_campaign(
     save_runs: bool = False,
     figures: bool = True,
     campaign: Campaign | None = None,
+    outputs: CampaignFiles | None = None,
     progress: Callable[[str], None] = print,
     status: Callable[[int, int, list], None] | None = None,
 ) -> dict:
-    """Runs the ``runs`` not yet in ``out/campaign.csv`` on ``executor`` (None: in this
+    """Runs the ``runs`` not done in ``out/campaign.csv`` on ``executor`` (None: in this
     process; see ``executors.map_unordered``), appending each row as it finishes, then writes
-    the statistics, conclusion and figures. Returns {"rows", "todo", "ran", "ok", "statistics",
-    "conclusion", "wall_time"}. A KeyboardInterrupt is re-raised after the finished rows and
-    the statistics so far are written. ``campaign``, if given, is saved as campaign.yaml.
+    the report: ``outputs``' (default: :class:`CampaignFiles` of ``retry_failed``,
+    ``save_runs``, ``figures`` and ``campaign``, the sweep's statistics, conclusion and
+    figures; those four are ignored with ``outputs``). Returns
+    {"rows", "todo", "ran", "ok", "wall_time", and the report's values}.
+
+    ``out`` is locked meanwhile (``folder.FolderInUse`` if another command holds it). A
+    KeyboardInterrupt is re-raised after the finished rows and the report so far are written;
+    a file that cannot be written (a full disk) stops the runs: ``folder.OutputError`` once the
+    report has been written as far as it can.
 
     ``progress`` gets a line per finished run. For a live display, ``status(done, todo,
     running)`` is called while the runs go on, ``running`` a list of (run, simulated time) of
     the runs under way (local processes or this one: a Dask worker cannot write back)."""
     start = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
+    if outputs is None:
+        outputs = CampaignFiles(
+            retry_failed=retry_failed, save_runs=save_runs, figures=figures, campaign=campaign
+        )
+    with contextlib.ExitStack() as stack:
+        try:
+            stack.enter_context(folder_lock(out, note=progress))
+        except OSError as e:
+            raise OutputError(f"cannot use {out}: {describe_os_error(e)}", e) from None
+        result = _loop(runs, out, executor, outputs, progress, status)
+    return {**result, "wall_time": time.perf_counter() - start}
+
+
+def _loop(runs, out, executor, outputs, progress, status) -> dict:
     path = out / CAMPAIGN_FILE
     columns = run_columns(varied_paths(runs))
     rows, damaged = read_store(path, columns)
     if damaged:
         progress(damaged_note(path, damaged))
-    done_statuses = ("ok",) if retry_failed else DONE_STATUSES
     latest = latest_rows(runs, rows)
-    todo = [r for r in runs if r.key not in latest or latest[r.key]["status"] not in done_statuses]
+    todo = [r for r in runs if r.key not in latest or not outputs.done(out, r, latest[r.key])]
     others = len({row["run_key"] for row in rows} - {r.key for r in runs})
     progress(
         f"{len(runs)} run(s) planned: {len(runs) - len(todo)} already in {path}, "
         f"{len(todo)} to run"
         + (f" ({others} other run(s) in the file are not part of this campaign)" if others else "")
     )
-    varying_names = varying(runs)
-    ran = 0
-    writer = CampaignWriter(path, columns)
-    if campaign is not None:  # first, so that a killed campaign's folder still says what it is
-        _write_campaign_yaml(out, campaign)
-    times = None
+    ran, finished, failure = 0, set(), None
+    by_key = {run.key: run for run in todo}
+    times = writer = None
     try:
-        by_key, finished = {run.key: run for run in todo}, set()
+        writer = CampaignWriter(path, columns)
+        outputs.start(out, runs)
 
         def on_wait() -> None:
             running = [
@@ -92,55 +171,56 @@ def run_campaign(
 
         times = SimulatedTimes(on_wait, shared=executor is not None) if status else None
         shared = times.times if times else None
-        calls = [(run.scenario, run.scenario.seed, save_runs, shared, run.key) for run in todo]
-
+        keep = outputs.keep_results
+        calls = [(run.scenario, run.scenario.seed, keep, shared, run.key) for run in todo]
         loop_start = time.perf_counter()
-        for i, report, error in map_unordered(
+        results = map_unordered(
             evaluate, calls, executor=executor, on_wait=on_wait if status else None
-        ):
-            run = todo[i]
-            report = report if error is None else lost(error)
-            row = row_of(run, report)
-            with interrupt_deferred():
-                writer.write(row)
-                rows.append(row)
-                if save_runs and "results" in report:
-                    runs_dir = out / "runs"
-                    runs_dir.mkdir(exist_ok=True)
-                    save_results(
-                        runs_dir / f"scenario_{run.scenario.id}_seed_{run.scenario.seed}_"
-                        f"{run.key}.npz",
-                        report["results"],
-                    )
-            ran += 1
-            finished.add(run.key)
-            grid = "".join(f" {name} {run.point[name]}" for name in varying_names)
-            detail = (
-                f"rms_e_steady = {row['rms_e_steady']:.3e} m"
-                if report["status"] == "ok"
-                else report["error"]
-            )
-            left = len(todo) - ran  # at the pace so far (every worker busy)
-            pace = (time.perf_counter() - loop_start) / ran
-            progress(
-                f"[{ran}/{len(todo)}] scenario {run.scenario.id} seed {run.scenario.seed}{grid}: "
-                f"{report['status']} ({report['wall_time']:.1f} s) {detail}"
-                + (f"; ~{format_duration(left * pace)} left" if left else "")
-            )
+        )
+        with contextlib.closing(results):  # an error or Ctrl-C here stops the workers at once
+            for i, report, error in results:
+                run = todo[i]
+                report = report if error is None else lost(error)
+                row = row_of(run, report)
+                with interrupt_deferred():
+                    writer.write(row)
+                    rows.append(row)
+                    ran += 1
+                    finished.add(run.key)
+                    outputs.recorded(out, run, report, rows)
+                detail = (
+                    f"steady RMS |e| = {row['rms_e_steady']:.3e} m"
+                    if report["status"] == "ok"
+                    else report["error"]
+                )
+                left = len(todo) - ran  # at the pace so far (every worker busy)
+                pace = (time.perf_counter() - loop_start) / ran
+                progress(
+                    f"[{ran}/{len(todo)}] {outputs.label(run)}: {report['status']} "
+                    f"({report['wall_time']:.1f} s) {detail}"
+                    + (f"; ~{format_duration(left * pace)} left" if left else "")
+                )
+    except OSError as e:  # a full disk, an unwritable file: what finished is in the store
+        failure = e
     finally:
         if times is not None:
             times.close()
-        writer.close()
-        written = write_outputs(out, runs, rows, figures=figures)
-        if campaign is not None:
-            _write_campaign_yaml(out, campaign)
+        if writer is not None:
+            with contextlib.suppress(OSError):  # every row is flushed as it is written
+                writer.close()
+        unfinished = [r for r in todo if r.key not in finished]
+        written = {}
+        try:
+            written = outputs.write(out, runs, rows, unfinished=unfinished)
+        except OSError as e:
+            failure = failure or e
+    if failure is not None:
+        done = sum(r["status"] == "ok" for r in latest_rows(runs, rows).values())
+        raise OutputError(
+            f"cannot write {describe_os_error(failure)}; stopped: every finished run is kept "
+            f"in {path} ({done} of {len(runs)} done, {len(unfinished)} not run)",
+            failure,
+        )
     latest = latest_rows(runs, rows)
     ok = len(latest) == len(runs) and all(r["status"] == "ok" for r in latest.values())
-    return {
-        "rows": rows,
-        "todo": len(todo),
-        "ran": ran,
-        "ok": ok,
-        "wall_time": time.perf_counter() - start,
-        **written,
-    }
+    return {"rows": rows, "todo": len(todo), "ran": ran, "ok": ok, **written}
