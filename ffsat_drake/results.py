@@ -1,5 +1,6 @@
 """The results layer (``docs/architecture.md``): one run's arrays on disk (``.npz``, written
-atomically), and the metadata that says which configuration made them.
+atomically), and the metadata that says which configuration made them (and, for ``run``, the
+run key of ``campaigns.plan.run_key`` that identifies it on resume).
 """
 
 from __future__ import annotations
@@ -10,12 +11,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ffsat_drake.config import Scenario, scenario_to_dict
 from ffsat_drake.util import write_atomically
 
 
-def save_results(path: Path, results: Mapping[str, np.ndarray]) -> None:
-    """Writes one run's arrays as ``.npz``, atomically (temporary file, then rename)."""
+def save_results(
+    path: Path, results: Mapping[str, np.ndarray], *, run_key: str | None = None
+) -> None:
+    """Writes one run's arrays as ``.npz``, atomically (temporary file, then rename), with
+    ``run_key`` (if given) added to ``meta`` (:func:`saved_run_key`); the arrays are as given."""
+    if run_key is not None:
+        results = {**results, "meta": np.array(json.dumps({**meta(results), "run_key": run_key}))}
     write_atomically(Path(path), lambda f: np.savez(f, **results))
 
 
@@ -35,11 +40,6 @@ def scenario_of(results: Mapping[str, np.ndarray]) -> dict:
     return meta(results)["scenario"]
 
 
-def matching_results(path: Path, scenario: Scenario) -> dict | None:
-    """The saved results at ``path`` if their metadata records exactly this scenario."""
-    try:
-        results = load_results(path)
-        recorded = meta(results)["scenario"]
-    except (OSError, ValueError, KeyError):
-        return None
-    return results if recorded == scenario_to_dict(scenario) else None
+def saved_run_key(results: Mapping[str, np.ndarray]) -> str | None:
+    """The run key :func:`save_results` recorded in ``results`` (None if it recorded none)."""
+    return meta(results).get("run_key")

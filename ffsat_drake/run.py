@@ -2,28 +2,32 @@
 README lists them) — one ``scenario_<id>.npz`` per scenario, ``summary.csv``/``summary.md`` and the
 figures — into ``--out``.
 
-Scenarios run in parallel worker processes, each building its own diagram from a plain
-``Scenario`` value. Every finished scenario is written at once (atomically), so a failed
-scenario or an interrupted run (Ctrl-C) loses nothing that had finished.
+A run is a campaign of one seed per scenario (``campaigns.plan.single_runs``), through the
+campaigns' runner: its pool, its store (``campaign.csv``: one row per finished scenario, keyed by
+``campaigns.plan.run_key``), its interrupt handling and its folder lock. :class:`ScenarioFiles`
+is what ``run`` writes beside the rows: each scenario's arrays and error figures as soon as it
+finishes, and the report over every row of the folder — ``summary.csv``/``summary.md`` (one row
+per scenario, of this command and of earlier ones in the same folder) and the paper's figures.
+``--resume`` skips a scenario whose run key has an ``ok`` row and an intact ``.npz`` of that key.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from ffsat_drake import cli
 from ffsat_drake.analysis.conclusions import compare, statement, transient_note
-from ffsat_drake.analysis.metrics import METRICS, summarize
-from ffsat_drake.campaigns.executors import (
-    SimulatedTimes,
-    interrupt_deferred,
-    local_pool,
-    map_unordered,
-)
+from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.campaigns.executors import local_pool
+from ffsat_drake.campaigns.folder import FolderInUse, OutputError, describe_os_error, folder_lock
+from ffsat_drake.campaigns.plan import Run, single_runs
+from ffsat_drake.campaigns.runner import CampaignFiles, run_campaign
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign, run_columns
 from ffsat_drake.config import (
     LAWS,
     ConfigError,
@@ -36,33 +40,35 @@ from ffsat_drake.config import (
     with_changes,
 )
 from ffsat_drake.io_decoupling import MODES
-from ffsat_drake.results import matching_results, meta, save_results
-from ffsat_drake.simulation import run_one
+from ffsat_drake.results import load_results, save_results, saved_run_key, scenario_of
 from ffsat_drake.util import write_atomically
 
 PROG = "python -m ffsat_drake.run"
+#: The statuses of a scenario whose results are in the folder.
+DONE = ("ok", "resumed")
+#: The columns of summary.csv, in order.
+SUMMARY_COLUMNS = [
+    "scenario",
+    "status",
+    "delta_q",
+    "delta_v",
+    "delta_u",
+    "seed",
+    *METRICS,
+    "wall_time",
+    "error",
+]
 
 
-def _summary_row(scenario: Scenario, outcome: dict, metrics: dict | None) -> dict:
-    row = {
-        "scenario": scenario.id,
-        "status": outcome["status"],
-        "delta_q": scenario.noise.delta_q,
-        "delta_v": scenario.noise.delta_v,
-        "delta_u": scenario.noise.delta_u,
-        "seed": scenario.seed,
-    }
-    row.update({key: (metrics or {}).get(key, float("nan")) for key in METRICS})
-    row["wall_time"] = outcome.get("wall_time", float("nan"))
-    row["error"] = outcome.get("error", "")
-    return row
+def results_path(out: Path, scenario_id: int) -> Path:
+    return out / f"scenario_{scenario_id}.npz"
 
 
 def conclusion_lines(rows: Sequence[dict], *, window_start: float) -> list[str]:
     """The paper's conclusions (``analysis.conclusions.compare``) from the steady-window RMS
     error of the successful scenarios in the summary ``rows``, one run each (the single-run
     rule), with the transient note if the window starts at ``window_start`` < 60 s."""
-    values = {r["scenario"]: [r["rms_e_steady"]] for r in rows if r["status"] in ("ok", "resumed")}
+    values = {r["scenario"]: [r["rms_e_steady"]] for r in rows if r["status"] in DONE}
     lines = [statement(c) for c in compare(values)]
     note = transient_note(window_start)
     return lines + [note] if lines and note else lines
@@ -70,20 +76,20 @@ def conclusion_lines(rows: Sequence[dict], *, window_start: float) -> list[str]:
 
 def write_summary(out: Path, rows: Sequence[dict], *, window_start: float = 60.0) -> str:
     """Writes ``summary.csv`` and ``summary.md`` (atomically: the table, the metrics' legend
-    and :func:`conclusion_lines`) and returns the Markdown table."""
+    and :func:`conclusion_lines`) of the summary ``rows`` (:data:`SUMMARY_COLUMNS`) and returns
+    the Markdown table."""
     rows = sorted(rows, key=lambda r: r["scenario"])
-    columns = list(rows[0]) if rows else ["scenario"]
 
     def write_csv(f):
-        writer = csv.DictWriter(f, fieldnames=columns)
+        writer = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
 
     def cell(value):
         return f"{value:.3g}" if isinstance(value, float) else str(value)
 
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
+    lines = ["| " + " | ".join(SUMMARY_COLUMNS) + " |", "|" + "---|" * len(SUMMARY_COLUMNS)]
+    lines += ["| " + " | ".join(cell(r[c]) for c in SUMMARY_COLUMNS) + " |" for r in rows]
     legend = [f"- `{k}`: {desc} [{unit}]" for k, (desc, unit) in METRICS.items()]
     markdown = "\n".join(lines) + "\n"
     text = "# Summary\n\n" + markdown + "\n" + "\n".join(legend) + "\n"
@@ -93,6 +99,132 @@ def write_summary(out: Path, rows: Sequence[dict], *, window_start: float = 60.0
     write_atomically(out / "summary.csv", write_csv, mode="w")
     write_atomically(out / "summary.md", lambda f: f.write(text), mode="w")
     return markdown
+
+
+def _summary_row(row: Mapping, status: str) -> dict:
+    """A summary row from a campaign.csv row (``status``: the summary's, e.g. "resumed")."""
+    return {**{c: row[c] for c in SUMMARY_COLUMNS}, "status": status, "run_key": row["run_key"]}
+
+
+def _interrupted_row(run: Run) -> dict:
+    s = run.scenario
+    row = {"scenario": s.id, "status": "interrupted", "seed": s.seed, "error": ""}
+    row.update(delta_q=s.noise.delta_q, delta_v=s.noise.delta_v, delta_u=s.noise.delta_u)
+    row.update({key: math.nan for key in (*METRICS, "wall_time")})
+    return {**row, "run_key": run.key}
+
+
+class ScenarioFiles(CampaignFiles):
+    """``run``'s files beside the store: ``scenario_<id>.npz`` (its run key in ``meta``) and
+    ``fig_errors_scenario_<id>*.png`` as each scenario finishes, and the report over the folder's
+    rows (:meth:`summary`): summary.csv/summary.md and the paper's figures. With ``resume`` a
+    scenario is done if its run key has an ``ok`` row and its ``.npz`` is intact and of that key;
+    a damaged one is reported through ``progress`` and simulated again."""
+
+    keep_results = True
+
+    def __init__(self, *, resume: bool, figures: bool, progress: Callable[[str], None]):
+        self._resume, self._figures, self._progress = resume, figures, progress
+        self._runs: list[Run] = []
+        self._resumed: set[str] = set()
+        self._arrays: dict[str, dict | None] = {}  # run key -> its saved arrays (None: absent)
+
+    def _saved(self, out: Path, scenario_id: int, key: str, *, then: str) -> dict | None:
+        """The arrays of run ``key`` in ``scenario_<id>.npz`` (None if that file holds another
+        run, or none; if it is damaged, reported with ``then``: what happens instead)."""
+        if key not in self._arrays:
+            path, results = results_path(out, scenario_id), None
+            if path.exists():
+                try:
+                    results = load_results(path)
+                    saved = saved_run_key(results)
+                except Exception as e:  # noqa: BLE001 - BadZipFile, EOFError, ValueError, ...
+                    detail = " ".join(f"{type(e).__name__}: {e}".split())
+                    self._progress(f"note: {path} is damaged ({detail}); {then}")
+                    saved = None
+                results = results if saved == key else None
+            self._arrays[key] = results
+        return self._arrays[key]
+
+    def done(self, out: Path, run: Run, row: dict) -> bool:
+        if not self._resume or row["status"] != "ok":
+            return False
+        then = f"scenario {run.scenario.id} is simulated again"
+        if self._saved(out, run.scenario.id, run.key, then=then) is None:
+            return False
+        self._resumed.add(run.key)
+        return True
+
+    def start(self, out: Path, runs: Sequence[Run]) -> None:
+        self._runs = list(runs)
+
+    def label(self, run: Run) -> str:
+        return f"scenario {run.scenario.id}"
+
+    def recorded(self, out: Path, run: Run, report: dict, rows: Sequence[dict]) -> None:
+        from ffsat_drake.analysis import plots
+
+        if "results" in report:
+            save_results(results_path(out, run.scenario.id), report["results"], run_key=run.key)
+            self._arrays[run.key] = report["results"]
+            if self._figures:
+                plots.plot_all_errors(run.scenario.id, report["results"], out)
+        self._write_summary(out, self.summary(rows))
+
+    def summary(self, rows: Sequence[dict], unfinished: Sequence[Run] = ()) -> list[dict]:
+        """One summary row per scenario of the folder: for this command's scenarios their own
+        run's row (status "resumed" if it was not run again, "interrupted" if it did not
+        finish), for every other scenario the latest row of the store."""
+        by_id = {row["scenario"]: _summary_row(row, row["status"]) for row in rows}
+        for row in rows:
+            if row["run_key"] in self._resumed:
+                by_id[row["scenario"]] = _summary_row(row, "resumed")
+        mine = {run.key: run for run in self._runs}
+        for row in rows:  # this command's rows last: they win over earlier ones of their id
+            if row["run_key"] in mine and row["run_key"] not in self._resumed:
+                by_id[row["scenario"]] = _summary_row(row, row["status"])
+        for run in unfinished:
+            by_id[run.scenario.id] = _interrupted_row(run)
+        return [by_id[i] for i in sorted(by_id)]
+
+    def _write_summary(self, out: Path, summary: Sequence[dict]) -> str:
+        starts = [
+            scenario_of(results)["duration"] * scenario_of(results)["steady_fraction"]
+            for results in (self._summary_arrays(out, summary)).values()
+        ]
+        return write_summary(out, summary, window_start=min(starts, default=60.0))
+
+    def _summary_arrays(self, out: Path, summary: Sequence[dict]) -> dict[int, dict]:
+        """The saved arrays of each successful summary row (by scenario id)."""
+        arrays = {}
+        for row in summary:
+            if row["status"] in DONE:
+                results = self._saved(
+                    out, row["scenario"], row["run_key"], then="it is left out of the figures"
+                )
+                if results is not None:
+                    arrays[row["scenario"]] = results
+        return arrays
+
+    def write(
+        self, out: Path, runs: Sequence[Run], rows: Sequence[dict], *, unfinished: Sequence[Run]
+    ) -> dict:
+        from ffsat_drake.analysis import plots
+
+        summary = self.summary(rows, unfinished)
+        self._write_summary(out, summary)
+        arrays = self._summary_arrays(out, summary)
+        if self._figures and arrays:
+            shown = {i: arrays[i] for i in (0, 4, 8) if i in arrays} or dict(
+                [next(iter(sorted(arrays.items())))]
+            )
+            plots.plot_xy_trajectory(shown, out / "fig_xy_trajectory.png")
+            plots.plot_euler_angles(shown, out / "fig_euler_angles.png")
+            plots.plot_scenarios_overview(
+                {r["scenario"]: r for r in summary if r["status"] != "failed"},
+                out / "fig_scenarios_overview.png",
+            )
+        return {"summary": summary}
 
 
 def run(
@@ -105,101 +237,39 @@ def run(
     progress: Callable[[str], None] = print,
     display: cli.Progress | None = None,
 ) -> tuple[list[dict], bool]:
-    """Runs ``scenarios`` into ``out``; returns (summary rows, whether every scenario succeeded).
-    ``progress`` gets a line per finished scenario; a live ``display`` (on a terminal) also
-    shows each running scenario's simulated time and the time left.
+    """Runs ``scenarios`` into ``out``; returns (the summary rows of these scenarios, whether
+    every one succeeded). ``progress`` gets a line per finished scenario; a live ``display``
+    (on a terminal) also shows each running scenario's simulated time and the time left.
 
     A KeyboardInterrupt is re-raised after what finished has been written, with the summary
-    marking the unfinished scenarios ``interrupted``.
+    marking the unfinished scenarios ``interrupted``; ``campaigns.folder.FolderInUse`` if
+    another command uses ``out``, ``campaigns.folder.OutputError`` if a file cannot be written
+    (what finished before is kept).
     """
-    from ffsat_drake.analysis import plots
-
-    out.mkdir(parents=True, exist_ok=True)
-    by_id = {s.id: s for s in scenarios}
-    window_start = min((s.duration * s.steady_fraction for s in scenarios), default=60.0)
-    rows: dict[int, dict] = {}
-    results: dict[int, dict] = {}
-
-    def finish(scenario: Scenario, outcome: dict) -> None:
-        with interrupt_deferred():
-            record(scenario, outcome)
-
-    def record(scenario: Scenario, outcome: dict) -> None:
-        metrics = None
-        if "results" in outcome:
-            results[scenario.id] = outcome["results"]
-            metrics = summarize(outcome["results"], steady_fraction=scenario.steady_fraction)
-            if outcome["status"] == "ok":
-                save_results(out / f"scenario_{scenario.id}.npz", outcome["results"])
-            if figures:
-                plots.plot_all_errors(scenario.id, outcome["results"], out)
-        rows[scenario.id] = _summary_row(scenario, outcome, metrics)
-        write_summary(out, list(rows.values()), window_start=window_start)
-        detail = (
-            f"steady RMS |e| = {metrics['rms_e_steady']:.3e} m"
-            if metrics
-            else outcome.get("error", "")
-        )
+    out = Path(out)
+    if (out / "summary.csv").exists() and not (out / CAMPAIGN_FILE).exists():
         progress(
-            f"[{len(rows)}/{len(by_id)}] scenario {scenario.id}: {outcome['status']} "
-            f"({outcome.get('wall_time', 0.0):.1f} s) {detail}"
+            f"note: {out} was written by a version before campaign.csv: its summary.csv is "
+            "replaced by this command's and --resume finds nothing to skip"
         )
-
-    todo = []
-    for scenario in scenarios:
-        saved = matching_results(out / f"scenario_{scenario.id}.npz", scenario) if resume else None
-        if saved is None:
-            todo.append(scenario)
-        else:
-            wall = meta(saved).get("wall_time", float("nan"))
-            finish(scenario, {"status": "resumed", "results": saved, "wall_time": wall})
+    files = ScenarioFiles(resume=resume, figures=figures, progress=progress)
     live = display is not None and display.live
-    jobs = min(jobs, max(len(todo), 1))
-    total = sum(s.duration for s in scenarios)
-
-    def redraw() -> None:
-        running = {i: t for i, t in sorted(times.times.items()) if i not in rows}
-        simulated = sum(by_id[i].duration for i in rows) + sum(running.values())
-        extra = "  ".join(
-            f"scenario {i} {t:.0f}/{by_id[i].duration:g} s" for i, t in running.items()
-        )
-        display.status(len(rows), len(by_id), extra, fraction=simulated / total)
-
-    times = SimulatedTimes(redraw, shared=jobs > 1) if live else None
     try:
-        calls = [(scenario, times.times if times else None) for scenario in todo]
-        with local_pool(jobs) as executor:
-            for i, outcome, lost in map_unordered(
-                run_one, calls, executor=executor, on_wait=redraw if live else None
-            ):
-                if lost is not None:  # the worker died: this scenario failed, the others go on
-                    outcome = {
-                        "status": "failed",
-                        "error": f"worker lost: {type(lost).__name__}: {lost}",
-                    }
-                finish(todo[i], outcome)
-    except KeyboardInterrupt:
-        for scenario in scenarios:
-            if scenario.id not in rows:
-                rows[scenario.id] = _summary_row(scenario, {"status": "interrupted"}, None)
-        write_summary(out, list(rows.values()), window_start=window_start)
-        raise
+        with local_pool(min(jobs, max(len(scenarios), 1))) as executor:
+            result = run_campaign(
+                runs=single_runs(scenarios),
+                out=out,
+                executor=executor,
+                outputs=files,
+                progress=progress,
+                status=cli.runs_status(display, files.label) if live else None,
+            )
     finally:
-        if times is not None:
-            times.close()
+        if live:
             display.close()
-        if figures and results:
-            shown = {i: results[i] for i in (0, 4, 8) if i in results} or dict(
-                [next(iter(sorted(results.items())))]
-            )
-            plots.plot_xy_trajectory(shown, out / "fig_xy_trajectory.png")
-            plots.plot_euler_angles(shown, out / "fig_euler_angles.png")
-            plots.plot_scenarios_overview(
-                {i: r for i, r in rows.items() if r["status"] != "failed"},
-                out / "fig_scenarios_overview.png",
-            )
-    ok = all(r["status"] in ("ok", "resumed") for r in rows.values())
-    return [rows[i] for i in sorted(rows)], ok
+    ids = {s.id for s in scenarios}
+    summary = [row for row in result["summary"] if row["scenario"] in ids]
+    return [{c: row[c] for c in SUMMARY_COLUMNS} for row in summary], result["ok"]
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -231,7 +301,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="skip scenarios whose saved results were made with the same configuration",
+        help="skip scenarios already run with the same configuration (their run key in "
+        "DIR/campaign.csv, with an intact scenario_<id>.npz of that run)",
     )
     parser.add_argument(
         "--animation",
@@ -289,6 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_scenario(scenario)
         if args.animation is None:
             cli.check_out(args.out)
+            read_campaign(args.out / CAMPAIGN_FILE, run_columns())  # a sweep's with --vary?
         else:
             check_html_path(args.animation)
     except (
@@ -309,21 +381,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cli.error_line(PROG, what, code=cli.EXIT_FAILED)
         print(f"wrote {args.animation}")
         return cli.EXIT_OK
-    print(
-        f"running {len(scenarios)} scenario(s) on {min(args.jobs, len(scenarios))} process(es) "
-        f"into {args.out}/",
-        flush=True,
-    )
     display = cli.Progress()
     try:
-        rows, ok = run(
-            scenarios=scenarios,
-            out=args.out,
-            jobs=args.jobs,
-            resume=args.resume,
-            progress=display.line,
-            display=display,
-        )
+        with folder_lock(args.out, note=display.line):  # before a word of output
+            print(
+                f"running {len(scenarios)} scenario(s) on {min(args.jobs, len(scenarios))} "
+                f"process(es) into {args.out}/",
+                flush=True,
+            )
+            _, ok = run(
+                scenarios=scenarios,
+                out=args.out,
+                jobs=args.jobs,
+                resume=args.resume,
+                progress=display.line,
+                display=display,
+            )
+    except FolderInUse as e:
+        return cli.error_line(PROG, e)
+    except OutputError as e:
+        return cli.error_line(PROG, e, code=cli.EXIT_FAILED)
+    except OSError as e:  # outside the runs (the lock file, the terminal): one line too
+        return cli.error_line(PROG, describe_os_error(e), code=cli.EXIT_FAILED)
     except KeyboardInterrupt:
         print(
             f"interrupted: finished scenarios are kept in {args.out}/ (summary.md lists them)",

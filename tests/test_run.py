@@ -171,15 +171,21 @@ def test_resume_skips_done_and_redoes_changed(tmp_path, capsys):
     assert _main(capsys, *args)[0] == 0
     stamp = (tmp_path / "scenario_0.npz").stat().st_mtime_ns
     code, out, _ = _main(capsys, *args, "--resume")
-    assert code == 0 and out.count(": resumed") == 2
+    assert code == 0 and "2 run(s) planned: 2 already in" in out and "] scenario" not in out
     assert (tmp_path / "scenario_0.npz").stat().st_mtime_ns == stamp
+    summary = (tmp_path / "summary.md").read_text()
+    assert "| 0 | resumed |" in summary and "| 7 | resumed |" in summary
     # A changed configuration (here the seed) is redone, not resumed.
     code, out, _ = _main(capsys, *args, "--resume", "--seed", 5)
-    assert code == 0 and ": resumed" not in out and out.count(": ok") == 2
+    assert code == 0 and "0 already in" in out and out.count(": ok") == 2
     assert (tmp_path / "scenario_0.npz").stat().st_mtime_ns != stamp
     assert (
         json.loads(str(load_results(tmp_path / "scenario_7.npz")["meta"]))["scenario"]["seed"] == 5
     )
+    # Back to the first configuration: scenario_0.npz now holds the seed-5 run, so the first
+    # run's row alone does not resume it (the file's run key is compared too).
+    code, out, _ = _main(capsys, *args, "--resume")
+    assert code == 0 and "0 already in" in out and out.count(": ok") == 2
 
 
 @pytest.mark.parametrize(

@@ -370,3 +370,19 @@ def campaign_yaml(campaign: Campaign) -> str:
     return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
         yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     )
+
+
+def single_runs(scenarios: Sequence[Scenario]) -> list[Run]:
+    """``python -m ffsat_drake.run``'s plan: each scenario once, as it is (its own seed, noise
+    scale 1), keyed by :func:`run_key` like every campaign's run."""
+    return [
+        Run(
+            key=run_key(s),
+            scenario=s,
+            seed_index=0,
+            scale=1.0,
+            kp=_gain_label(s.controller, "kp"),
+            kd=_gain_label(s.controller, "kd"),
+        )
+        for s in scenarios
+    ]
