@@ -125,7 +125,7 @@ def test_two_runs_on_one_folder_at_once(tmp_path, capsys, wait_for):
     out = tmp_path / "out"
     first = subprocess.Popen(
         [sys.executable, "-m", "ffsat_drake.run", "--scenarios", "0", "4"]
-        + ["--duration", "2", "--jobs", "1", "--out", str(out)],
+        + ["--duration", "5", "--jobs", "1", "--out", str(out)],  # long enough to meet it
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -136,7 +136,7 @@ def test_two_runs_on_one_folder_at_once(tmp_path, capsys, wait_for):
     stdout, stderr = first.communicate(timeout=600)
     assert first.returncode == 0, stderr
     rows = read_rows(out / "campaign.csv")
-    assert [(r["scenario"], r["duration"]) for r in rows] == [("0", "2.0"), ("4", "2.0")]
+    assert [(r["scenario"], r["duration"]) for r in rows] == [("0", "5.0"), ("4", "5.0")]
 
 
 # ---------------------------------------------------------------------------------------------
