@@ -377,6 +377,22 @@ def campaign_yaml(campaign: Campaign) -> str:
     )
 
 
+def single_runs(scenarios: Sequence[Scenario]) -> list[Run]:
+    """``python -m ffsat_drake.run``'s plan: each scenario once, as it is (its own seed, noise
+    scale 1), keyed by :func:`run_key` like every campaign's run."""
+    return [
+        Run(
+            key=run_key(s),
+            scenario=s,
+            seed_index=0,
+            scale=1.0,
+            kp=_gain_label(s.controller, "kp"),
+            kd=_gain_label(s.controller, "kd"),
+        )
+        for s in scenarios
+    ]
+
+
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
 __all__ = [
     "Campaign",
@@ -388,4 +404,5 @@ __all__ = [
     "parse_vary",
     "varied_paths",
     "campaign_yaml",
+    "single_runs",
 ]
