@@ -108,19 +108,23 @@ def add_satellite(
     base_body: str = BASE_BODY,
     frames: Sequence[str] = (END_EFFECTOR_FRAME,),
     before_finalize: Callable[[MultibodyPlant], object] | None = None,
+    other_free_bodies: Sequence[str] = (),
 ):
     """Adds the finalised, checked robot plant (:func:`check_robot`) and a SceneGraph (so
     visualisers can attach) to ``builder``; returns ``(plant, scene_graph)``. ``time_step = 0``
     is continuous time. ``model_file`` None or "" is the paper's model. ``before_finalize``, if
     given, is called with the loaded plant before ``Finalize()`` to add to it (e.g.
-    ``actuators.add_reaction_wheels``)."""
+    ``actuators.add_reaction_wheels``, or a free object to catch, ``target.add_target``, whose
+    body is then named in ``other_free_bodies``: see :func:`check_robot`)."""
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     plant.set_name("plant")
     _load_model(plant, model_file, frames)
     if before_finalize is not None:
         before_finalize(plant)
     plant.Finalize()
-    check_robot(plant, base_body=base_body, model_file=model_file)
+    check_robot(
+        plant, base_body=base_body, model_file=model_file, other_free_bodies=other_free_bodies
+    )
     return plant, scene_graph
 
 
@@ -131,30 +135,46 @@ def make_satellite_plant(
     base_body: str = BASE_BODY,
     frames: Sequence[str] = (END_EFFECTOR_FRAME,),
     before_finalize: Callable[[MultibodyPlant], object] | None = None,
+    other_free_bodies: Sequence[str] = (),
 ) -> MultibodyPlant:
     """A standalone finalised, checked robot plant (no SceneGraph), e.g. a controller's
-    internal model; ``before_finalize`` as in :func:`add_satellite`."""
+    internal model; ``before_finalize`` and ``other_free_bodies`` as in :func:`add_satellite`."""
     plant = MultibodyPlant(time_step)
     _load_model(plant, model_file, frames)
     if before_finalize is not None:
         before_finalize(plant)
     plant.Finalize()
-    check_robot(plant, base_body=base_body, model_file=model_file)
+    check_robot(
+        plant, base_body=base_body, model_file=model_file, other_free_bodies=other_free_bodies
+    )
     return plant
 
 
 def check_robot(
-    plant: MultibodyPlant, *, base_body: str = BASE_BODY, model_file: str | Path | None = None
+    plant: MultibodyPlant,
+    *,
+    base_body: str = BASE_BODY,
+    model_file: str | Path | None = None,
+    other_free_bodies: Sequence[str] = (),
 ) -> None:
     """ModelError unless the finalised ``plant`` is a free-floating robot: ``base_body`` is its
     one free body (Drake gave it a floating joint), and every other joint is an actuated
     revolute or prismatic joint (the joints the controller drives, in actuator order), or a
-    weld."""
+    weld. ``other_free_bodies`` names free bodies that are not the robot's (an object to catch,
+    in its own model instance); they must be free bodies of the plant. The helpers that find
+    the base (:func:`base_body_of` and those built on it) need the robot alone."""
     where = f"model file {str(model_file or default_model_file())!r}"
     if not plant.HasBodyNamed(base_body):
         bodies = sorted(body.name() for body in robot_bodies(plant))
         raise ModelError(f"{where} has no body {base_body!r} (base_body); its bodies: {bodies}")
     floating = sorted(plant.get_body(i).name() for i in plant.GetFloatingBaseBodies())
+    for name in other_free_bodies:
+        if name not in floating or name == base_body:
+            raise ModelError(
+                f"other_free_bodies names {name!r}, not a free body of the plant other than "
+                f"the base {base_body!r}; free bodies: {floating}"
+            )
+    floating = [name for name in floating if name not in other_free_bodies]
     if not floating:
         raise ModelError(
             f"{where} has no free body: it is welded to the world (a fixed-base robot); a "

@@ -18,6 +18,7 @@ LAYERS = {
     "ffsat_drake.plant": 1,
     "ffsat_drake.model_files": 1,
     "ffsat_drake.actuators": 1,
+    "ffsat_drake.target": 1,
     "ffsat_drake.tasks": 1,
     "ffsat_drake.decoupling_law": 1,
     "ffsat_drake.gjm": 1,

@@ -1,0 +1,335 @@
+"""The tumbling object to catch: its model in a plant and its initial motion, the prediction of
+its grapple frame's motion as a torque-free rigid body, and its measurement (truth plus seeded
+noise).
+
+The shipped object is ``models/target_box.sdf``: one free body ``target`` (a 20 kg box with
+three different principal moments) with a handle and the grapple frame ``handle`` (the file
+states its mass properties and frames). Its settings are the issue's ``target: {model_file,
+body, grapple_frame, position, rpy, velocity, angular_velocity}``: the first three go to
+:func:`add_target`, the others to :func:`set_target_state`.
+
+In free flight nothing acts on the object, so its centre of mass moves on a straight line and
+its rotation obeys Euler's equations, I ω̇_B + ω_B × I ω_B = 0 (body frame, about the centre of
+mass). :func:`predict_grapple` integrates them (scipy's DOP853, relative tolerance 1e-13) from
+one measured pose and twist; :class:`TargetPredictor` does it in a diagram, from the latest
+measurement latched every ``period``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.math import SpatialAcceleration, SpatialVelocity
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from scipy.integrate import solve_ivp
+
+from ffsat_drake.noise import RandomNoise
+from ffsat_drake.plant import PACKAGE_NAME, check_plant, models_dir
+from ffsat_drake.util import is_finite
+
+TARGET_MODEL_FILE_NAME = "target_box.sdf"
+TARGET_BODY = "target"
+GRAPPLE_FRAME = "handle"
+#: A free body's state in the plant's state output of its model instance: quaternion
+#: (w, x, y, z) of R_WT, p_WT, ω_WT, v_WT (both in world, v of T's origin).
+STATE_SIZE = 13
+_RTOL = 1e-13
+_ATOL = 1e-15
+
+
+def default_target_file() -> Path:
+    """The shipped object, ``models/target_box.sdf``."""
+    return models_dir() / TARGET_MODEL_FILE_NAME
+
+
+def add_target(
+    plant: MultibodyPlant,
+    *,
+    model_file: str | Path | None = None,
+    body: str = TARGET_BODY,
+    grapple_frame: str = GRAPPLE_FRAME,
+) -> ModelInstanceIndex:
+    """Adds the object of ``model_file`` (default the shipped box) to the not-yet-finalised
+    ``plant`` as its own model instance, which it returns. ValueError if the file does not
+    parse, or has no body ``body`` or frame ``grapple_frame`` on it. ``body`` must have no
+    joint: Drake makes it a free body at ``Finalize()`` (name it in ``plant.add_satellite``'s
+    ``other_free_bodies``)."""
+    if plant.is_finalized():
+        raise ValueError("plant is finalised; add the target before plant.Finalize()")
+    path = Path(model_file) if model_file else default_target_file()
+    parser = Parser(plant)
+    parser.package_map().Add(PACKAGE_NAME, str(models_dir()))
+    try:
+        (instance,) = parser.AddModels(file_name=str(path))
+    except Exception as e:  # Drake reports parse errors as RuntimeError with the details.
+        message = " ".join(str(e).split())
+        raise ValueError(f"cannot load target model_file {str(path)!r}: {message}") from None
+    for kind, name, exists in (
+        ("body", body, plant.HasBodyNamed(body, instance)),
+        ("grapple_frame", grapple_frame, plant.HasFrameNamed(grapple_frame, instance)),
+    ):
+        if not exists:
+            raise ValueError(f"target model_file {str(path)!r} has no {kind} {name!r}")
+    if plant.GetFrameByName(grapple_frame, instance).body().name() != body:
+        raise ValueError(f"grapple_frame {grapple_frame!r} is not attached to body {body!r}")
+    return instance
+
+
+def _vector3(name: str, value) -> np.ndarray:
+    array = np.asarray(value, dtype=float) if isinstance(value, Sequence | np.ndarray) else None
+    if array is None or array.shape != (3,) or not all(map(is_finite, array)):
+        raise ValueError(f"{name} = {value!r}; expected three finite numbers")
+    return array
+
+
+def set_target_state(
+    plant: MultibodyPlant,
+    context: Context,
+    *,
+    body: str = TARGET_BODY,
+    position: Sequence[float] = (0.0, 0.0, 0.0),
+    rpy: Sequence[float] = (0.0, 0.0, 0.0),
+    velocity: Sequence[float] = (0.0, 0.0, 0.0),
+    angular_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+) -> None:
+    """Sets the free body ``body``'s pose X_WT (``position`` [m] of its origin, roll-pitch-yaw
+    ``rpy`` [rad]) and twist V_WT (``velocity`` [m/s] of its origin, ``angular_velocity``
+    [rad/s], both in world) in the plant ``context``."""
+    target = plant.GetBodyByName(body)
+    X_WT = RigidTransform(RollPitchYaw(_vector3("rpy", rpy)), _vector3("position", position))
+    V_WT = SpatialVelocity(
+        _vector3("angular_velocity", angular_velocity), _vector3("velocity", velocity)
+    )
+    plant.SetFreeBodyPose(context, target, X_WT)
+    plant.SetFreeBodySpatialVelocity(context, target, V_WT)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigidBodyModel:
+    """What the prediction needs of the object: its mass properties and the grapple frame G.
+
+    ``I_Tcm_T`` is the rotational inertia about the centre of mass in the body frame T (3 × 3),
+    ``p_TTcm`` the centre of mass in T, ``X_TG`` the grapple frame's pose in T."""
+
+    I_Tcm_T: np.ndarray
+    p_TTcm: np.ndarray
+    X_TG: RigidTransform
+
+    @classmethod
+    def from_plant(
+        cls, plant: MultibodyPlant, *, body: str = TARGET_BODY, grapple_frame: str = GRAPPLE_FRAME
+    ) -> RigidBodyModel:
+        """The model's mass properties and frame as written in ``plant`` (finalised)."""
+        check_plant(plant)
+        target = plant.GetBodyByName(body)
+        M_TTo_T = target.default_spatial_inertia()
+        p_TTcm = M_TTo_T.get_com()
+        I_Tcm_T = M_TTo_T.Shift(p_TTcm).CalcRotationalInertia().CopyToFullMatrix3()
+        frame = plant.GetFrameByName(grapple_frame, target.model_instance())
+        return cls(
+            I_Tcm_T=I_Tcm_T,
+            p_TTcm=p_TTcm,
+            X_TG=frame.CalcPoseInBodyFrame(plant.CreateDefaultContext()),
+        )
+
+
+@dataclass(frozen=True)
+class GrappleMotion:
+    """The grapple frame G's predicted pose X_WG, twist V_WG and spatial acceleration A_WG (of
+    G's origin, in world) at one time."""
+
+    X_WG: RigidTransform
+    V_WG: SpatialVelocity
+    A_WG: SpatialAcceleration
+
+
+def predict_grapple(
+    model: RigidBodyModel, X_WT: RigidTransform, V_WT: SpatialVelocity, times: Sequence[float]
+) -> list[GrappleMotion]:
+    """The grapple frame's motion at ``times`` (seconds after the measurement, each >= 0) of a
+    torque-free rigid body whose frame T had the pose ``X_WT`` and twist ``V_WT`` (of T's
+    origin, in world) at the measurement.
+
+    The centre of mass keeps its velocity; ω_B follows Euler's equations and R_WT' = R_WT [ω_B]×,
+    integrated together by DOP853 (rtol 1e-13, atol 1e-15). Then, with r = R_WT (p_TG - p_TTcm):
+    ω_W = R_WT ω_B, α_W = R_WT ω̇_B, v_WG = v_WTcm + ω_W × r and a_WG = α_W × r + ω_W × (ω_W × r).
+    """
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or not np.all(np.isfinite(times)) or np.any(times < 0):
+        raise ValueError(f"times = {times!r}; expected finite times >= 0 [s]")
+    I_B = model.I_Tcm_T
+    I_inv = np.linalg.inv(I_B)
+    R0 = X_WT.rotation().matrix()
+    p_WTcm0 = X_WT @ model.p_TTcm
+    v_WTcm = V_WT.translational() + np.cross(V_WT.rotational(), p_WTcm0 - X_WT.translation())
+    w_B0 = R0.T @ V_WT.rotational()
+
+    def w_dot(w_B: np.ndarray) -> np.ndarray:
+        return -I_inv @ np.cross(w_B, I_B @ w_B)
+
+    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
+        R, w_B = y[:9].reshape(3, 3), y[9:]
+        w_hat = np.array([[0, -w_B[2], w_B[1]], [w_B[2], 0, -w_B[0]], [-w_B[1], w_B[0], 0]])
+        return np.concatenate([(R @ w_hat).ravel(), w_dot(w_B)])
+
+    order = np.argsort(times)
+    solution = solve_ivp(
+        rhs,
+        (0.0, float(times.max(initial=0.0))),
+        np.concatenate([R0.ravel(), w_B0]),
+        method="DOP853",
+        t_eval=times[order],
+        rtol=_RTOL,
+        atol=_ATOL,
+    )
+    motions = [None] * len(times)
+    p_TcmG_T = model.X_TG.translation() - model.p_TTcm
+    for k, i in enumerate(order):
+        R, w_B = solution.y[:9, k].reshape(3, 3), solution.y[9:, k]
+        R_WT = RotationMatrix.ProjectToRotationMatrix(R)  # orthonormal to the integration's 1e-13
+        w_W, alpha_W = R @ w_B, R @ w_dot(w_B)
+        r = R @ p_TcmG_T
+        p_WG = p_WTcm0 + v_WTcm * times[i] + r
+        X_WG = RigidTransform(R_WT, p_WG) @ RigidTransform(model.X_TG.rotation())
+        V_WG = SpatialVelocity(w_W, v_WTcm + np.cross(w_W, r))
+        A_WG = SpatialAcceleration(alpha_W, np.cross(alpha_W, r) + np.cross(w_W, np.cross(w_W, r)))
+        motions[i] = GrappleMotion(X_WG, V_WG, A_WG)
+    return motions
+
+
+def pose_and_twist_from_state(x: Sequence[float]) -> tuple[RigidTransform, SpatialVelocity]:
+    """X_WT and V_WT from a free body's 13-vector state (:data:`STATE_SIZE`); the quaternion
+    is normalised (a measured one need not be a unit quaternion). ValueError for a zero one."""
+    x = np.asarray(x, dtype=float)
+    q = x[:4]
+    norm = np.linalg.norm(q)
+    if x.shape != (STATE_SIZE,) or not np.all(np.isfinite(x)) or norm == 0:
+        raise ValueError(f"target state = {x!r}; expected 13 finite numbers, quaternion not 0")
+    X_WT = RigidTransform(Quaternion(q / norm), x[4:7])
+    return X_WT, SpatialVelocity(x[7:10], x[10:13])
+
+
+class TargetPredictor(LeafSystem):
+    """The grapple frame's motion predicted from the latest measurement of the object.
+
+    .. pydrake_system::
+
+        name: TargetPredictor
+        input_ports:
+        - measured_state
+        output_ports:
+        - grapple_pose
+        - grapple_twist
+        - grapple_acceleration
+
+    ``measured_state`` is the object's 13-vector state (:data:`STATE_SIZE`; the plant's state
+    output of the target's model instance, or a noisy one from :func:`make_target_sensor`). At
+    t = 0 and every ``period`` after, the system latches it and its time t0 (discrete state);
+    at time t the outputs (a RigidTransform X_WG, a SpatialVelocity V_WG and a
+    SpatialAcceleration A_WG, all in world, of G's origin) are :func:`predict_grapple` from the
+    latched measurement over t - t0: the reference a pose task tracks between measurements.
+    Each output evaluation integrates over at most ``period``.
+    """
+
+    def __init__(self, *, model: RigidBodyModel, period: float):
+        LeafSystem.__init__(self)
+        if not (is_finite(period) and period > 0):
+            raise ValueError(f"period = {period!r}; expected a finite number > 0 [s]")
+        self._model = model
+        self._measured_state = self.DeclareVectorInputPort("measured_state", STATE_SIZE)
+        # [t0, x(t0)]; a valid (identity) pose until the first latch.
+        initial = np.zeros(1 + STATE_SIZE)
+        initial[1] = 1.0
+        self._latched = self.DeclareDiscreteState(BasicVector(initial))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._latch)
+        self.DeclareInitializationDiscreteUpdateEvent(self._latch)
+        depends = {self.time_ticket(), self.discrete_state_ticket(self._latched)}
+        for name, value, calc in (
+            ("grapple_pose", RigidTransform(), self._calc_pose),
+            ("grapple_twist", SpatialVelocity(), self._calc_twist),
+            ("grapple_acceleration", SpatialAcceleration(), self._calc_acceleration),
+        ):
+            self.DeclareAbstractOutputPort(
+                name,
+                lambda value=value: AbstractValue.Make(value),
+                calc,
+                prerequisites_of_calc=depends,
+            )
+
+    def _latch(self, context: Context, discrete_state) -> None:
+        x = self._measured_state.Eval(context)
+        discrete_state.set_value(self._latched, np.concatenate([[context.get_time()], x]))
+
+    def _predict(self, context: Context) -> GrappleMotion:
+        latched = context.get_discrete_state(self._latched).value()
+        X_WT, V_WT = pose_and_twist_from_state(latched[1:])
+        (motion,) = predict_grapple(
+            self._model, X_WT, V_WT, [max(context.get_time() - latched[0], 0.0)]
+        )
+        return motion
+
+    def _calc_pose(self, context: Context, output) -> None:
+        output.set_value(self._predict(context).X_WG)
+
+    def _calc_twist(self, context: Context, output) -> None:
+        output.set_value(self._predict(context).V_WG)
+
+    def _calc_acceleration(self, context: Context, output) -> None:
+        output.set_value(self._predict(context).A_WG)
+
+
+#: Stated default measurement noise (a vision-based pose tracker at 10 Hz): standard deviations.
+DEFAULT_POSITION_NOISE = 1e-3
+"""σ of each coordinate of p_WT [m]."""
+DEFAULT_ATTITUDE_NOISE = 1e-3
+"""σ of each component of the attitude error's rotation vector [rad]."""
+DEFAULT_ANGULAR_VELOCITY_NOISE = 5e-4
+"""σ of each component of ω_WT [rad/s]."""
+DEFAULT_VELOCITY_NOISE = 1e-3
+"""σ of each component of v_WT [m/s]."""
+DEFAULT_SENSOR_PERIOD = 0.1
+"""Time between measurements [s]."""
+
+
+def make_target_sensor(
+    *,
+    position_noise: float = DEFAULT_POSITION_NOISE,
+    attitude_noise: float = DEFAULT_ATTITUDE_NOISE,
+    angular_velocity_noise: float = DEFAULT_ANGULAR_VELOCITY_NOISE,
+    velocity_noise: float = DEFAULT_VELOCITY_NOISE,
+    sample_period: float = DEFAULT_SENSOR_PERIOD,
+    name: str = "target_sensor",
+) -> RandomNoise:
+    """The object's measured state: its true 13-vector state (``signal``) plus Gaussian noise
+    (``noisy_signal``, ``noise`` = measured minus true), drawn every ``sample_period`` and held
+    (``noise.RandomNoise``; seed it with ``noise.seed_context``).
+
+    Each quaternion component gets σ = ``attitude_noise`` / 2: once normalised (as
+    :func:`pose_and_twist_from_state` does) a small perturbation n of the quaternion rotates by
+    about 2 n⊥, so each component of the rotation vector of the attitude error has σ ≈
+    ``attitude_noise`` [rad]. Position, angular velocity and velocity get their σ per
+    component, in world. Each σ >= 0 (ValueError otherwise, from RandomNoise).
+    """
+    sigmas = (
+        [attitude_noise / 2 if is_finite(attitude_noise) else attitude_noise] * 4
+        + [position_noise] * 3
+        + [angular_velocity_noise] * 3
+        + [velocity_noise] * 3
+    )
+    return RandomNoise(
+        size=STATE_SIZE,
+        channels=list(range(STATE_SIZE)),
+        amplitudes=sigmas,
+        sample_period=sample_period,
+        distribution="gaussian",
+        name=name,
+    )
