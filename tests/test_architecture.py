@@ -19,6 +19,7 @@ LAYERS = {
     "ffsat_drake.model_files": 1,
     "ffsat_drake.actuators": 1,
     "ffsat_drake.target": 1,
+    "ffsat_drake.capture": 1,
     "ffsat_drake.tasks": 1,
     "ffsat_drake.decoupling_law": 1,
     "ffsat_drake.gjm": 1,

@@ -1,6 +1,7 @@
-"""Catching a tumbling object (ffsat_drake.target): the shipped target model, the torque-free
-prediction of its grapple frame against Drake simulating the object alone, and the
-measurement noise."""
+"""Catching a tumbling object (ffsat_drake.target, ffsat_drake.capture): the shipped target
+model, the torque-free prediction of its grapple frame against Drake simulating the object
+alone, the measurement noise, and the weld grasp on a discrete SAP plant (momentum through
+the grasp, the gap's momentum, the grasp wrench, the step's effect, detumbling by the arm)."""
 
 import xml.etree.ElementTree as ET
 
@@ -9,11 +10,18 @@ import pytest
 from pydrake.common import RandomGenerator
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, ContactModel, MultibodyPlant
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    ContactModel,
+    DiscreteContactApproximation,
+    MultibodyPlant,
+)
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from ffsat_drake import capture as C
 from ffsat_drake import plant as P
 from ffsat_drake import target as T
 
@@ -243,3 +251,250 @@ def test_the_target_sensor_noise_has_its_stated_levels():
         aa = (R_true.inverse() @ X_WT.rotation()).ToAngleAxis()
         angles.append(aa.angle() * aa.axis())
     np.testing.assert_allclose(np.std(angles, axis=0), levels["attitude_noise"], rtol=0.1)
+
+
+# --- The grasp ------------------------------------------------------------------------------
+
+
+JOINTS_Q = [0.3, 0.6, -0.4]
+JOINTS_V = [0.05, -0.03, 0.04]
+
+
+def _capture_at_the_handle(*, time_step=1e-3, gap=0.0, approach=0.0, joints_v=JOINTS_V):
+    """The robot and the target, the handle's frame H on the end effector's E (offset by
+    ``gap`` along E's x, the approach direction) moving with E's twist (plus ``approach``
+    [m/s] towards E along its x)."""
+    builder = DiagramBuilder()
+    capture = C.add_capture_plant(builder, time_step=time_step)
+    plant = capture.plant
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    q, v = plant.GetPositions(context), plant.GetVelocities(context)
+    q[P.joint_position_indices(plant)] = JOINTS_Q
+    v[P.joint_velocity_indices(plant)] = joints_v
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    E, H = capture.grasp.end_effector, capture.grasp.grapple
+    X_WE, V_WE = E.CalcPoseInWorld(context), E.CalcSpatialVelocityInWorld(context)
+    X_WT = X_WE @ RigidTransform([gap, 0, 0]) @ H.GetFixedPoseInBodyFrame().inverse()
+    w = V_WE.rotational()
+    v_WT = V_WE.translational() + np.cross(w, X_WT.translation() - X_WE.translation())
+    v_WT -= approach * X_WE.rotation().col(0)
+    plant.SetFreeBodyPose(context, capture.target_body, X_WT)
+    plant.SetFreeBodySpatialVelocity(context, capture.target_body, SpatialVelocity(w, v_WT))
+    return capture, simulator, context
+
+
+def _target_own_angular_momentum(capture, context):
+    plant = capture.plant
+    p = plant.CalcCenterOfMassPositionInWorld(context, [capture.target_instance])
+    return plant.CalcSpatialMomentumInWorldAboutPoint(context, [capture.target_instance], p)
+
+
+def test_momentum_is_conserved_through_a_matched_grasp():
+    """Handle and end effector coincide with matched twists; the weld is on from t = 0 for 1 s
+    at 1 ms. The stack's spatial momentum about its centre of mass changes by < 2e-6 of itself
+    (measured 3.0e-7; the same plant with the weld off drifts 8e-8: the discrete scheme's own
+    error; the rest is SAP's, whose solver stops at a relative tolerance of 1e-6), and the
+    weld holds H on E to 1e-8 m and 1e-5 m/s, axes to 1e-8 rad (measured 6e-9 m, 3e-6 m/s,
+    8e-10 rad)."""
+    capture, simulator, context = _capture_at_the_handle()
+    plant = capture.plant
+    assert capture.grasp.is_active(context)  # Drake's default: active
+    assert capture.grasp.errors(context) == pytest.approx((0, 0), abs=1e-15)
+    _, L0 = P.com_and_momentum(plant, context)
+    simulator.AdvanceTo(1.0)
+    _, L1 = P.com_and_momentum(plant, context)
+    assert np.abs(L1 - L0).max() < 2e-6 * np.abs(L0).max()
+    position_error, velocity_error = capture.grasp.errors(context)
+    assert position_error < 1e-8 and velocity_error < 1e-5
+    R_EH = capture.grasp.grapple.CalcPose(context, capture.grasp.end_effector).rotation()
+    assert R_EH.ToAngleAxis().angle() < 1e-8
+    assert np.linalg.norm(L0[:3]) > 1.0
+
+
+def test_a_weld_across_a_gap_makes_momentum():
+    """The issue's warning: a weld switched on across a 5 mm gap closes it within a step
+    (1 ms) and changes the stack's angular momentum by ~4e-4 of the object's own angular
+    momentum (measured 3.7e-4; matched: 4e-7); at a 10× finer step it is 10× larger
+    (measured 3.8e-3): the impulse grows as gap / step."""
+    changes = {}
+    for time_step, gap in ((1e-3, 0.0), (1e-3, 5e-3), (1e-4, 5e-3)):
+        capture, simulator, context = _capture_at_the_handle(time_step=time_step, gap=gap)
+        plant = capture.plant
+        H_target = np.linalg.norm(_target_own_angular_momentum(capture, context).rotational())
+        _, L0 = P.com_and_momentum(plant, context)
+        simulator.AdvanceTo(0.02)
+        _, L1 = P.com_and_momentum(plant, context)
+        changes[time_step, gap] = np.linalg.norm(L1[:3] - L0[:3]) / H_target
+        assert capture.grasp.errors(context)[0] < 1e-8  # closed
+    assert changes[1e-3, 0.0] < 2e-6
+    assert 2e-4 < changes[1e-3, 5e-3] < 8e-4
+    assert 5 < changes[1e-4, 5e-3] / changes[1e-3, 5e-3] < 20
+
+
+def test_run_with_grasp_switches_the_weld_on_when_the_handle_is_within_tolerance():
+    """Robot at rest, the handle 1 cm from the end effector, closing at 3 mm/s with no spin:
+    nothing touches, so the gap shrinks linearly and is first <= 5 mm at the first step past
+    5 mm / 3 mm/s = 1.6667 s. The weld is then on and holds."""
+    capture, simulator, context = _capture_at_the_handle(
+        gap=0.01, approach=0.003, joints_v=[0, 0, 0]
+    )
+    grasp = capture.grasp
+    grasp.activate(context, False)
+    t_grasp = C.run_with_grasp(simulator, grasp, end_time=2.0)
+    expected = np.ceil(0.005 / 0.003 / 1e-3 - 1e-9) * 1e-3
+    assert t_grasp == pytest.approx(expected, abs=1e-9)
+    assert grasp.is_active(context) and context.get_time() == 2.0
+    assert grasp.errors(context)[0] < 1e-6
+
+
+def test_run_with_grasp_returns_none_when_the_handle_never_comes():
+    capture, simulator, context = _capture_at_the_handle(gap=0.05, joints_v=[0, 0, 0])
+    capture.grasp.activate(context, False)
+    assert C.run_with_grasp(simulator, capture.grasp, end_time=0.1) is None
+    assert not capture.grasp.is_active(context)
+
+
+def test_the_grasp_wrench_is_the_momentum_the_weld_moves_between_robot_and_target():
+    """net_spatial_force_on(target) while held, against the momentum change over one step of
+    the target (1e-6 of it) and, with the sign flipped, of the robot (the weld's reaction, to
+    the discrete scheme's momentum drift in a step, measured 2e-4 of it)."""
+    capture, simulator, context = _capture_at_the_handle()
+    plant = capture.plant
+    robot = [plant.GetModelInstanceByName("ffsat_3r")]
+    simulator.AdvanceTo(0.1)
+    p = plant.CalcCenterOfMassPositionInWorld(context, [capture.target_instance])
+    before = [
+        plant.CalcSpatialMomentumInWorldAboutPoint(context, instances, p).get_coeffs()
+        for instances in ([capture.target_instance], robot)
+    ]
+    simulator.AdvanceTo(0.101)
+    wrench = C.net_spatial_force_on(plant, context, capture.target_body)
+    after = [
+        plant.CalcSpatialMomentumInWorldAboutPoint(context, instances, p).get_coeffs()
+        for instances in ([capture.target_instance], robot)
+    ]
+    target_rate, robot_rate = [(a - b) / 1e-3 for a, b in zip(after, before, strict=True)]
+    # Force: exact up to rounding. Torque about the moved COM: the shift is O(h).
+    assert np.linalg.norm(wrench[3:]) > 1e-3
+    np.testing.assert_allclose(wrench[3:], target_rate[3:], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(wrench[3:], -robot_rate[3:], rtol=1e-3, atol=1e-7)
+    np.testing.assert_allclose(wrench[:3], target_rate[:3], rtol=1e-2, atol=1e-6)
+    contacts = plant.get_contact_results_output_port().Eval(context)
+    assert contacts.num_point_pair_contacts() == 0  # the robot has no collision geometry
+
+
+def test_the_step_changes_the_held_motion_by_little():
+    """The same matched grasp at 1 ms and 0.1 ms for 0.5 s: the target's position differs by
+    < 1e-5 m (measured 4.7e-8; twists 1.3e-6), against a 5.4 cm motion."""
+    positions = []
+    for time_step in (1e-3, 1e-4):
+        capture, simulator, context = _capture_at_the_handle(time_step=time_step)
+        start = capture.plant.EvalBodyPoseInWorld(context, capture.target_body).translation()
+        simulator.AdvanceTo(0.5)
+        positions.append(
+            capture.plant.EvalBodyPoseInWorld(context, capture.target_body).translation()
+        )
+    assert np.linalg.norm(positions[1] - start) > 0.01
+    assert np.linalg.norm(positions[0] - positions[1]) < 1e-5
+
+
+def test_the_paper_plant_stays_continuous():
+    plant = P.make_satellite_plant()
+    assert plant.time_step() == 0.0 and plant.num_constraints() == 0
+    assert not plant.HasBodyNamed("target")
+
+
+def test_the_capture_plant_is_discrete_sap_with_the_contact_model_asked_for():
+    for contact, model in (
+        ("point", ContactModel.kPoint),
+        ("hydroelastic", ContactModel.kHydroelasticWithFallback),
+    ):
+        capture = C.add_capture_plant(DiagramBuilder(), contact=contact, time_step=2e-3)
+        plant = capture.plant
+        assert plant.get_contact_model() == model and plant.time_step() == 2e-3
+        assert plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kSap
+        assert plant.num_constraints() == 1
+        assert plant.gravity_field().gravity_vector().tolist() == [0, 0, 0]
+
+
+def test_add_capture_plant_rejects_bad_settings_in_one_line():
+    for kwargs, message in (
+        ({"contact": "soft"}, r"^contact = 'soft'; expected one of \['hydroelastic', 'point'\]$"),
+        ({"time_step": 0.0}, r"^time_step = 0.0; expected a finite number > 0$"),
+        ({"position_tolerance": -1}, r"^position_tolerance = -1; expected"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            C.add_capture_plant(DiagramBuilder(), **kwargs)
+
+
+# --- Detumbling -----------------------------------------------------------------------------
+
+
+def _relative_angular_velocity(plant, context, target):
+    """|ω_WT - ω_WB|: the object's rotation relative to the base."""
+    w_WB = plant.EvalBodySpatialVelocityInWorld(context, plant.GetBodyByName("base"))
+    w_WT = plant.EvalBodySpatialVelocityInWorld(context, target)
+    return np.linalg.norm(w_WT.rotational() - w_WB.rotational())
+
+
+def test_the_arm_stops_the_held_object_and_the_stack_turns_as_one_body():
+    """Held (matched weld), the arm's joints driven by a PD to their grasp angles (Drake's
+    PidController: an internal torque): the joint rates, i.e. the object's motion relative to
+    the base, and the object's angular velocity relative to the base decay by 100× in 6 s,
+    the stack still turns, and its angular momentum about its COM stays (< 2e-5 of itself;
+    measured: rates 0.27 -> 1.9e-5 rad/s, relative ω 0.11 -> 1.9e-5 rad/s, momentum 6e-6)."""
+    builder = DiagramBuilder()
+    capture = C.add_capture_plant(builder)
+    plant = capture.plant
+    n = plant.num_multibody_states()
+    rows = P.joint_state_indices(plant)
+    projection = np.zeros((len(rows), n))
+    projection[np.arange(len(rows)), rows] = 1
+    pid = builder.AddSystem(PidController(projection, [100.0] * 3, [0.0] * 3, [300.0] * 3))
+    desired = builder.AddSystem(ConstantVectorSource(np.concatenate([JOINTS_Q, [0, 0, 0]])))
+    builder.Connect(plant.get_state_output_port(), pid.get_input_port_estimated_state())
+    builder.Connect(desired.get_output_port(), pid.get_input_port_desired_state())
+    builder.Connect(pid.get_output_port_control(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    q, v = plant.GetPositions(context), plant.GetVelocities(context)
+    q[P.joint_position_indices(plant)] = JOINTS_Q
+    v[P.joint_velocity_indices(plant)] = [0.2, -0.15, 0.1]
+    plant.SetPositions(context, q)
+    plant.SetVelocities(context, v)
+    E, H = capture.grasp.end_effector, capture.grasp.grapple
+    X_WE, V_WE = E.CalcPoseInWorld(context), E.CalcSpatialVelocityInWorld(context)
+    X_WT = X_WE @ H.GetFixedPoseInBodyFrame().inverse()
+    V_WT = V_WE.Shift(X_WT.translation() - X_WE.translation())
+    plant.SetFreeBodyPose(context, capture.target_body, X_WT)
+    plant.SetFreeBodySpatialVelocity(context, capture.target_body, V_WT)
+    _, L0 = P.com_and_momentum(plant, context)
+    rates0 = np.linalg.norm(plant.GetVelocities(context)[P.joint_velocity_indices(plant)])
+    relative0 = _relative_angular_velocity(plant, context, capture.target_body)
+    simulator.AdvanceTo(6.0)
+    _, L1 = P.com_and_momentum(plant, context)
+    rates1 = np.linalg.norm(plant.GetVelocities(context)[P.joint_velocity_indices(plant)])
+    assert rates1 < rates0 / 100
+    relative1 = _relative_angular_velocity(plant, context, capture.target_body)
+    assert relative1 < relative0 / 100
+    w_base = plant.EvalBodySpatialVelocityInWorld(context, plant.GetBodyByName("base"))
+    assert np.linalg.norm(w_base.rotational()) > 1e-2  # still turning
+    np.testing.assert_allclose(L1, L0, atol=2e-5 * np.abs(L0).max())
+
+
+def test_seeding_switches_the_weld_back_on():
+    """The weld's status is a plant parameter: SetRandomContext resets it to Drake's default
+    (active), so a run switches it off after seeding, as add_capture_plant says."""
+    builder = DiagramBuilder()
+    capture = C.add_capture_plant(builder)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = capture.plant.GetMyMutableContextFromRoot(context)
+    capture.grasp.activate(plant_context, False)
+    assert not capture.grasp.is_active(plant_context)
+    diagram.SetRandomContext(context, RandomGenerator(3))
+    assert capture.grasp.is_active(plant_context)

@@ -1,0 +1,219 @@
+"""Catching the object: a discrete (SAP) plant with the robot and the target, the weld grasp
+switched on when the end effector meets the grapple frame, and the wrench it transmits.
+
+The grasp is Drake's weld constraint between the end-effector frame E (on its body) and the
+grapple frame H (on the target): it makes E and H coincide, with the same axes. It exists only
+on a discrete plant solved by SAP, so :func:`add_capture_plant` builds one (zero gravity; the
+paper's scenarios stay on their continuous plant, built elsewhere). The constraint is added
+inactive; whether it is active is a parameter of the plant's context, which no other system
+may write, so :func:`run_with_grasp` lets a Simulator monitor stop the run when the grasp
+condition holds (:meth:`WeldGrasp.ready`), switches the weld on, and advances again.
+
+A weld switched on across a gap closes it within one step: the constraint impulse pulls E and
+H together, and the couple of that impulse pair (they act at E and at H, a gap apart) changes
+the stack's angular momentum. Keep ``position_tolerance`` small against the step's motion.
+
+Settings are the issue's ``capture: {grasp: !Weld {position_tolerance, velocity_tolerance},
+contact: point | hydroelastic}``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.plant import (
+    ContactModel,
+    DiscreteContactApproximation,
+    MultibodyPlant,
+)
+from pydrake.multibody.tree import Frame, ModelInstanceIndex, MultibodyConstraintId, RigidBody
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, DiagramBuilder, EventStatus
+
+from ffsat_drake.plant import END_EFFECTOR_FRAME, add_satellite
+from ffsat_drake.target import GRAPPLE_FRAME, TARGET_BODY, add_target
+from ffsat_drake.util import is_finite
+
+#: The contact models of ``capture.contact``: Drake's point contact, or hydroelastic (with
+#: point contact where a pair has no hydroelastic declaration).
+CONTACT_MODELS = {
+    "point": ContactModel.kPoint,
+    "hydroelastic": ContactModel.kHydroelasticWithFallback,
+}
+DEFAULT_TIME_STEP = 1e-3
+"""The capture plant's step [s]."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CapturePlant:
+    """What :func:`add_capture_plant` built: the plant and its SceneGraph, the target's model
+    instance and body, and the (inactive) weld."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    target_instance: ModelInstanceIndex
+    target_body: RigidBody
+    grasp: WeldGrasp
+
+
+def _check_positive(name: str, value) -> float:
+    if not (is_finite(value) and value > 0):
+        raise ValueError(f"{name} = {value!r}; expected a finite number > 0")
+    return float(value)
+
+
+def add_capture_plant(
+    builder: DiagramBuilder,
+    *,
+    time_step: float = DEFAULT_TIME_STEP,
+    contact: str = "point",
+    robot_model_file: str | Path | None = None,
+    end_effector_frame: str = END_EFFECTOR_FRAME,
+    target_model_file: str | Path | None = None,
+    target_body: str = TARGET_BODY,
+    grapple_frame: str = GRAPPLE_FRAME,
+    position_tolerance: float = 0.005,
+    velocity_tolerance: float = 0.005,
+) -> CapturePlant:
+    """Adds to ``builder`` a discrete plant (step ``time_step`` [s], SAP, zero gravity) with the
+    robot of ``robot_model_file`` (default the paper's) and the target of ``target_model_file``
+    (default ``models/target_box.sdf``) in its own model instance, and a weld constraint from
+    the robot's ``end_effector_frame`` to the target's ``grapple_frame``. Drake makes a
+    constraint active in every new context: switch it off at the start of a run with
+    ``grasp.activate(plant_context, False)`` (after seeding, which resets parameters).
+    ``contact`` is a key of :data:`CONTACT_MODELS`. ValueError for a bad setting, before
+    anything is built."""
+    time_step = _check_positive("time_step", time_step)
+    if contact not in CONTACT_MODELS:
+        raise ValueError(f"contact = {contact!r}; expected one of {sorted(CONTACT_MODELS)}")
+    position_tolerance = _check_positive("position_tolerance", position_tolerance)
+    velocity_tolerance = _check_positive("velocity_tolerance", velocity_tolerance)
+    added = {}
+
+    def before_finalize(plant: MultibodyPlant) -> None:
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+        plant.set_contact_model(CONTACT_MODELS[contact])
+        added["instance"] = add_target(
+            plant, model_file=target_model_file, body=target_body, grapple_frame=grapple_frame
+        )
+        E = plant.GetFrameByName(end_effector_frame)
+        H = plant.GetFrameByName(grapple_frame, added["instance"])
+        added["weld"] = plant.AddWeldConstraint(
+            E.body(), E.GetFixedPoseInBodyFrame(), H.body(), H.GetFixedPoseInBodyFrame()
+        )
+
+    plant, scene_graph = add_satellite(
+        builder,
+        time_step=time_step,
+        model_file=robot_model_file,
+        frames=(end_effector_frame,),
+        before_finalize=before_finalize,
+        other_free_bodies=(target_body,),
+    )
+    instance = added["instance"]
+    grasp = WeldGrasp(
+        plant=plant,
+        constraint=added["weld"],
+        end_effector=plant.GetFrameByName(end_effector_frame),
+        grapple=plant.GetFrameByName(grapple_frame, instance),
+        position_tolerance=position_tolerance,
+        velocity_tolerance=velocity_tolerance,
+    )
+    return CapturePlant(
+        plant=plant,
+        scene_graph=scene_graph,
+        target_instance=instance,
+        target_body=plant.GetBodyByName(target_body, instance),
+        grasp=grasp,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class WeldGrasp:
+    """The weld between the end-effector frame E and the grapple frame H, and its condition:
+    |p_EH| <= ``position_tolerance`` [m] and |v_EH| <= ``velocity_tolerance`` [m/s] (H's origin
+    relative to E, the translational part; the weld also aligns the axes, which the condition
+    does not check)."""
+
+    plant: MultibodyPlant
+    constraint: MultibodyConstraintId
+    end_effector: Frame
+    grapple: Frame
+    position_tolerance: float
+    velocity_tolerance: float
+
+    def errors(self, context: Context) -> tuple[float, float]:
+        """(|p_EH| [m], |v_EH| [m/s]) in the plant ``context``."""
+        E, H = self.end_effector, self.grapple
+        p_EH = H.CalcPose(context, E).translation()
+        v_EH = H.CalcSpatialVelocity(context, E, E).translational()
+        return float(np.linalg.norm(p_EH)), float(np.linalg.norm(v_EH))
+
+    def ready(self, context: Context) -> bool:
+        """The grasp condition holds in the plant ``context``."""
+        position_error, velocity_error = self.errors(context)
+        return (
+            position_error <= self.position_tolerance and velocity_error <= self.velocity_tolerance
+        )
+
+    def is_active(self, context: Context) -> bool:
+        return self.plant.GetConstraintActiveStatus(context, self.constraint)
+
+    def activate(self, context: Context, active: bool = True) -> None:
+        """Switches the weld on (or off) in the plant ``context``."""
+        self.plant.SetConstraintActiveStatus(context, self.constraint, active)
+
+
+def run_with_grasp(simulator: Simulator, grasp: WeldGrasp, *, end_time: float) -> float | None:
+    """Advances ``simulator`` (its root system holds ``grasp.plant``) to ``end_time``, switching
+    the weld on at the first step after which the grasp condition holds (a monitor stops the
+    run there; the weld's status is a plant parameter, written between two advances). Returns
+    the grasp time, or None if the condition never held or the weld was already on (then it
+    just advances).
+    """
+    root = simulator.get_system()
+    plant_context = grasp.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    if grasp.is_active(plant_context):
+        simulator.AdvanceTo(end_time)
+        return None
+
+    def monitor(root_context: Context) -> EventStatus:
+        if grasp.ready(grasp.plant.GetMyContextFromRoot(root_context)):
+            return EventStatus.ReachedTermination(root, "grasp condition holds")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    try:
+        status = simulator.AdvanceTo(end_time)
+    finally:
+        simulator.clear_monitor()
+    if not status.reason() == status.ReturnReason.kReachedTerminationCondition:
+        return None
+    grasp.activate(plant_context)
+    t_grasp = simulator.get_context().get_time()
+    simulator.AdvanceTo(end_time)
+    return t_grasp
+
+
+def net_spatial_force_on(plant: MultibodyPlant, context: Context, body: RigidBody) -> np.ndarray:
+    """F_Bcm_W, the net spatial force on ``body`` about its centre of mass, in world, as a
+    6-vector (torque, force): I α + ω × I ω and m a_Bcm from the plant's body accelerations (on
+    a discrete plant, the last step's (v_next - v) / h). On a held target with no contact it is
+    the grasp's wrench; Drake has no output port for constraint forces, and the plant's
+    ``contact_results`` output port has the contact forces (point pairs, hydroelastic
+    surfaces), which this sum includes."""
+    A_WB = plant.get_body_spatial_accelerations_output_port().Eval(context)[body.index()]
+    V_WB = plant.EvalBodySpatialVelocityInWorld(context, body)
+    X_WB = plant.EvalBodyPoseInWorld(context, body)
+    M_BBo_B = body.CalcSpatialInertiaInBodyFrame(context)
+    p_BoBcm_W = X_WB.rotation() @ M_BBo_B.get_com()
+    R_WB = X_WB.rotation().matrix()
+    I_W = (
+        R_WB @ M_BBo_B.Shift(M_BBo_B.get_com()).CalcRotationalInertia().CopyToFullMatrix3() @ R_WB.T
+    )
+    w, alpha = V_WB.rotational(), A_WB.rotational()
+    a_cm = A_WB.Shift(p_BoBcm_W, w).translational()
+    torque = I_W @ alpha + np.cross(w, I_W @ w)
+    return np.concatenate([torque, M_BBo_B.get_mass() * a_cm])
