@@ -222,9 +222,16 @@ def robot_bodies(plant: MultibodyPlant) -> list[RigidBody]:
 
 
 def base_body_of(plant: MultibodyPlant) -> RigidBody:
-    """The robot's free-floating base: the plant's one floating body."""
-    (index,) = plant.GetFloatingBaseBodies()  # check_robot made sure there is one
-    return plant.get_body(index)
+    """The robot's free-floating base: the plant's one floating body or, when the plant also
+    holds other free bodies (``other_free_bodies``: an object in its own model instance), the
+    one in a model instance of the robot's actuated joints."""
+    floating = [plant.get_body(i) for i in sorted(plant.GetFloatingBaseBodies())]
+    if len(floating) > 1:
+        robot = {joint.model_instance() for joint in actuated_joints(plant)}
+        floating = [body for body in floating if body.model_instance() in robot]
+    if len(floating) != 1:  # check_robot made sure there is one
+        raise ModelError(f"cannot tell the robot's base among the free bodies {floating}")
+    return floating[0]
 
 
 def actuated_joints(plant: MultibodyPlant) -> list[Joint]:

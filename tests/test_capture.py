@@ -401,6 +401,19 @@ def test_the_step_changes_the_held_motion_by_little():
     assert np.linalg.norm(positions[0] - positions[1]) < 1e-5
 
 
+def test_the_base_helpers_find_the_robots_base_beside_the_target():
+    """With the target in the plant (a second free body), the base is still the robot's: its
+    velocity indices pick the base's twist, not the target's."""
+    capture, _, context = _capture_at_the_handle()
+    plant = capture.plant
+    assert P.base_body_of(plant).name() == "base"
+    v = plant.GetVelocities(context)
+    v[P.base_velocity_indices(plant)] = [0.01, 0.02, 0.03, 0.1, 0.2, 0.3]
+    plant.SetVelocities(context, v)
+    V_WB = plant.EvalBodySpatialVelocityInWorld(context, plant.GetBodyByName("base"))
+    np.testing.assert_array_equal(V_WB.get_coeffs(), [0.01, 0.02, 0.03, 0.1, 0.2, 0.3])
+
+
 def test_the_paper_plant_stays_continuous():
     plant = P.make_satellite_plant()
     assert plant.time_step() == 0.0 and plant.num_constraints() == 0
