@@ -9,9 +9,11 @@ inactive; whether it is active is a parameter of the plant's context, which no o
 may write, so :func:`run_with_grasp` lets a Simulator monitor stop the run when the grasp
 condition holds (:meth:`WeldGrasp.ready`), switches the weld on, and advances again.
 
-A weld switched on across a gap closes it within one step: the constraint impulse pulls E and
-H together, and the couple of that impulse pair (they act at E and at H, a gap apart) changes
-the stack's angular momentum. Keep ``position_tolerance`` small against the step's motion.
+A weld switched on across a gap closes it fast: SAP treats it as a near-rigid constraint, which
+halves the gap every step (5 mm at 1 ms: 2.5 mm after one step, at 2.5 m/s), and the stack's
+momentum changes by what the discrete scheme makes of that transient (measured for 5 mm at
+1 ms: 3.7e-4 of the object's own angular momentum, ten times more at 0.1 ms; a matched grasp:
+4e-7). Keep ``position_tolerance`` small against the step's motion.
 
 Settings are the issue's ``capture: {grasp: !Weld {position_tolerance, velocity_tolerance},
 contact: point | hydroelastic}``.

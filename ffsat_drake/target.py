@@ -29,7 +29,7 @@ from pydrake.multibody.math import SpatialAcceleration, SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 from scipy.integrate import solve_ivp
 
 from ffsat_drake.noise import RandomNoise
@@ -237,7 +237,7 @@ class TargetPredictor(LeafSystem):
     at time t the outputs (a RigidTransform X_WG, a SpatialVelocity V_WG and a
     SpatialAcceleration A_WG, all in world, of G's origin) are :func:`predict_grapple` from the
     latched measurement over t - t0: the reference a pose task tracks between measurements.
-    Each output evaluation integrates over at most ``period``.
+    The three outputs share one integration (a cache entry) over at most ``period``.
     """
 
     def __init__(self, *, model: RigidBodyModel, period: float):
@@ -252,17 +252,27 @@ class TargetPredictor(LeafSystem):
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._latch)
         self.DeclareInitializationDiscreteUpdateEvent(self._latch)
-        depends = {self.time_ticket(), self.discrete_state_ticket(self._latched)}
-        for name, value, calc in (
-            ("grapple_pose", RigidTransform(), self._calc_pose),
-            ("grapple_twist", SpatialVelocity(), self._calc_twist),
-            ("grapple_acceleration", SpatialAcceleration(), self._calc_acceleration),
+        # One integration per time and latch, shared by the three outputs.
+        self._prediction = self.DeclareCacheEntry(
+            "the grapple frame's predicted motion",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=lambda context, value: value.set_value(self._predict(context)),
+            ),
+            {self.time_ticket(), self.discrete_state_ticket(self._latched)},
+        )
+        for name, value, field in (
+            ("grapple_pose", RigidTransform(), "X_WG"),
+            ("grapple_twist", SpatialVelocity(), "V_WG"),
+            ("grapple_acceleration", SpatialAcceleration(), "A_WG"),
         ):
             self.DeclareAbstractOutputPort(
                 name,
                 lambda value=value: AbstractValue.Make(value),
-                calc,
-                prerequisites_of_calc=depends,
+                lambda context, output, field=field: output.set_value(
+                    getattr(self._prediction.Eval(context), field)
+                ),
+                prerequisites_of_calc={self._prediction.ticket()},
             )
 
     def _latch(self, context: Context, discrete_state) -> None:
@@ -276,15 +286,6 @@ class TargetPredictor(LeafSystem):
             self._model, X_WT, V_WT, [max(context.get_time() - latched[0], 0.0)]
         )
         return motion
-
-    def _calc_pose(self, context: Context, output) -> None:
-        output.set_value(self._predict(context).X_WG)
-
-    def _calc_twist(self, context: Context, output) -> None:
-        output.set_value(self._predict(context).V_WG)
-
-    def _calc_acceleration(self, context: Context, output) -> None:
-        output.set_value(self._predict(context).A_WG)
 
 
 #: Stated default measurement noise (a vision-based pose tracker at 10 Hz): standard deviations.

@@ -211,6 +211,12 @@ def test_the_predictor_system_extrapolates_from_its_latched_measurement():
     np.testing.assert_allclose(
         V_WG.get_coeffs(), H.CalcSpatialVelocityInWorld(plant_context).get_coeffs(), atol=1e-9
     )
+    A_WG = predictor.GetOutputPort("grapple_acceleration").Eval(predictor_context)
+    body = plant.GetBodyByName("target")
+    A_WT = plant.get_body_spatial_accelerations_output_port().Eval(plant_context)[body.index()]
+    p_TH_W = X_WG.translation() - plant.EvalBodyPoseInWorld(plant_context, body).translation()
+    A_WH = A_WT.Shift(p_TH_W, V_WG.rotational())
+    np.testing.assert_allclose(A_WG.get_coeffs(), A_WH.get_coeffs(), atol=1e-9)
     assert predictor_context.get_discrete_state(0).value()[0] == 1.0
 
 
@@ -315,16 +321,18 @@ def test_momentum_is_conserved_through_a_matched_grasp():
 
 
 def test_a_weld_across_a_gap_makes_momentum():
-    """The issue's warning: a weld switched on across a 5 mm gap closes it within a step
-    (1 ms) and changes the stack's angular momentum by ~4e-4 of the object's own angular
-    momentum (measured 3.7e-4; matched: 4e-7); at a 10× finer step it is 10× larger
-    (measured 3.8e-3): the impulse grows as gap / step."""
+    """The issue's warning: a weld switched on across a 5 mm gap at a 1 ms step closes it
+    (halving it every step: 2.5 mm after one) and changes the stack's angular momentum by
+    ~4e-4 of the object's own angular momentum (measured 3.7e-4; matched: 4e-7); at a 10×
+    finer step it is 10× larger (measured 3.8e-3): the effect grows as gap / step."""
     changes = {}
     for time_step, gap in ((1e-3, 0.0), (1e-3, 5e-3), (1e-4, 5e-3)):
         capture, simulator, context = _capture_at_the_handle(time_step=time_step, gap=gap)
         plant = capture.plant
         H_target = np.linalg.norm(_target_own_angular_momentum(capture, context).rotational())
         _, L0 = P.com_and_momentum(plant, context)
+        simulator.AdvanceTo(time_step)
+        assert capture.grasp.errors(context)[0] == pytest.approx(gap / 2, rel=0.05, abs=1e-8)
         simulator.AdvanceTo(0.02)
         _, L1 = P.com_and_momentum(plant, context)
         changes[time_step, gap] = np.linalg.norm(L1[:3] - L0[:3]) / H_target
