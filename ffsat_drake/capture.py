@@ -203,9 +203,8 @@ def net_spatial_force_on(plant: MultibodyPlant, context: Context, body: RigidBod
     """F_Bcm_W, the net spatial force on ``body`` about its centre of mass, in world, as a
     6-vector (torque, force): I α + ω × I ω and m a_Bcm from the plant's body accelerations (on
     a discrete plant, the last step's (v_next - v) / h). On a held target with no contact it is
-    the grasp's wrench; Drake has no output port for constraint forces, and the plant's
-    ``contact_results`` output port has the contact forces (point pairs, hydroelastic
-    surfaces), which this sum includes."""
+    the grasp's wrench (Drake has no output port for constraint forces); with contact it
+    includes the contact forces, which :func:`contact_force_on` reads alone."""
     A_WB = plant.get_body_spatial_accelerations_output_port().Eval(context)[body.index()]
     V_WB = plant.EvalBodySpatialVelocityInWorld(context, body)
     X_WB = plant.EvalBodyPoseInWorld(context, body)
@@ -219,3 +218,29 @@ def net_spatial_force_on(plant: MultibodyPlant, context: Context, body: RigidBod
     a_cm = A_WB.Shift(p_BoBcm_W, w).translational()
     torque = I_W @ alpha + np.cross(w, I_W @ w)
     return np.concatenate([torque, M_BBo_B.get_mass() * a_cm])
+
+
+def contact_force_on(plant: MultibodyPlant, context: Context, body: RigidBody) -> np.ndarray:
+    """f_B_W, the sum of the contact forces on ``body`` in world [N] (3-vector), from the
+    plant's ``contact_results`` output: every point pair's ``contact_force()`` (the force on the
+    pair's body B, so negated when ``body`` is its body A) and every hydroelastic surface's
+    ``F_Ac_W`` (the force on the body of the surface's geometry M, negated for N's). Forces of
+    the weld are not contact forces: see :func:`net_spatial_force_on`."""
+    results = plant.get_contact_results_output_port().Eval(context)
+    f_B_W = np.zeros(3)
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        if body.index() in (info.bodyA_index(), info.bodyB_index()):
+            f_B_W += info.contact_force() * (1 if info.bodyB_index() == body.index() else -1)
+    if results.num_hydroelastic_contacts():
+        inspector = plant.get_geometry_query_input_port().Eval(context).inspector()
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            M, N = (
+                plant.GetBodyFromFrameId(inspector.GetFrameId(geometry)).index()
+                for geometry in (surface.id_M(), surface.id_N())
+            )
+            if body.index() in (M, N):
+                f_B_W += info.F_Ac_W().translational() * (1 if M == body.index() else -1)
+    return f_B_W

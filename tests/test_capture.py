@@ -10,11 +10,14 @@ import pytest
 from pydrake.common import RandomGenerator
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
+    AddMultibodyPlant,
     AddMultibodyPlantSceneGraph,
     ContactModel,
     DiscreteContactApproximation,
     MultibodyPlant,
+    MultibodyPlantConfig,
 )
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.controllers import PidController
@@ -392,6 +395,52 @@ def test_the_grasp_wrench_is_the_momentum_the_weld_moves_between_robot_and_targe
     np.testing.assert_allclose(wrench[:3], target_rate[:3], rtol=1e-2, atol=1e-6)
     contacts = plant.get_contact_results_output_port().Eval(context)
     assert contacts.num_point_pair_contacts() == 0  # the robot has no collision geometry
+
+
+@pytest.mark.parametrize("contact", ["point", "hydroelastic"])
+def test_contact_forces_are_read_in_world_from_the_contact_results(contact):
+    """Two shipped boxes (the second turned about Z so the handles face away) meet face to
+    face at 5 cm/s on the discrete SAP plant. contact_force_on, summed over the steps times h,
+    is each box's momentum change (the sign and frame of Drake's contact results): point
+    contact to rounding (measured 6e-15 N s), hydroelastic to 1e-5 (measured 3.3e-6 N s of
+    0.55: its reported force is not quite the step's impulse / h); the pair's total momentum
+    stays, and the struck box takes between half (plastic) and all (elastic) of the 1 kg m/s
+    (measured 0.505 point, 0.551 hydroelastic)."""
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap"), builder
+    )
+    plant.set_contact_model(C.CONTACT_MODELS[contact])
+    plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
+    first = T.add_target(plant)
+    (second,) = Parser(plant, "second").AddModels(str(T.default_target_file()))
+    plant.Finalize()
+    simulator = Simulator(builder.Build())
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    A, B = (plant.GetBodyByName("target", instance) for instance in (first, second))
+    plant.SetFreeBodySpatialVelocity(context, A, SpatialVelocity([0, 0, 0], [0.05, 0, 0]))
+    plant.SetFreeBodyPose(
+        context, B, RigidTransform(RotationMatrix.MakeZRotation(np.pi), [0.41, 0.02, 0.01])
+    )
+
+    def momenta():
+        return [
+            plant.CalcSpatialMomentumInWorldAboutPoint(context, [i], [0, 0, 0]).translational()
+            for i in (first, second)
+        ]
+
+    before = momenta()
+    impulses = np.zeros((2, 3))
+    for k in range(1, 601):
+        simulator.AdvanceTo(k * 1e-3)
+        impulses += 1e-3 * np.array([C.contact_force_on(plant, context, body) for body in (A, B)])
+    after = momenta()
+    for impulse, p0, p1 in zip(impulses, before, after, strict=True):
+        np.testing.assert_allclose(
+            impulse, p1 - p0, atol={"point": 1e-12, "hydroelastic": 1e-5}[contact]
+        )
+    np.testing.assert_allclose(sum(after), sum(before), atol=1e-9)
+    assert 0.5 - 1e-3 < impulses[1][0] < 1.0 + 1e-3
 
 
 def test_the_step_changes_the_held_motion_by_little():
