@@ -175,6 +175,9 @@ def run_with_grasp(simulator: Simulator, grasp: WeldGrasp, *, end_time: float) -
     the grasp time, or None if the condition never held or the weld was already on (then it
     just advances).
     """
+    now = simulator.get_context().get_time()
+    if not (is_finite(end_time) and end_time >= now):
+        raise ValueError(f"end_time = {end_time!r}; expected a finite time >= now ({now} s)")
     root = simulator.get_system()
     plant_context = grasp.plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     if grasp.is_active(plant_context):

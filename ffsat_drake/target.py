@@ -210,11 +210,10 @@ def pose_and_twist_from_state(x: Sequence[float]) -> tuple[RigidTransform, Spati
     """X_WT and V_WT from a free body's 13-vector state (:data:`STATE_SIZE`); the quaternion
     is normalised (a measured one need not be a unit quaternion). ValueError for a zero one."""
     x = np.asarray(x, dtype=float)
-    q = x[:4]
-    norm = np.linalg.norm(q)
-    if x.shape != (STATE_SIZE,) or not np.all(np.isfinite(x)) or norm == 0:
+    norm = np.linalg.norm(x[:4]) if x.shape == (STATE_SIZE,) else 0.0
+    if norm == 0 or not np.all(np.isfinite(x)):
         raise ValueError(f"target state = {x!r}; expected 13 finite numbers, quaternion not 0")
-    X_WT = RigidTransform(Quaternion(q / norm), x[4:7])
+    X_WT = RigidTransform(Quaternion(x[:4] / norm), x[4:7])
     return X_WT, SpatialVelocity(x[7:10], x[10:13])
 
 
@@ -318,10 +317,19 @@ def make_target_sensor(
     :func:`pose_and_twist_from_state` does) a small perturbation n of the quaternion rotates by
     about 2 n⊥, so each component of the rotation vector of the attitude error has σ ≈
     ``attitude_noise`` [rad]. Position, angular velocity and velocity get their σ per
-    component, in world. Each σ >= 0 (ValueError otherwise, from RandomNoise).
+    component, in world. Each σ a finite number >= 0 (ValueError naming it otherwise).
     """
+    levels = {
+        "position_noise": position_noise,
+        "attitude_noise": attitude_noise,
+        "angular_velocity_noise": angular_velocity_noise,
+        "velocity_noise": velocity_noise,
+    }
+    for key, value in levels.items():
+        if not (is_finite(value) and value >= 0):
+            raise ValueError(f"{key} = {value!r}; expected a finite standard deviation >= 0")
     sigmas = (
-        [attitude_noise / 2 if is_finite(attitude_noise) else attitude_noise] * 4
+        [attitude_noise / 2] * 4
         + [position_noise] * 3
         + [angular_velocity_noise] * 3
         + [velocity_noise] * 3

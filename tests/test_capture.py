@@ -366,6 +366,25 @@ def test_run_with_grasp_returns_none_when_the_handle_never_comes():
     capture.grasp.activate(context, False)
     assert C.run_with_grasp(simulator, capture.grasp, end_time=0.1) is None
     assert not capture.grasp.is_active(context)
+    with pytest.raises(ValueError, match=r"^end_time = 0.05; expected a finite time >= now"):
+        C.run_with_grasp(simulator, capture.grasp, end_time=0.05)
+
+
+def test_a_measured_state_is_normalised_or_rejected():
+    x = np.concatenate([[2.0, 0, 0, 0], [1, 2, 3], [0.1, 0.2, 0.3], [4, 5, 6]])
+    X_WT, V_WT = T.pose_and_twist_from_state(x)
+    np.testing.assert_allclose(X_WT.rotation().matrix(), np.eye(3), atol=1e-15)
+    np.testing.assert_array_equal(V_WT.get_coeffs(), x[7:])
+    for bad in (np.zeros(13), x[:12], np.full(13, np.nan)):
+        with pytest.raises(ValueError, match="expected 13 finite numbers"):
+            T.pose_and_twist_from_state(bad)
+
+
+def test_the_target_sensor_names_a_bad_level():
+    with pytest.raises(ValueError, match=r"^attitude_noise = -0.1; expected a finite"):
+        T.make_target_sensor(attitude_noise=-0.1)
+    with pytest.raises(ValueError, match=r"^velocity_noise = nan; expected"):
+        T.make_target_sensor(velocity_noise=float("nan"))
 
 
 def test_the_grasp_wrench_is_the_momentum_the_weld_moves_between_robot_and_target():
