@@ -160,8 +160,9 @@ def predict_grapple(
     origin, in world) at the measurement.
 
     The centre of mass keeps its velocity; ω_B follows Euler's equations and R_WT' = R_WT [ω_B]×,
-    integrated together by DOP853 (rtol 1e-13, atol 1e-15). Then, with r = R_WT (p_TG - p_TTcm):
-    ω_W = R_WT ω_B, α_W = R_WT ω̇_B, v_WG = v_WTcm + ω_W × r and a_WG = α_W × r + ω_W × (ω_W × r).
+    integrated together by DOP853 (rtol 1e-13, atol 1e-15; its dense output at ``times``).
+    Then, with r = R_WT (p_TG - p_TTcm): ω_W = R_WT ω_B, α_W = R_WT ω̇_B,
+    v_WG = v_WTcm + ω_W × r and a_WG = α_W × r + ω_W × (ω_W × r).
     """
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or not np.all(np.isfinite(times)) or np.any(times < 0):
@@ -181,28 +182,28 @@ def predict_grapple(
         w_hat = np.array([[0, -w_B[2], w_B[1]], [w_B[2], 0, -w_B[0]], [-w_B[1], w_B[0], 0]])
         return np.concatenate([(R @ w_hat).ravel(), w_dot(w_B)])
 
-    order = np.argsort(times)
-    solution = solve_ivp(
-        rhs,
-        (0.0, float(times.max(initial=0.0))),
-        np.concatenate([R0.ravel(), w_B0]),
-        method="DOP853",
-        t_eval=times[order],
-        rtol=_RTOL,
-        atol=_ATOL,
-    )
-    motions = [None] * len(times)
+    y0 = np.concatenate([R0.ravel(), w_B0])
+    t_end = float(times.max(initial=0.0))
+    states = np.repeat(y0[:, None], len(times), axis=1)
+    if t_end > 0:
+        solution = solve_ivp(
+            rhs, (0.0, t_end), y0, method="DOP853", dense_output=True, rtol=_RTOL, atol=_ATOL
+        )
+        if not solution.success:
+            raise RuntimeError(f"predict_grapple: the integration failed: {solution.message}")
+        states = solution.sol(times)
+    motions = []
     p_TcmG_T = model.X_TG.translation() - model.p_TTcm
-    for k, i in enumerate(order):
-        R, w_B = solution.y[:9, k].reshape(3, 3), solution.y[9:, k]
+    for t, y in zip(times, states.T, strict=True):
+        R, w_B = y[:9].reshape(3, 3), y[9:]
         R_WT = RotationMatrix.ProjectToRotationMatrix(R)  # orthonormal to the integration's 1e-13
         w_W, alpha_W = R @ w_B, R @ w_dot(w_B)
         r = R @ p_TcmG_T
-        p_WG = p_WTcm0 + v_WTcm * times[i] + r
+        p_WG = p_WTcm0 + v_WTcm * t + r
         X_WG = RigidTransform(R_WT, p_WG) @ RigidTransform(model.X_TG.rotation())
         V_WG = SpatialVelocity(w_W, v_WTcm + np.cross(w_W, r))
         A_WG = SpatialAcceleration(alpha_W, np.cross(alpha_W, r) + np.cross(w_W, np.cross(w_W, r)))
-        motions[i] = GrappleMotion(X_WG, V_WG, A_WG)
+        motions.append(GrappleMotion(X_WG, V_WG, A_WG))
     return motions
 
 

@@ -8,7 +8,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 from pydrake.common import RandomGenerator
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
@@ -19,6 +19,7 @@ from pydrake.multibody.plant import (
     MultibodyPlant,
     MultibodyPlantConfig,
 )
+from pydrake.multibody.tree import FixedOffsetFrame, RotationalInertia, SpatialInertia
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
@@ -165,6 +166,46 @@ def test_the_prediction_follows_drakes_simulated_tumble_for_20_s():
         np.testing.assert_allclose(motion.A_WG.get_coeffs(), A_WH.get_coeffs(), atol=1e-9)
     w_B = X_WT.rotation().inverse() @ V_WH.rotational()
     assert np.linalg.norm(w_B - w_B0) > 0.3 * np.linalg.norm(w_B0)  # it nutates
+
+
+def test_the_prediction_of_a_body_whose_origin_is_not_its_centre_of_mass():
+    """A body built in Drake with its centre of mass off its origin, principal axes off its
+    frame's and a grapple frame turned in it: the prediction from t = 0 matches Drake's
+    simulation after 10 s (1e-9) and is the measurement itself at t = 0."""
+    plant = MultibodyPlant(0.0)
+    plant.mutable_gravity_field().set_gravity_vector(np.zeros(3))
+    R_TP = RotationMatrix(RollPitchYaw(0.3, -0.2, 0.5))  # principal axes in T
+    I_P = np.diag([0.5, 0.8, 1.1])
+    I_T = R_TP.matrix() @ I_P @ R_TP.matrix().T
+    body = plant.AddRigidBody(
+        "target",
+        SpatialInertia.MakeFromCentralInertia(
+            12.0,
+            [0.03, -0.02, 0.01],
+            RotationalInertia(I_T[0, 0], I_T[1, 1], I_T[2, 2], I_T[0, 1], I_T[0, 2], I_T[1, 2]),
+        ),
+    )
+    X_TG = RigidTransform(RollPitchYaw(0.1, 0.4, -0.7), [-0.3, 0.1, 0.05])
+    G = plant.AddFrame(FixedOffsetFrame("handle", body.body_frame(), X_TG))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    T.set_target_state(plant, context, **TUMBLE)
+    model = T.RigidBodyModel.from_plant(plant)
+    X_WT0 = plant.EvalBodyPoseInWorld(context, body)
+    V_WT0 = plant.EvalBodySpatialVelocityInWorld(context, body)
+    start, end = T.predict_grapple(model, X_WT0, V_WT0, [0.0, 10.0])
+    np.testing.assert_allclose(
+        start.X_WG.GetAsMatrix4(), G.CalcPoseInWorld(context).GetAsMatrix4(), atol=1e-15
+    )
+    simulator = Simulator(plant, context)
+    ApplySimulatorConfig(ACCURATE, simulator)
+    simulator.AdvanceTo(10.0)
+    np.testing.assert_allclose(
+        end.X_WG.GetAsMatrix4(), G.CalcPoseInWorld(context).GetAsMatrix4(), atol=1e-9
+    )
+    np.testing.assert_allclose(
+        end.V_WG.get_coeffs(), G.CalcSpatialVelocityInWorld(context).get_coeffs(), atol=1e-9
+    )
 
 
 def test_the_prediction_of_a_spin_about_a_principal_axis_is_the_closed_form():
