@@ -78,15 +78,3 @@ def check_task_count(num_outputs: int, num_actuators: int) -> None:
             f"the task needs {num_outputs} outputs, the robot has {num_actuators} actuated "
             "joints; input-output decoupling needs at least as many joints as outputs"
         )
-
-
-def delay_margin(*, kp: npt.ArrayLike, kd: npt.ArrayLike, period: float) -> float:
-    """The largest measurement delay [s] the decoupled loop takes, from its gains alone. Each
-    output is ë = -K_d ė - K_p e seen through a delay τ, the loop L(s) = (K_d s + K_p) e^(-sτ)/s²:
-    |L| = 1 at ω² = (K_d² + √(K_d⁴ + 4 K_p²)) / 2, where the phase margin is atan(K_d ω / K_p),
-    so τ < atan(K_d ω / K_p) / ω; the controller's sample and hold of ``period`` uses half a
-    period of that. ``kp``, ``kd``: numbers or the diagonals of diagonal gains (the smallest
-    output's margin)."""
-    kp, kd = np.broadcast_arrays(np.asarray(kp, dtype=float), np.asarray(kd, dtype=float))
-    w = np.sqrt((kd**2 + np.sqrt(kd**4 + 4 * kp**2)) / 2)
-    return float(np.min(np.arctan2(kd * w, kp) / w)) - period / 2

@@ -87,7 +87,7 @@ class GeneralizedJacobian:
     def rate_amplification(self, context: Context) -> np.ndarray | None:
         """G = J_m J*⁻¹ (m x m): with zero momentum, how much an error in the joint rates moves
         the task velocity the controller forms from them and a true base twist (ẏ_est − ẏ =
-        G (ẏ_joints − ẏ), ``estimators.lowpass.joint_rate_filter_is_stable``). None unless J* is
+        G (ẏ_joints − ẏ), ``loop_analysis.joint_rate_filter_is_stable``). None unless J* is
         square (a redundant arm's joint rates are not set by ẏ alone)."""
         J = self.task_jacobian(context)
         M = self._plant.CalcMassMatrix(context)

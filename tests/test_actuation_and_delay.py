@@ -12,7 +12,8 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from ffsat_drake.campaigns.plan import run_key
 from ffsat_drake.config import ConfigError, scenario_to_dict, validate
-from ffsat_drake.control import SingularityError, delay_margin
+from ffsat_drake.control import SingularityError
+from ffsat_drake.loop_analysis import delay_margin
 from ffsat_drake.simulation import build_diagram, make_simulator, simulate
 
 

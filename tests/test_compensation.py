@@ -34,12 +34,12 @@ from ffsat_drake.estimators import (
     JointKalmanFilter,
     StateLowPassFilter,
     lowpass_alpha,
-    lowpass_loop_analysis,
-    sampled_loop_is_stable,
     steady_state_gain,
 )
 from ffsat_drake.extras.notebook import noise_induced_error, run_variants
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
+from ffsat_drake.loop_analysis import lowpass_loop_analysis, sampled_loop_is_stable
+from ffsat_drake.parts import PARTS, add_compensation
 from ffsat_drake.plant import (
     JOINT_NAMES,
     add_satellite,
@@ -168,24 +168,30 @@ def test_lowpass_lag_in_the_closed_loop_matches_the_analysis(paper, tmp_path):
     assert lag == pytest.approx(expected, rel=0.03)
 
 
-def test_joint_only_lowpass_destabilises_the_loop(paper, monkeypatch):
+def test_joint_only_lowpass_destabilises_the_loop(paper):
     """Why the base state is filtered too: lagging the joint rates but not the base twist (which
     recoils against the arm, momentum conservation) is a positive velocity feedback. The joint
     rates of the paper's start-up stay below 0.3 rad/s with the whole state filtered and exceed
     5 rad/s within 0.15 s with the joints alone filtered."""
     scenario = dataclasses.replace(paper[0], duration=0.15, compensation=LowPass())
 
-    def peak_rate():
-        v = simulation.simulate(scenario)["v"][:, 6:]
+    def joints_only(scenario, *, builder, wiring):  # the compensation part, joints alone
+        lowpass = StateLowPassFilter(
+            plant=make_satellite_plant(),
+            cutoff=DEFAULT_LOWPASS_CUTOFF,
+            period=1e-3,
+            joints_only=True,
+        )
+        lowpass = builder.AddNamedSystem("compensation", lowpass)
+        builder.Connect(wiring.measured_state, lowpass.GetInputPort("measured_state"))
+        wiring.measured_state = lowpass.GetOutputPort("estimated_state")
+
+    def peak_rate(parts=PARTS):
+        v = simulation.simulate(scenario, parts=parts)["v"][:, 6:]
         return np.abs(v).max()
 
     assert peak_rate() < 0.3
-    monkeypatch.setattr(
-        simulation,
-        "make_compensation",
-        lambda s: StateLowPassFilter(plant=make_satellite_plant(), joints_only=True),
-    )
-    assert peak_rate() > 5.0
+    assert peak_rate([joints_only if p is add_compensation else p for p in PARTS]) > 5.0
 
 
 # ---------------------------------------------------------------------------------------------

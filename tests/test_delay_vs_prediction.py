@@ -33,7 +33,7 @@ def _chord(tau: float) -> float:
 def test_the_model_is_scenario_61s():
     model = script.loop()
     assert (model["period"], model["radius"], model["omega"]) == (H, R, pytest.approx(W, 1e-15))
-    assert 30 * H < model["margin"] < 31 * H  # control.delay_margin, tested on its own
+    assert 30 * H < model["margin"] < 31 * H  # loop_analysis.delay_margin, tested on its own
     for tau in (0.0, 1e-3, 0.01, 0.03, 2.0):
         assert script.chord(tau, radius=R, omega=W) == pytest.approx(_chord(tau), rel=1e-12)
 

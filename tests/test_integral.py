@@ -386,7 +386,7 @@ def test_config_field():
 
 def _ki_boundary(period: float) -> float:
     """The largest Ki the sampled model accepts at the paper's Kp, Kd (bisection to 1e-3)."""
-    from ffsat_drake.estimators import sampled_loop_is_stable
+    from ffsat_drake.loop_analysis import sampled_loop_is_stable
 
     low, high = 1.0, 1000.0
     while high - low > 1e-3:

@@ -153,7 +153,7 @@ def test_the_rate_filter_model_is_stable_wherever_the_continuous_loop_is():
     ω_c (K_d ω_c + K_p) > K_p ω_c); the sampled model agrees from 1 to 10⁴ rad/s. With the
     base's recoil amplifying the lag (G = 7.2, the paper's robot at its initial pose) it is not.
     """
-    from ffsat_drake.estimators.lowpass import joint_rate_filter_is_stable as stable
+    from ffsat_drake.loop_analysis import joint_rate_filter_is_stable as stable
 
     gains = {"kp": 10.0, "kd": 50.0, "period": 1e-3}
     for cutoff in np.logspace(0, 4, 41):
@@ -164,14 +164,14 @@ def test_the_rate_filter_model_is_stable_wherever_the_continuous_loop_is():
 
 @pytest.mark.slow
 def test_filtered_joint_rates_destabilise_the_loop_below_the_models_cutoff(paper, tmp_path):
-    """The model (``estimators.lowpass.joint_rate_filter_is_stable`` with the robot's G) puts the
+    """The model (``loop_analysis.joint_rate_filter_is_stable`` with the robot's G) puts the
     paper robot's boundary at 516 rad/s; simulated without noise (24-bit encoders, a 1000 N m
     limit so that a diverging loop saturates instead of crawling), 300 rad/s oscillates at
     metres per second with the torque at its limit, 900 rad/s settles to micrometres per second.
     The run CLI refuses the unstable cut-off with one line, before simulating."""
     from ffsat_drake import run as R
-    from ffsat_drake.estimators.lowpass import smallest_stable_joint_rate_cutoff
     from ffsat_drake.gjm import GeneralizedJacobian
+    from ffsat_drake.loop_analysis import smallest_stable_joint_rate_cutoff
 
     plant = make_robot_plant(paper[0])
     G = GeneralizedJacobian(plant).rate_amplification(plant.CreateDefaultContext())

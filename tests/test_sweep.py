@@ -36,7 +36,7 @@ from ffsat_drake.campaigns.report import (
 from ffsat_drake.campaigns.runner import run_campaign
 from ffsat_drake.campaigns.store import RUN_COLUMNS, CampaignWriter, format_value, read_campaign
 from ffsat_drake.config import ConfigError, default_simulator_config, load_scenarios, with_paths
-from ffsat_drake.control import delay_margin
+from ffsat_drake.loop_analysis import delay_margin
 from ffsat_drake.results import load_results
 
 SWEEP = [sys.executable, "-m", "ffsat_drake.sweep"]
@@ -90,7 +90,7 @@ STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 def _delay_outcome(row: dict) -> str:
     """Past the delay margin of scenario 61's gains (K_p 10, K_d 50, 1 ms periods: 30.8 ms,
-    ``control.delay_margin``, checked against a sampled model in test_actuation_and_delay) the
+    ``loop_analysis.delay_margin``, checked against a sampled model in test_actuation_and_delay) the
     loop stops; inside it, it tracks."""
     late = float(row["measurement_delay"]) * 1e-3 > delay_margin(kp=10.0, kd=50.0, period=1e-3)
     return "stop" if late else "ok"

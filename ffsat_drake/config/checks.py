@@ -14,7 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from ffsat_drake import control
 from ffsat_drake.config.controllers import IoDecoupling
 from ffsat_drake.config.types import LowPass, Scenario
-from ffsat_drake.estimators import sampled_loop_is_stable
+from ffsat_drake.loop_analysis import sampled_loop_is_stable
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
 from ffsat_drake.util import is_finite, is_integer
@@ -151,15 +151,16 @@ def _check_simulator_config(config, *, key: str, where: dict) -> None:
 
 def _check_sampled_loop(scenario: Scenario, where: dict) -> None:
     """The paper's loop must be stable with the scenario's low-pass (if any) and integral gain
-    (``estimators.sampled_loop_is_stable``): the cut-off is checked first, then Ki."""
+    (``loop_analysis.sampled_loop_is_stable``, at the controller's period: the hold the loop
+    runs at): the cut-off is checked first, then Ki."""
     controller, compensation = scenario.controller, scenario.compensation
-    gains = {"kp": controller.kp, "kd": controller.kd, "period": scenario.noise.period}
+    gains = {"kp": controller.kp, "kd": controller.kd, "period": controller.period}
     cutoff = compensation.cutoff if isinstance(compensation, LowPass) else None
     named = f"kp = {shown(controller.kp)}, kd = {shown(controller.kd)}"
     if cutoff is not None and not sampled_loop_is_stable(cutoff=cutoff, **gains):
         _fail(
             f"makes the sampled loop with {named} unstable; raise it (the loop needs a cut-off "
-            "well above Kp/Kd, see estimators.lowpass_loop_analysis)",
+            "well above Kp/Kd, see loop_analysis.lowpass_loop_analysis)",
             key="compensation.cutoff",
             value=cutoff,
             where=where,

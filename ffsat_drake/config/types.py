@@ -71,7 +71,7 @@ class Encoder(_Normalised):
             controller's period).
         velocity_cutoff: ω_c [rad/s] of a first-order low-pass on the differentiated rate (0:
             none). It lags the joint rates but not the true base twist, which the base's
-            recoil amplifies (``estimators.lowpass.joint_rate_filter_is_stable``): the paper's
+            recoil amplifies (``loop_analysis.joint_rate_filter_is_stable``): the paper's
             robot and gains need ω_c >= 516 rad/s, and ``simulation.check_scenario`` refuses
             a cut-off the model calls unstable at the initial pose.
     """

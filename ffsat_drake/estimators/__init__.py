@@ -14,8 +14,9 @@ most, and evaluates no compensation. Two are here, selected per scenario by
 
 - :class:`StateLowPassFilter` (``lowpass``): a first-order discrete low-pass filter on the
   measured state (the joint angles and rates, and the base state with them: filtering the joints
-  alone destabilises the loop). It adds a pole inside the loop; :func:`lowpass_loop_analysis`
-  gives the phase margin, the closed-loop poles, the noise gains and the tracking lag it causes.
+  alone destabilises the loop). It adds a pole inside the loop;
+  ``loop_analysis.lowpass_loop_analysis`` gives the phase margin, the closed-loop poles, the
+  noise gains and the tracking lag it causes.
 - :class:`JointKalmanFilter` (``kalman``): a Kalman filter of the joint angles and rates that
   predicts the joint acceleration from the commanded torque through the known dynamics,
   M⁻¹(B u − C v), with covariances derived from the uniform noise bounds (variance a²/3).
@@ -50,8 +51,6 @@ from ffsat_drake.estimators.lowpass import (
     DEFAULT_LOWPASS_CUTOFF,
     StateLowPassFilter,
     lowpass_alpha,
-    lowpass_loop_analysis,
-    sampled_loop_is_stable,
 )
 
 __all__ = [
@@ -62,7 +61,5 @@ __all__ = [
     "JointKalmanFilter",
     "StateLowPassFilter",
     "lowpass_alpha",
-    "sampled_loop_is_stable",
-    "lowpass_loop_analysis",
     "steady_state_gain",
 ]

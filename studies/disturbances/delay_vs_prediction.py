@@ -1,6 +1,6 @@
 """The delay study against what the loop's own equations predict, delay by delay.
 
-Where it stops tracking: ``control.delay_margin`` of scenario 61's gains (K_p = 10, K_d = 50,
+Where it stops tracking: ``loop_analysis.delay_margin`` of scenario 61's gains (K_p = 10, K_d = 50,
 1 ms periods) is 30.8 ms, so a delay of k ≤ 30 periods is stable and k ≥ 31 is not.
 
 What a stable delay costs: the controller compares the end effector's position of τ = k h ago
@@ -32,7 +32,7 @@ from ffsat_drake.analysis.statistics import describe, geometric_interval
 from ffsat_drake.campaigns.grid import stopped_at
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 from ffsat_drake.config import load_scenarios
-from ffsat_drake.control import delay_margin
+from ffsat_drake.loop_analysis import delay_margin
 from ffsat_drake.util import save_figure
 
 HERE = Path(__file__).parent
@@ -127,7 +127,7 @@ def statements(rows: list[dict], model: dict) -> list[str]:
     ok = [r for r in rows if r["ok"] == r["runs"]]
     failed = [r for r in rows if r["ok"] == 0]
     out = [
-        f"- the delay margin of the gains (control.delay_margin) is {margin_ms:.1f} ms; "
+        f"- the delay margin of the gains (loop_analysis.delay_margin) is {margin_ms:.1f} ms; "
         + (
             "every run inside it is ok and every run past it stopped at its dynamic "
             f"singularity: the loop stops tracking between {1e3 * ok[-1]['delay']:g} and "
