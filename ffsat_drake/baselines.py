@@ -233,8 +233,8 @@ class GjmRmrcController(_GjmController):
         tasks: Sequence[Task] = PAPER_TASKS,
         k: npt.ArrayLike,
         kv: npt.ArrayLike,
-        period: float = 1e-3,
-        min_singular_value: float = 0.0,
+        period: float,
+        min_singular_value: float,
         plant_context: Context | None = None,
     ):
         """Args: k [1/s], the task-error rate (per task output); kv [N m s/rad], the joint-rate
@@ -266,8 +266,8 @@ class GjmTransposeController(_GjmController):
         kp: npt.ArrayLike,
         kd: npt.ArrayLike,
         kv: npt.ArrayLike,
-        period: float = 1e-3,
-        min_singular_value: float = 0.0,
+        period: float,
+        min_singular_value: float,
         plant_context: Context | None = None,
     ):
         """Args: kp [N/m], kd [N s/m], per task output (a pose task's orientation rows: N m/rad,
@@ -293,9 +293,9 @@ def resolve_joint_path(
     desired: Callable[[np.ndarray], np.ndarray],
     *,
     duration: float,
-    step: float = 0.01,
-    gain: float = 2.0,
-    min_singular_value: float = 0.0,
+    step: float,
+    gain: float,
+    min_singular_value: float,
     plant_context: Context | None = None,
 ) -> PiecewisePolynomial:
     """The joint path q_r(t) whose zero-momentum free flight puts the end effectors on the desired
@@ -362,8 +362,8 @@ class JointPdController(_GjmController):
         joint_path: PiecewisePolynomial,
         kp: npt.ArrayLike,
         kd: npt.ArrayLike,
-        period: float = 1e-3,
-        min_singular_value: float = 0.0,
+        period: float,
+        min_singular_value: float,
         plant_context: Context | None = None,
     ):
         """Args: joint_path, q_d(t) (n rows; held at its end after its last time); kp [N m/rad],

@@ -23,6 +23,7 @@ from ffsat_drake.config import (
     GaussianNoise,
     GjmRmrc,
     GjmTranspose,
+    IoDecoupling,
     JointPd,
     Kalman,
     LowPass,
@@ -66,47 +67,73 @@ def make_robot_plant(scenario: Scenario) -> MultibodyPlant:
 
 
 def make_controller(scenario: Scenario) -> System:
-    """The scenario's control law as a system, with its own model of the robot (for
-    ``!JointPd``, with the joint path resolved from the scenario's desired trajectory)."""
+    """The scenario's control law as a system (its builder in :data:`CONTROLLERS`), with its own
+    model of the robot."""
     c = scenario.controller
-    plant, tasks = make_satellite_plant(**robot_args(scenario)), scenario.robot.tasks()
-    model = model_context(scenario, plant)
-    common = {"plant": plant, "tasks": tasks, "period": c.period, "plant_context": model}
-    if isinstance(c, GjmRmrc):
-        return GjmRmrcController(**common, k=c.k, kv=c.kv, min_singular_value=c.min_singular_value)
-    if isinstance(c, GjmTranspose):
-        return GjmTransposeController(
-            **common, kp=c.kp, kd=c.kd, kv=c.kv, min_singular_value=c.min_singular_value
-        )
-    if isinstance(c, JointPd):
-        path_plant = make_robot_plant(scenario)
-        path = resolve_joint_path(
-            path_plant,
-            tasks,
-            trajectory_source(scenario).evaluate,
-            duration=scenario.duration,
-            step=c.path_step,
-            gain=c.path_gain,
-            min_singular_value=c.min_singular_value,
-            plant_context=model_context(scenario, path_plant),
-        )
-        return JointPdController(
-            **common, joint_path=path, kp=c.kp, kd=c.kd, min_singular_value=c.min_singular_value
-        )
-    return InputOutputDecouplingController(
-        plant=plant,
-        tasks=tasks,
+    plant = make_satellite_plant(**robot_args(scenario))
+    model = {"plant": plant, "tasks": scenario.robot.tasks()}
+    model["plant_context"] = model_context(scenario, plant)
+    return CONTROLLERS[type(c)](c, scenario, **model)
+
+
+def io_decoupling_arguments(c: IoDecoupling) -> dict:
+    """The settings ``c`` as ``InputOutputDecouplingController``'s keyword arguments (all
+    but the model: ``plant``, ``tasks``, ``plant_context``)."""
+    return {
+        "kp": c.kp,
+        "kd": c.kd,
+        "ki": c.ki,
+        "mode": c.mode,
+        "control_period": c.period,
+        "max_condition_number": c.max_condition_number,
+        "min_singular_value": c.min_singular_value,
+        "null_space": c.null_space,
+        "null_space_gain": c.null_space_gain,
+    }
+
+
+def _joint_pd(c: JointPd, scenario: Scenario, **model) -> JointPdController:
+    """The joint PD on the joint path resolved from the scenario's desired trajectory."""
+    path_plant = make_robot_plant(scenario)
+    path = resolve_joint_path(
+        path_plant,
+        model["tasks"],
+        trajectory_source(scenario).evaluate,
+        duration=scenario.duration,
+        step=c.path_step,
+        gain=c.path_gain,
+        min_singular_value=c.min_singular_value,
+        plant_context=model_context(scenario, path_plant),
+    )
+    return JointPdController(
+        **model,
+        joint_path=path,
         kp=c.kp,
         kd=c.kd,
-        ki=c.ki,
-        mode=c.mode,
-        control_period=c.period,
-        max_condition_number=c.max_condition_number,
+        period=c.period,
         min_singular_value=c.min_singular_value,
-        null_space=c.null_space,
-        null_space_gain=c.null_space_gain,
-        plant_context=model,
     )
+
+
+#: A builder per control law: (its settings, the scenario, plant=, tasks=, plant_context=) ->
+#: the system, every setting from the dataclass.
+CONTROLLERS = {
+    IoDecoupling: lambda c, scenario, **model: InputOutputDecouplingController(
+        **model, **io_decoupling_arguments(c)
+    ),
+    GjmRmrc: lambda c, scenario, **model: GjmRmrcController(
+        **model, k=c.k, kv=c.kv, period=c.period, min_singular_value=c.min_singular_value
+    ),
+    GjmTranspose: lambda c, scenario, **model: GjmTransposeController(
+        **model,
+        kp=c.kp,
+        kd=c.kd,
+        kv=c.kv,
+        period=c.period,
+        min_singular_value=c.min_singular_value,
+    ),
+    JointPd: _joint_pd,
+}
 
 
 def make_joint_sensor(scenario: Scenario, plant: MultibodyPlant) -> System:
@@ -134,6 +161,17 @@ def make_joint_sensor(scenario: Scenario, plant: MultibodyPlant) -> System:
     return make_measurement_noise(
         plant, delta_q=noise.delta_q, delta_v=noise.delta_v, sample_period=noise.period
     )
+
+
+def joint_noise_bounds(scenario: Scenario) -> tuple[float, float]:
+    """The joint sensor's noise as uniform half-widths (δ0, δ1) of the same variance, for an
+    estimator's design: a Gaussian σ is a half-width of √3 σ; the encoders' quantisation is not
+    counted: otherwise ``Scenario.noise``'s bounds."""
+    sensor, noise = scenario.joint_sensor, scenario.noise
+    if isinstance(sensor, GaussianNoise):
+        scale = 3.0**0.5
+        return scale * sensor.sigma_q, scale * sensor.sigma_v
+    return noise.delta_q, noise.delta_v
 
 
 def make_base_sensor(scenario: Scenario, plant: MultibodyPlant) -> System | None:
@@ -207,13 +245,11 @@ def make_compensation(scenario: Scenario) -> System | None:
     if isinstance(compensation, LowPass):
         return StateLowPassFilter(plant=plant, cutoff=compensation.cutoff, period=noise.period)
     if isinstance(compensation, Kalman):
-        # Designed for the sensor's variance: a Gaussian σ is a uniform half-width of √3 σ.
-        sensor, scale = scenario.joint_sensor, 3.0**0.5
-        gaussian = isinstance(sensor, GaussianNoise)
+        delta_q, delta_v = joint_noise_bounds(scenario)
         return JointKalmanFilter(
             plant=plant,
-            delta_q=scale * sensor.sigma_q if gaussian else noise.delta_q,
-            delta_v=scale * sensor.sigma_v if gaussian else noise.delta_v,
+            delta_q=delta_q,
+            delta_v=delta_v,
             delta_u=noise.delta_u,
             accel_std=compensation.accel_std,
             period=noise.period,

@@ -43,8 +43,6 @@ from ffsat_drake.plant import (
 from ffsat_drake.tasks import PAPER_TASKS, StackedTasks, Task, desired_size, num_outputs
 from ffsat_drake.util import check_number
 
-PAPER_KP = 10.0
-PAPER_KD = 50.0
 MODES = ("continuous", "sampled")
 NULL_SPACE_MODES = ("damp_joints", "base_rate")
 DESIRED_TRAJECTORY_SIZE = 9  # the paper's: y_d, ẏ_d, ÿ_d, world frame.
@@ -104,18 +102,21 @@ class InputOutputDecouplingController(LeafSystem):
         *,
         plant: MultibodyPlant,
         tasks: Sequence[Task] = PAPER_TASKS,
-        kp: npt.ArrayLike = PAPER_KP,
-        kd: npt.ArrayLike = PAPER_KD,
-        ki: npt.ArrayLike = 0.0,
-        mode: str = "continuous",
-        control_period: float = 1e-3,
-        max_condition_number: float = 1e4,
-        min_singular_value: float = 0.0,
-        null_space: str = "damp_joints",
-        null_space_gain: float = 1.0,
+        kp: npt.ArrayLike,
+        kd: npt.ArrayLike,
+        ki: npt.ArrayLike,
+        mode: str,
+        control_period: float,
+        max_condition_number: float,
+        min_singular_value: float,
+        null_space: str,
+        null_space_gain: float,
         plant_context: Context | None = None,
     ):
-        """Args:
+        """The settings have no defaults here: ``config.IoDecoupling`` holds them (once), and
+        ``builders.io_decoupling_arguments`` gives them from it.
+
+        Args:
         plant: a finalised continuous MultibodyPlant, the controller's own model (keep it
             alive; do not share the one being simulated if you change either).
         tasks: what to track, stacked in this order (default: the paper's end-effector
@@ -123,7 +124,7 @@ class InputOutputDecouplingController(LeafSystem):
         kp, kd: position and velocity gains (eq. 39), per task output: a positive scalar, m
             positive diagonal entries, or an m x m symmetric positive-definite matrix.
         ki: the integral gain [1/s³] per task output, sampled mode only: a scalar >= 0 or m
-            numbers >= 0 (a diagonal); 0 (default): the paper's law, with no extra state.
+            numbers >= 0 (a diagonal); 0: the paper's law, with no extra state.
         mode: "continuous" or "sampled".
         control_period: the zero-order-hold period [s] in sampled mode (> 0).
         max_condition_number: the largest cond(Ḡ) accepted (> 1).

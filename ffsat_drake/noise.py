@@ -219,7 +219,7 @@ def make_measurement_noise(
     *,
     delta_q: float,
     delta_v: float,
-    sample_period: float = DEFAULT_SAMPLE_PERIOD,
+    sample_period: float,
     distribution: str = "uniform",
 ) -> RandomNoise:
     """Measurement noise on the plant state x = [q; v] (section 6): uniform on
@@ -246,7 +246,7 @@ def make_measurement_noise(
 
 
 def make_torque_noise(
-    plant: MultibodyPlant, *, delta_u: float, sample_period: float = DEFAULT_SAMPLE_PERIOD
+    plant: MultibodyPlant, *, delta_u: float, sample_period: float
 ) -> RandomNoise:
     """Actuation noise ū = u + δu (section 6): uniform on [-delta_u, delta_u] [N m] on each of
     the ``plant.num_actuators()`` joint torques. Named "torque_noise". Connect the controller's

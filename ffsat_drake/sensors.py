@@ -32,7 +32,7 @@ from pydrake.systems.primitives import (
 from pydrake.systems.sensors import RotaryEncoders
 
 from ffsat_drake.estimators.lowpass import lowpass_alpha
-from ffsat_drake.noise import DEFAULT_SAMPLE_PERIOD, RandomNoise
+from ffsat_drake.noise import RandomNoise
 from ffsat_drake.plant import base_body_of, joint_position_indices, joint_velocity_indices
 
 VELOCITY_SOURCES = ("measured", "differentiated")
@@ -72,10 +72,10 @@ class JointEncoders(Diagram):
         *,
         plant: MultibodyPlant,
         ticks_per_revolution: int,
-        offset: float = 0.0,
-        velocity: str = "measured",
-        velocity_cutoff: float = 0.0,
-        delta_v: float = 0.0,
+        offset: float,
+        velocity: str,
+        velocity_cutoff: float,
+        delta_v: float,
         period: float,
     ):
         Diagram.__init__(self)
@@ -223,8 +223,8 @@ class BaseSensor(Diagram):
         plant: MultibodyPlant,
         attitude: float,
         rate: float,
-        distribution: str = "uniform",
-        sample_period: float = DEFAULT_SAMPLE_PERIOD,
+        distribution: str,
+        sample_period: float,
     ):
         Diagram.__init__(self)
         builder = DiagramBuilder()

@@ -49,7 +49,7 @@ class CircleTrajectorySource(Diagram):
     φ_i = atan2(u_i, w_i) (normal Z: (A, φ) = (r, π/2), (r, 0), (0, 0)).
     """
 
-    def __init__(self, *, radius: float, omega: float, center, normal=(0.0, 0.0, 1.0)):
+    def __init__(self, *, radius: float, omega: float, center, normal):
         super().__init__()
         self._omega = float(omega)
         self._center = np.asarray(center, dtype=float).reshape(3)
@@ -112,7 +112,7 @@ class OrientationTrajectorySource(Diagram):
     c + A sin(ρt + φ), built from Drake's Sine and a constant like the circle.
     """
 
-    def __init__(self, *, R_WE0, rate: float = 0.0, axis=(0.0, 0.0, 1.0)):
+    def __init__(self, *, R_WE0, rate: float, axis):
         super().__init__()
         self._R0 = np.asarray(R_WE0, dtype=float).reshape(3, 3)
         self._rate = float(rate)

@@ -33,7 +33,13 @@ def _measure(plant, x, *, attitude, rate, distribution, seed):
     builder = DiagramBuilder()
     source = builder.AddSystem(ConstantVectorSource(x))
     sensor = builder.AddSystem(
-        BaseSensor(plant=plant, attitude=attitude, rate=rate, distribution=distribution)
+        BaseSensor(
+            plant=plant,
+            attitude=attitude,
+            rate=rate,
+            distribution=distribution,
+            sample_period=1e-3,
+        )
     )
     builder.Connect(source.get_output_port(), sensor.GetInputPort("signal"))
     diagram = builder.Build()

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from law_helpers import paper_controller
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
@@ -37,7 +38,6 @@ from ffsat_drake.estimators import (
     steady_state_gain,
 )
 from ffsat_drake.extras.notebook import noise_induced_error, run_variants
-from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.loop_analysis import lowpass_loop_analysis, sampled_loop_is_stable
 from ffsat_drake.parts import PARTS, add_compensation
 from ffsat_drake.plant import (
@@ -53,6 +53,8 @@ from ffsat_drake.trajectory import CircleTrajectorySource
 H = 1e-3  # the noise and control period
 KP, KD = 10.0, 50.0
 SCENARIO_4 = dict(delta_q=1e-2, delta_v=1e-3, delta_u=0.0)  # Table 1
+#: The Kalman filter's other settings, from the dataclass's defaults (sampled law: torque held).
+KALMAN = dict(accel_std=Kalman().accel_std, period=H, torque="held")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -73,7 +75,7 @@ def test_lowpass_step_response_is_the_first_order_closed_form(joints_only):
     quaternion stays the identity; with ``joints_only`` the base entries pass through."""
     plant = make_satellite_plant()
     lowpass = StateLowPassFilter(
-        plant=plant, cutoff=DEFAULT_LOWPASS_CUTOFF, joints_only=joints_only
+        plant=plant, cutoff=DEFAULT_LOWPASS_CUTOFF, period=H, joints_only=joints_only
     )
     assert lowpass.alpha == pytest.approx(1 - math.exp(-0.2), rel=1e-15)
     x0 = _default_state(plant)
@@ -210,7 +212,7 @@ def test_kalman_covariances_and_steady_gain_match_the_riccati_equation():
     σ_m = 1e-3: the default σ_m = 1e-5 without torque noise needs ~4e5 ticks."""
     plant = make_satellite_plant()
     kalman = JointKalmanFilter(
-        plant=plant, delta_q=1e-2, delta_v=1e-3, delta_u=1e-2, accel_std=1e-3
+        plant=plant, delta_q=1e-2, delta_v=1e-3, delta_u=1e-2, **{**KALMAN, "accel_std": 1e-3}
     )
     R = kalman.measurement_covariance
     np.testing.assert_allclose(np.diag(R), [1e-4 / 3] * 3 + [1e-6 / 3] * 3, rtol=1e-15)
@@ -247,16 +249,18 @@ def _kalman_closed_loop(*, kalman: bool, duration: float, offset: float = 0.0):
     plant, _ = add_satellite(builder)
     for name, angle in zip(JOINT_NAMES, (0.2, -1.3, 0.4), strict=True):
         plant.GetJointByName(name).set_default_angle(angle)
-    controller = builder.AddSystem(
-        InputOutputDecouplingController(plant=make_satellite_plant(), mode="sampled")
-    )
+    controller = builder.AddSystem(paper_controller(plant=make_satellite_plant(), mode="sampled"))
     circle = builder.AddSystem(
-        CircleTrajectorySource(radius=0.5, omega=0.03 * math.pi, center=[2.3, 0.1, 0.0])
+        CircleTrajectorySource(
+            radius=0.5, omega=0.03 * math.pi, center=[2.3, 0.1, 0.0], normal=[0.0, 0.0, 1.0]
+        )
     )
     builder.Connect(circle.get_output_port(), controller.GetInputPort("desired_trajectory"))
     estimate = plant.get_state_output_port()
     if kalman:
-        kf = builder.AddSystem(JointKalmanFilter(plant=make_satellite_plant(), **SCENARIO_4))
+        kf = builder.AddSystem(
+            JointKalmanFilter(plant=make_satellite_plant(), **SCENARIO_4, **KALMAN)
+        )
         builder.Connect(estimate, kf.GetInputPort("measured_state"))
         builder.Connect(controller.GetOutputPort("actuation"), kf.GetInputPort("actuation"))
         estimate = kf.GetOutputPort("estimated_state")
@@ -522,13 +526,25 @@ def test_yaml_rejects_unknown_and_old_compensations(tmp_path):
 @pytest.mark.parametrize(
     "make, message",
     [
-        (lambda p: StateLowPassFilter(plant=p, cutoff=-1.0), "cutoff = -1.0"),
-        (lambda p: StateLowPassFilter(plant=p, period=0.0), "period = 0.0"),
-        (lambda p: StateLowPassFilter(plant=p, joints_only="yes"), "joints_only = 'yes'"),
-        (lambda p: JointKalmanFilter(plant=p, **{**SCENARIO_4, "delta_q": -1.0}), "delta_q"),
-        (lambda p: JointKalmanFilter(plant=p, **SCENARIO_4, accel_std=0.0), "accel_std = 0.0"),
-        (lambda p: JointKalmanFilter(plant=p, **SCENARIO_4, torque="zoh"), "torque = 'zoh'"),
-        (lambda p: JointKalmanFilter(plant="plant", **SCENARIO_4), "plant = 'plant'"),
+        (lambda p: StateLowPassFilter(plant=p, cutoff=-1.0, period=H), "cutoff = -1.0"),
+        (lambda p: StateLowPassFilter(plant=p, cutoff=200.0, period=0.0), "period = 0.0"),
+        (
+            lambda p: StateLowPassFilter(plant=p, cutoff=200.0, period=H, joints_only="yes"),
+            "joints_only = 'yes'",
+        ),
+        (
+            lambda p: JointKalmanFilter(plant=p, **{**SCENARIO_4, "delta_q": -1.0}, **KALMAN),
+            "delta_q",
+        ),
+        (
+            lambda p: JointKalmanFilter(plant=p, **SCENARIO_4, **{**KALMAN, "accel_std": 0.0}),
+            "accel_std = 0.0",
+        ),
+        (
+            lambda p: JointKalmanFilter(plant=p, **SCENARIO_4, **{**KALMAN, "torque": "zoh"}),
+            "torque = 'zoh'",
+        ),
+        (lambda p: JointKalmanFilter(plant="plant", **SCENARIO_4, **KALMAN), "plant = 'plant'"),
         (lambda p: lowpass_alpha(math.inf, H), "cutoff = inf"),
     ],
 )

@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from law_helpers import paper_controller
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
@@ -17,7 +18,7 @@ from robot_models import random_state
 from scipy.linalg import expm
 
 from ffsat_drake.config import ConfigError, IoDecoupling, Scenario, validate
-from ffsat_drake.io_decoupling import MODES, InputOutputDecouplingController
+from ffsat_drake.io_decoupling import MODES
 from ffsat_drake.plant import JOINT_NAMES, add_satellite, end_effector_frame, make_satellite_plant
 from ffsat_drake.tasks import Task
 
@@ -70,7 +71,7 @@ def _loop(*, ki, desired, kp=KP, kd=KD, disturbance=None, duration):
     for name, angle in zip(JOINT_NAMES, Q_R0, strict=True):
         plant.GetJointByName(name).set_default_angle(angle)
     controller = builder.AddSystem(
-        InputOutputDecouplingController(
+        paper_controller(
             plant=make_satellite_plant(), kp=kp, kd=kd, ki=ki, mode="sampled", control_period=H
         )
     )
@@ -235,10 +236,8 @@ def test_tick_uses_z_k_then_stores_z_k_plus_h_e_k(robot, planar_4r_file):
     else:
         kwargs = {"model_file": planar_4r_file, "base_body": "body", "frames": ("tip",)}
         plants, tasks = [make_satellite_plant(**kwargs) for _ in range(2)], (Task("tip"),)
-    controller = InputOutputDecouplingController(
-        plant=plants[0], tasks=tasks, ki=KI, mode="sampled"
-    )
-    reference = InputOutputDecouplingController(plant=plants[1], tasks=tasks, mode="sampled")
+    controller = paper_controller(plant=plants[0], tasks=tasks, ki=KI, mode="sampled")
+    reference = paper_controller(plant=plants[1], tasks=tasks, mode="sampled")
     assert controller.num_discrete_state_groups() == reference.num_discrete_state_groups() + 1
     np.testing.assert_array_equal(controller.ki, np.diag(KI))
     rng = np.random.default_rng(11)
@@ -273,7 +272,7 @@ def test_initialization_does_not_integrate():
     builder = DiagramBuilder()
     plant, _ = add_satellite(builder)
     controller = builder.AddSystem(
-        InputOutputDecouplingController(plant=make_satellite_plant(), ki=KI, mode="sampled")
+        paper_controller(plant=make_satellite_plant(), ki=KI, mode="sampled")
     )
     model = _Model()
     y0 = model.y(plant.GetPositionsAndVelocities(plant.CreateDefaultContext()))
@@ -308,8 +307,8 @@ def test_initialization_does_not_integrate():
 def test_zero_ki_declares_no_state_and_computes_the_same(mode, ki):
     """ki = 0 in any form: the same state, the same events and the same torque, bit for bit, as
     a controller built without ki."""
-    plain = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode)
-    zero = InputOutputDecouplingController(plant=make_satellite_plant(), mode=mode, ki=ki)
+    plain = paper_controller(plant=make_satellite_plant(), mode=mode)
+    zero = paper_controller(plant=make_satellite_plant(), mode=mode, ki=ki)
     np.testing.assert_array_equal(zero.ki, np.zeros((3, 3)))
     x = random_state(make_satellite_plant(), np.random.default_rng(12))
     desired = np.concatenate([[2.3, 0.1, 0.0], np.zeros(6)])
@@ -346,7 +345,7 @@ def test_zero_ki_declares_no_state_and_computes_the_same(mode, ki):
 )
 def test_bad_ki_is_refused(ki, match):
     with pytest.raises(ValueError, match=match) as info:
-        InputOutputDecouplingController(plant=make_satellite_plant(), ki=ki, mode="sampled")
+        paper_controller(plant=make_satellite_plant(), ki=ki, mode="sampled")
     message = str(info.value)
     assert "\n" not in message
     assert message.endswith(
@@ -363,7 +362,7 @@ def test_continuous_mode_refuses_an_integral(ki, shown):
     """The integral term is sampled (the class docstring says why): mode "continuous" takes
     ki = 0 only, and says so in one line with the value as given."""
     with pytest.raises(ValueError) as info:
-        InputOutputDecouplingController(plant=make_satellite_plant(), ki=ki)
+        paper_controller(plant=make_satellite_plant(), ki=ki)
     expected = f"ki = {shown} in mode 'continuous'; expected 0, or mode 'sampled'"
     assert str(info.value) == expected
 

@@ -8,12 +8,15 @@ import time
 import numpy as np
 import paper_reference
 import pytest
+from law_helpers import paper_controller
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
+from ffsat_drake.builders import io_decoupling_arguments
+from ffsat_drake.config import IoDecoupling
 from ffsat_drake.control import SingularityError, gain_matrix
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.plant import (
@@ -146,9 +149,7 @@ def test_linearisation_exact(gains):
     Kp, Kd = (np.eye(3) * g if np.isscalar(g) else g for g in gains)
     rng = np.random.default_rng(1)
     model = _Model()
-    controller = InputOutputDecouplingController(
-        plant=make_satellite_plant(), kp=gains[0], kd=gains[1]
-    )
+    controller = paper_controller(plant=make_satellite_plant(), kp=gains[0], kd=gains[1])
     context = controller.CreateDefaultContext()
     worst = 0.0
     for x in _random_states(rng, 60):
@@ -174,7 +175,7 @@ def test_torque_matches_paper_reference():
     """
     rng = np.random.default_rng(2)
     model = _Model()
-    controller = InputOutputDecouplingController(plant=make_satellite_plant(), kp=KP, kd=KD)
+    controller = paper_controller(plant=make_satellite_plant(), kp=KP, kd=KD)
     context = controller.CreateDefaultContext()
     worst_u = worst_cond = 0.0
     checked = 0
@@ -238,7 +239,7 @@ def _closed_loop(*, kp, kd, mode="continuous", duration, config=CONFIG, log_peri
     for name, angle in zip(JOINT_NAMES, q_r0, strict=True):
         plant.GetJointByName(name).set_default_angle(angle)
     controller = builder.AddSystem(
-        InputOutputDecouplingController(plant=make_satellite_plant(), kp=kp, kd=kd, mode=mode)
+        paper_controller(plant=make_satellite_plant(), kp=kp, kd=kd, mode=mode)
     )
     circle = builder.AddSystem(_Circle())
     builder.Connect(circle.get_output_port(), controller.GetInputPort("desired_trajectory"))
@@ -350,7 +351,7 @@ def test_sampled_agrees_with_continuous_within_derived_bound():
     t = tc[keep]
     model = _Model()
     circle = _Circle()
-    controller = InputOutputDecouplingController(plant=make_satellite_plant(), kp=KP, kd=KD)
+    controller = paper_controller(plant=make_satellite_plant(), kp=KP, kd=KD)
     context = controller.CreateDefaultContext()
 
     def error(x, ti):
@@ -398,7 +399,7 @@ def _loop_with_fixed_desired(*, mode, q_r0=Q_R0, desired=None, max_condition_num
     for name, angle in zip(JOINT_NAMES, q_r0, strict=True):
         plant.GetJointByName(name).set_default_angle(angle)
     controller = builder.AddSystem(
-        InputOutputDecouplingController(
+        paper_controller(
             plant=make_satellite_plant(), mode=mode, max_condition_number=max_condition_number
         )
     )
@@ -419,7 +420,7 @@ def test_sampled_holds_from_initialization():
     simulator.Initialize()
     root = simulator.get_context()
     x0 = plant.GetMyContextFromRoot(root).get_continuous_state_vector().CopyToVector()
-    reference = InputOutputDecouplingController(plant=make_satellite_plant())
+    reference = paper_controller(plant=make_satellite_plant())
     reference_context = reference.CreateDefaultContext()
     u0, e0, cond0 = _evaluate(reference, reference_context, x0, desired)
     sigma0 = reference.GetOutputPort("min_singular_value").Eval(reference_context)[0]
@@ -451,7 +452,7 @@ def test_ports_sized_from_plant():
     plant = make_satellite_plant()
     # The tests index x = [q; v] directly: quaternion, p_WB, q_r, then w_WB, v_WB, q̇_r.
     assert joint_position_indices(plant).tolist() == [7, 8, 9]
-    controller = InputOutputDecouplingController(plant=plant)
+    controller = paper_controller(plant=plant)
     assert controller.num_input_ports() == 2 and controller.num_output_ports() == 4
     sizes = {
         "estimated_state": plant.num_multibody_states(),
@@ -471,12 +472,12 @@ def test_ports_sized_from_plant():
 
 def test_wrong_sized_inputs_are_refused():
     """Drake refuses them with messages naming the port and both sizes."""
-    controller = InputOutputDecouplingController(plant=make_satellite_plant())
+    controller = paper_controller(plant=make_satellite_plant())
     context = controller.CreateDefaultContext()
     with pytest.raises(RuntimeError, match=r"size=19 for input port 'estimated_state'.*size=10"):
         controller.GetInputPort("estimated_state").FixValue(context, np.zeros(10))
     builder = DiagramBuilder()
-    controller = builder.AddSystem(InputOutputDecouplingController(plant=make_satellite_plant()))
+    controller = builder.AddSystem(paper_controller(plant=make_satellite_plant()))
     source = builder.AddSystem(ConstantVectorSource(np.zeros(6)))
     with pytest.raises(
         RuntimeError,
@@ -496,7 +497,8 @@ class _CountingController(InputOutputDecouplingController):
 
 
 def test_computed_once_per_input_change_not_per_time():
-    controller = _CountingController(plant=make_satellite_plant())
+    settings = io_decoupling_arguments(IoDecoupling(mode="continuous"))
+    controller = _CountingController(plant=make_satellite_plant(), **settings)
     context = controller.CreateDefaultContext()
     x = _random_states(np.random.default_rng(3), 1)[0]
     desired = _Circle().evaluate(0.0)
@@ -512,7 +514,7 @@ def test_computed_once_per_input_change_not_per_time():
 
 def test_each_context_has_its_own_plant_context():
     """Two contexts (e.g. two simulators) do not share the internal plant context."""
-    controller = InputOutputDecouplingController(plant=make_satellite_plant())
+    controller = paper_controller(plant=make_satellite_plant())
     x1, x2 = _random_states(np.random.default_rng(4), 2)
     desired = _Circle().evaluate(0.0)
     context1 = controller.CreateDefaultContext()
@@ -530,8 +532,8 @@ def test_sampled_contexts_do_not_share_the_workspace():
     contexts updated in turn from different states each hold their own state's torque, and
     each workspace's plant context still holds its own state after the other's update."""
     plant = make_satellite_plant()
-    controller = InputOutputDecouplingController(plant=plant, mode="sampled")
-    reference = InputOutputDecouplingController(plant=make_satellite_plant())
+    controller = paper_controller(plant=plant, mode="sampled")
+    reference = paper_controller(plant=make_satellite_plant())
     states = _random_states(np.random.default_rng(5), 2)
     desired = _Circle().evaluate(0.0)
     expected = [
@@ -582,7 +584,7 @@ def _state(q_r):
 
 def test_singularity_guard_at_constructed_configuration():
     q3 = _singular_q3()
-    controller = InputOutputDecouplingController(plant=make_satellite_plant())
+    controller = paper_controller(plant=make_satellite_plant())
     context = controller.CreateDefaultContext()
     context.SetTime(2.5)
     desired = _Circle().evaluate(0.0)
@@ -598,9 +600,7 @@ def test_singularity_guard_at_constructed_configuration():
     assert cond > 1e10  # exactly singular up to rounding of the bisected angle
     assert "max_condition_number = 10000" in message
     # Just off it, a permissive guard lets it through, with a huge (but finite) cond.
-    permissive = InputOutputDecouplingController(
-        plant=make_satellite_plant(), max_condition_number=1e12
-    )
+    permissive = paper_controller(plant=make_satellite_plant(), max_condition_number=1e12)
     cond_near = _evaluate(
         permissive, permissive.CreateDefaultContext(), _state([0, 0, q3 + 1e-6]), desired
     )[2]
@@ -608,7 +608,7 @@ def test_singularity_guard_at_constructed_configuration():
 
 
 def test_non_finite_input_is_refused():
-    controller = InputOutputDecouplingController(plant=make_satellite_plant())
+    controller = paper_controller(plant=make_satellite_plant())
     context = controller.CreateDefaultContext()
     desired = _Circle().evaluate(0.0)
     desired[6] = np.nan
@@ -673,7 +673,7 @@ def test_singularity_surfaces_from_simulator(mode, max_cond):
     ],
 )
 def test_gain_forms(kp, expected):
-    controller = InputOutputDecouplingController(plant=make_satellite_plant(), kp=kp, kd=kp)
+    controller = paper_controller(plant=make_satellite_plant(), kp=kp, kd=kp)
     np.testing.assert_allclose(controller.kp, expected, rtol=1e-15)
     np.testing.assert_allclose(controller.kd, expected, rtol=1e-15)
     assert controller.mode == "continuous" and controller.control_period == 1e-3
@@ -718,14 +718,14 @@ def test_gain_matrix():
 )
 def test_invalid_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match) as info:
-        InputOutputDecouplingController(plant=make_satellite_plant(), **kwargs)
+        paper_controller(plant=make_satellite_plant(), **kwargs)
     assert "expected" in str(info.value)  # says what is allowed
 
 
 def test_invalid_plants():
     with pytest.raises(ValueError, match="expected a continuous plant"):
-        InputOutputDecouplingController(plant=make_satellite_plant(time_step=1e-3))
+        paper_controller(plant=make_satellite_plant(time_step=1e-3))
     with pytest.raises(ValueError, match="not finalised"):
-        InputOutputDecouplingController(plant=MultibodyPlant(0.0))
+        paper_controller(plant=MultibodyPlant(0.0))
     with pytest.raises(ValueError, match="expected a MultibodyPlant"):
-        InputOutputDecouplingController(plant=None)
+        paper_controller(plant=None)

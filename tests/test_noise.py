@@ -100,7 +100,9 @@ def test_uniform_noise_statistics():
 def test_measurement_and_torque_noise_channels():
     plant = make_satellite_plant()
     delta_q, delta_v = 1e-2, 1e-3  # scenario 4
-    measurement = make_measurement_noise(plant, delta_q=delta_q, delta_v=delta_v)
+    measurement = make_measurement_noise(
+        plant, delta_q=delta_q, delta_v=delta_v, sample_period=1e-3
+    )
     nx = plant.num_multibody_states()
     assert measurement.get_name() == "measurement_noise"
     assert measurement.GetInputPort("signal").size() == nx == 19
@@ -119,7 +121,7 @@ def test_measurement_and_torque_noise_channels():
     assert np.all(n[:, base] == 0.0)
     assert np.array_equal(y[:, base], np.tile(x[base], (N, 1)))  # q_b, v_b untouched, bitwise
 
-    torque = make_torque_noise(plant, delta_u=1e-2)
+    torque = make_torque_noise(plant, delta_u=1e-2, sample_period=1e-3)
     assert torque.get_name() == "torque_noise"
     assert torque.GetInputPort("signal").size() == plant.num_actuators() == 3
     assert torque.channels == (0, 1, 2) and torque.amplitudes == (1e-2,) * 3
@@ -174,7 +176,10 @@ def test_zero_amplitude_passes_the_signal_bit_for_bit(x):
     _, n, y = simulate_noise(noise, x, seed=10, n_samples=50)
     assert y.tobytes() == np.tile(x, (50, 1)).tobytes() and not np.any(n)
     _, _, y = simulate_noise(
-        make_torque_noise(make_satellite_plant(), delta_u=0.0), x[:3], seed=4, n_samples=50
+        make_torque_noise(make_satellite_plant(), delta_u=0.0, sample_period=1e-3),
+        x[:3],
+        seed=4,
+        n_samples=50,
     )
     assert y.tobytes() == np.tile(x[:3], (50, 1)).tobytes()
 
@@ -205,8 +210,10 @@ def closed_loop_like_diagram(*, delta_q=1e-2, delta_v=1e-3, delta_u=1e-2):
     builder = DiagramBuilder()
     plant, _ = add_satellite(builder)
     set_default_joint_positions(plant, INITIAL_JOINT_POSITIONS)
-    measurement = builder.AddSystem(make_measurement_noise(plant, delta_q=delta_q, delta_v=delta_v))
-    torque = builder.AddSystem(make_torque_noise(plant, delta_u=delta_u))
+    measurement = builder.AddSystem(
+        make_measurement_noise(plant, delta_q=delta_q, delta_v=delta_v, sample_period=1e-3)
+    )
+    torque = builder.AddSystem(make_torque_noise(plant, delta_u=delta_u, sample_period=1e-3))
     command = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     builder.Connect(plant.get_state_output_port(), measurement.GetInputPort("signal"))
     builder.Connect(command.get_output_port(), torque.GetInputPort("signal"))
@@ -301,9 +308,9 @@ def test_uniform_noise_rejects_bad_arguments(kwargs, message):
 def test_make_noise_rejects_negative_amplitudes():
     plant = make_satellite_plant()
     with pytest.raises(ValueError, match="amplitude -0.001"):
-        make_measurement_noise(plant, delta_q=1e-2, delta_v=-1e-3)
+        make_measurement_noise(plant, delta_q=1e-2, delta_v=-1e-3, sample_period=1e-3)
     with pytest.raises(ValueError, match="amplitude -1"):
-        make_torque_noise(plant, delta_u=-1)
+        make_torque_noise(plant, delta_u=-1, sample_period=1e-3)
 
 
 @pytest.mark.parametrize("seed", [-1, MAX_SEED + 1, 1.5, True, "3"])

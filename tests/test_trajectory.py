@@ -17,7 +17,7 @@ from ffsat_drake.trajectory import (
     circle_basis,
 )
 
-PAPER = dict(radius=0.5, omega=0.03 * np.pi, center=[2.3, 0.1, 0.0])
+PAPER = dict(radius=0.5, omega=0.03 * np.pi, center=[2.3, 0.1, 0.0], normal=[0.0, 0.0, 1.0])
 
 
 def test_circle_and_its_derivatives():
@@ -67,7 +67,7 @@ def test_reach_check():
     )
     # The paper's path comes within 2.62 m of the mount; a circle of radius 0.9 m reaches
     # 3.02 m, beyond the 3 m arm.
-    far = CircleTrajectorySource(radius=0.9, omega=0.1, center=[2.3, 0.1, 0.0])
+    far = CircleTrajectorySource(radius=0.9, omega=0.1, center=[2.3, 0.1, 0.0], normal=[0, 0, 1])
     with pytest.raises(
         UnreachableTrajectoryError,
         match=r"^the desired path of 'end_effector' reaches 3\.0\d* m .* reach 3\.000 m",
@@ -119,7 +119,7 @@ def test_orientation_source_against_drakes_rotation():
             np.testing.assert_allclose(out[:9].reshape(3, 3), expected, rtol=0, atol=4e-15)
             np.testing.assert_allclose(out[9:12], rate * k, rtol=0, atol=1e-16)
             np.testing.assert_array_equal(out[12:], 0.0)
-    held = OrientationTrajectorySource(R_WE0=R0.matrix())
+    held = OrientationTrajectorySource(R_WE0=R0.matrix(), rate=0.0, axis=[0.0, 0.0, 1.0])
     np.testing.assert_array_equal(held.evaluate(50.0)[:9], R0.matrix().ravel())
 
 

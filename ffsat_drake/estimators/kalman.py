@@ -121,9 +121,9 @@ class JointKalmanFilter(Estimator):
         delta_q: float,
         delta_v: float,
         delta_u: float,
-        accel_std: float = DEFAULT_KALMAN_ACCEL_STD,
-        period: float = 1e-3,
-        torque: str = "held",
+        accel_std: float,
+        period: float,
+        torque: str,
         plant_context: Context | None = None,
     ):
         """Args:

@@ -86,8 +86,8 @@ class StateLowPassFilter(Estimator):
         self,
         *,
         plant: MultibodyPlant,
-        cutoff: float = DEFAULT_LOWPASS_CUTOFF,
-        period: float = 1e-3,
+        cutoff: float,
+        period: float,
         joints_only: bool = False,
     ):
         """Args:
