@@ -1,7 +1,7 @@
 """The systems a Scenario names, each built from its settings: the robot plant, the control law
 with its own model of the robot (which may differ from the simulated one: model errors, an
 unknown payload), the joint and base sensors, the compensation and the desired trajectory.
-``simulation`` wires them into one diagram.
+``parts`` adds and wires them, one part each, into the diagram ``simulation`` builds.
 """
 
 from __future__ import annotations
@@ -136,6 +136,12 @@ CONTROLLERS = {
 }
 
 
+def holds_torque(controller) -> bool:
+    """Whether the law holds its torque over each period: every law but the paper's in its
+    continuous mode."""
+    return not (isinstance(controller, IoDecoupling) and controller.mode == "continuous")
+
+
 def make_joint_sensor(scenario: Scenario, plant: MultibodyPlant) -> System:
     """The joints' measurement model (``Scenario.joint_sensor``) on ``plant``'s state: the
     paper's additive uniform noise, Gaussian noise, or encoders."""
@@ -253,9 +259,7 @@ def make_compensation(scenario: Scenario) -> System | None:
             delta_u=noise.delta_u,
             accel_std=compensation.accel_std,
             period=noise.period,
-            torque="held"
-            if getattr(scenario.controller, "mode", "sampled") == "sampled"
-            else "linear",
+            torque="held" if holds_torque(scenario.controller) else "linear",
             plant_context=model_context(scenario, plant),
         )
     raise ValueError(f"compensation = {compensation!r}; not a compensation type")

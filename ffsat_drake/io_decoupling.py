@@ -45,8 +45,6 @@ from ffsat_drake.util import check_number
 
 MODES = ("continuous", "sampled")
 NULL_SPACE_MODES = ("damp_joints", "base_rate")
-DESIRED_TRAJECTORY_SIZE = 9  # the paper's: y_d, ẏ_d, ÿ_d, world frame.
-TRACKING_ERROR_SIZE = 6  # the paper's: e, ė.
 _KV = JacobianWrtVariable.kV
 
 
@@ -136,26 +134,18 @@ class InputOutputDecouplingController(LeafSystem):
             InverseDynamicsController takes one); None: ``plant``'s own.
         """
         super().__init__()
-        check_plant(plant)
+        tasks = _check_arguments(
+            plant,
+            tasks,
+            mode=mode,
+            null_space=null_space,
+            control_period=control_period,
+            max_condition_number=max_condition_number,
+            min_singular_value=min_singular_value,
+            null_space_gain=null_space_gain,
+        )
+        m = num_outputs(tasks)
         self._plant_context = plant_context
-        if plant.time_step() != 0.0:
-            raise ValueError(
-                f"plant has time_step = {plant.time_step()}; expected a continuous plant "
-                "(time_step = 0) as the controller's model"
-            )
-        tasks = tuple(tasks)
-        if not tasks or not all(isinstance(task, Task) for task in tasks):
-            raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
-        m, nu = num_outputs(tasks), plant.num_actuators()
-        check_task_count(m, nu)
-        if mode not in MODES:
-            raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
-        if null_space not in NULL_SPACE_MODES:
-            raise ValueError(f"null_space = {null_space!r}; expected one of {NULL_SPACE_MODES}")
-        check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
-        check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
-        check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
-        check_number("null_space_gain", null_space_gain, minimum=0.0, inclusive=True, unit=" 1/s")
         self._plant = plant
         self._tasks = tasks
         self._Kp = gain_matrix(kp, name="kp", size=m)
@@ -174,7 +164,14 @@ class InputOutputDecouplingController(LeafSystem):
         # [k, base_rate?] for general_law.
         self._null_gains = np.array([null_space_gain, float(null_space == "base_rate")])
         self._ticks, self._seconds = 0, 0.0
+        self._set_model_terms()
+        self._declare_ports()
 
+    def _set_model_terms(self) -> None:
+        """What the law reads of the model and never changes: B, the task frames, the index
+        sets, the stacked tasks, and the sizes of the result's parts [u, e ė, cond, σ_min]."""
+        plant, tasks = self._plant, self._tasks
+        m, nu = num_outputs(tasks), plant.num_actuators()
         self._B = plant.MakeActuationMatrix()
         self._frames = [plant.GetFrameByName(task.frame) for task in tasks]
         self._frame_W = plant.world_frame()
@@ -183,13 +180,18 @@ class InputOutputDecouplingController(LeafSystem):
         self._base_v = base_velocity_indices(plant)
         self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
         self._stacked = StackedTasks(plant, tasks)
-        nx = plant.num_multibody_states()
-        error_size = 2 * m
-        self._sizes = (nu, error_size, 1, 1)
+        self._sizes = (nu, 2 * m, 1, 1)
 
-        self._estimated_state_input = self.DeclareVectorInputPort("estimated_state", nx)
+    def _declare_ports(self) -> None:
+        """The two inputs, the workspace cache, and the four outputs: computed from the cache
+        (continuous) or the hold's discrete state (sampled, :meth:`_declare_hold`)."""
+        plant, continuous = self._plant, self._mode == "continuous"
+        m = num_outputs(self._tasks)
+        self._estimated_state_input = self.DeclareVectorInputPort(
+            "estimated_state", plant.num_multibody_states()
+        )
         self._desired_trajectory_input = self.DeclareVectorInputPort(
-            "desired_trajectory", desired_size(tasks)
+            "desired_trajectory", desired_size(self._tasks)
         )
 
         # The controller's own plant context and its [u, e, ė, cond, σ_min] result, one pair
@@ -200,17 +202,17 @@ class InputOutputDecouplingController(LeafSystem):
             "the plant context at the estimated state and u, e, edot, cond, sigma_min of Gbar",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(_Workspace(self._model(), self._sizes, m)),
-                calc=self._calc_result if mode == "continuous" else lambda context, value: None,
+                calc=self._calc_result if continuous else lambda context, value: None,
             ),
             prerequisites_of_calc=(
                 {self._estimated_state_input.ticket(), self._desired_trajectory_input.ticket()}
-                if mode == "continuous"
+                if continuous
                 else {self.nothing_ticket()}
             ),
         )
 
         names = ("actuation", "tracking_error", "condition_number", "min_singular_value")
-        if mode == "continuous":
+        if continuous:
             source = {self._workspace_cache.ticket()}
             ports = [
                 self.DeclareVectorOutputPort(
@@ -219,18 +221,7 @@ class InputOutputDecouplingController(LeafSystem):
                 for part, (name, size) in enumerate(zip(names, self._sizes, strict=True))
             ]
         else:
-            # The hold: the four parts are discrete state groups, sampled by one update at
-            # initialization and every period; the outputs are the groups themselves (state
-            # output ports: no Python runs when the plant reads the torque).
-            self._held = [self.DeclareDiscreteState(size) for size in self._sizes]
-            if self._ki is not None:  # z, after the four groups
-                self._z = self.DeclareDiscreteState(m)
-            self.DeclareInitializationDiscreteUpdateEvent(
-                lambda context, state: self._calc_held_update(context, state, integrate=False)
-            )
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=self._control_period, offset_sec=0.0, update=self._calc_held_update
-            )
+            self._declare_hold(m)
             ports = [
                 self.DeclareStateOutputPort(name, index)
                 for name, index in zip(names, self._held, strict=True)
@@ -241,6 +232,21 @@ class InputOutputDecouplingController(LeafSystem):
             self._condition_number_output,
             self._min_singular_value_output,
         ) = ports
+
+    def _declare_hold(self, m: int) -> None:
+        """The sampled mode's hold: the four parts are discrete state groups, sampled by one
+        update at initialization and every period; the outputs are the groups themselves (state
+        output ports: no Python runs when the plant reads the torque). z (m), after them, when
+        there is an integral term."""
+        self._held = [self.DeclareDiscreteState(size) for size in self._sizes]
+        if self._ki is not None:
+            self._z = self.DeclareDiscreteState(m)
+        self.DeclareInitializationDiscreteUpdateEvent(
+            lambda context, state: self._calc_held_update(context, state, integrate=False)
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._control_period, offset_sec=0.0, update=self._calc_held_update
+        )
 
     # Accessors.
     def get_estimated_state_input_port(self):
@@ -432,6 +438,40 @@ class InputOutputDecouplingController(LeafSystem):
         if integrate and self._ki is not None:
             z = context.get_discrete_state(self._z).value()
             discrete_state.set_value(self._z, z + self._control_period * workspace.error[: z.size])
+
+
+def _check_arguments(
+    plant: MultibodyPlant,
+    tasks: Sequence[Task],
+    *,
+    mode: str,
+    null_space: str,
+    control_period: float,
+    max_condition_number: float,
+    min_singular_value: float,
+    null_space_gain: float,
+) -> tuple[Task, ...]:
+    """ValueError naming the argument unless the controller's arguments (but the gains, which
+    ``control.gain_matrix`` checks) are usable; the tasks as a tuple."""
+    check_plant(plant)
+    if plant.time_step() != 0.0:
+        raise ValueError(
+            f"plant has time_step = {plant.time_step()}; expected a continuous plant "
+            "(time_step = 0) as the controller's model"
+        )
+    tasks = tuple(tasks)
+    if not tasks or not all(isinstance(task, Task) for task in tasks):
+        raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
+    check_task_count(num_outputs(tasks), plant.num_actuators())
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
+    if null_space not in NULL_SPACE_MODES:
+        raise ValueError(f"null_space = {null_space!r}; expected one of {NULL_SPACE_MODES}")
+    check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
+    check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
+    check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
+    check_number("null_space_gain", null_space_gain, minimum=0.0, inclusive=True, unit=" 1/s")
+    return tasks
 
 
 class _Workspace:

@@ -33,6 +33,53 @@ MAX_SEED = 2**32 - 1
 2**32, so larger seeds would silently repeat smaller ones."""
 
 
+def _checked_arguments(
+    size: int,
+    channels: Sequence[int],
+    amplitudes: Sequence[float],
+    sample_period: float,
+    distribution: str,
+) -> tuple[int, list[int], list[float]]:
+    """:class:`RandomNoise`'s arguments checked (ValueError naming the one out of range), as
+    (size, channels, amplitudes) of plain ints and a list."""
+    if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+        raise ValueError(f"RandomNoise: size = {size!r}; must be an integer >= 1")
+    size = int(size)
+    channels = list(channels)
+    amplitudes = list(amplitudes)
+    if not channels:
+        raise ValueError("RandomNoise: channels = []; give at least one channel")
+    for c in channels:
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 0 <= c < size:
+            raise ValueError(
+                f"RandomNoise: channel {c!r} in channels = {channels}; each channel must be "
+                f"an integer index in [0, {size})"
+            )
+    channels = [int(c) for c in channels]
+    if len(set(channels)) != len(channels):
+        raise ValueError(f"RandomNoise: channels = {channels} has repeated entries")
+    if len(amplitudes) != len(channels):
+        raise ValueError(
+            f"RandomNoise: {len(amplitudes)} amplitudes {amplitudes} for {len(channels)} "
+            f"channels {channels}; give one amplitude per channel"
+        )
+    for a in amplitudes:
+        if not is_finite(a) or a < 0:
+            raise ValueError(
+                f"RandomNoise: amplitude {a!r} in amplitudes = {amplitudes}; each amplitude "
+                "must be a finite number >= 0"
+            )
+    if not is_finite(sample_period) or sample_period <= 0:
+        raise ValueError(
+            f"RandomNoise: sample_period = {sample_period!r}; must be a finite number > 0 [s]"
+        )
+    if distribution not in DISTRIBUTIONS:
+        raise ValueError(
+            f"RandomNoise: distribution = {distribution!r}; expected one of {DISTRIBUTIONS}"
+        )
+    return size, channels, amplitudes
+
+
 class RandomNoise(Diagram):
     """Adds independent uniform noise on [-a_j, a_j] (``distribution="uniform"``, the paper's) or
     Gaussian noise N(0, a_j²) (``"gaussian"``: a_j is σ) to the selected channels of a vector
@@ -103,41 +150,9 @@ class RandomNoise(Diagram):
             ValueError: an argument is out of range (the message names it and its value).
         """
         Diagram.__init__(self)
-        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
-            raise ValueError(f"RandomNoise: size = {size!r}; must be an integer >= 1")
-        size = int(size)
-        channels = list(channels)
-        amplitudes = list(amplitudes)
-        if not channels:
-            raise ValueError("RandomNoise: channels = []; give at least one channel")
-        for c in channels:
-            if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 0 <= c < size:
-                raise ValueError(
-                    f"RandomNoise: channel {c!r} in channels = {channels}; each channel must be "
-                    f"an integer index in [0, {size})"
-                )
-        channels = [int(c) for c in channels]
-        if len(set(channels)) != len(channels):
-            raise ValueError(f"RandomNoise: channels = {channels} has repeated entries")
-        if len(amplitudes) != len(channels):
-            raise ValueError(
-                f"RandomNoise: {len(amplitudes)} amplitudes {amplitudes} for {len(channels)} "
-                f"channels {channels}; give one amplitude per channel"
-            )
-        for a in amplitudes:
-            if not is_finite(a) or a < 0:
-                raise ValueError(
-                    f"RandomNoise: amplitude {a!r} in amplitudes = {amplitudes}; each amplitude "
-                    "must be a finite number >= 0"
-                )
-        if not is_finite(sample_period) or sample_period <= 0:
-            raise ValueError(
-                f"RandomNoise: sample_period = {sample_period!r}; must be a finite number > 0 [s]"
-            )
-        if distribution not in DISTRIBUTIONS:
-            raise ValueError(
-                f"RandomNoise: distribution = {distribution!r}; expected one of {DISTRIBUTIONS}"
-            )
+        size, channels, amplitudes = _checked_arguments(
+            size, channels, amplitudes, sample_period, distribution
+        )
         self._size = size
         self._channels = tuple(channels)
         self._amplitudes = tuple(float(a) for a in amplitudes)

@@ -6,11 +6,14 @@ registers what must be set in the context after the noise is seeded. ``simulatio
 calls :data:`PARTS` in order; ``simulation.make_simulator`` runs the registered initialisers
 without knowing what they are. A caller adds its own part by passing a longer sequence.
 
-Each part has the signature ``part(scenario, *, builder, wiring)``. The chain a part extends::
+Each part has the signature ``part(scenario, *, builder, wiring)``. The chains the parts
+extend, with the systems' names::
 
-    plant.state ─► joint_sensor ─► [base_sensor] ─► [measurement_delay] ─► [compensation] ─┐
-         ▲                                                         trajectory ─► controller ◄┘
-         └── plant.actuation ◄── [torque_limit] ◄── torque_noise ◄── u_cmd ──────┘
+    plant.state ─► measurement_noise ─► [base_sensor] ─► [measurement_delay] ─► [compensation]
+      ▲            (the joint sensor)                                                  │
+      │                                                  trajectory ─► controller ◄────┘
+      │                                                                    │ u_cmd (also read
+      └─ plant.actuation ◄─ [torque_limit] ◄─ torque_noise ◄───────────────┘ by a Kalman filter)
 
 ``[...]``: only when the scenario asks for it. Order matters: Drake seeds the random sources in
 the order they were added (``noise.seed_context``), so the joint sensor's noise, the torque noise

@@ -35,7 +35,6 @@ PACKAGE_NAME = "ffsat_drake"
 MODEL_FILE_NAME = "ffsat_3r.sdf"
 #: The paper's model's names (the defaults of a scenario's ``robot:`` entry).
 BASE_BODY = "base"
-LINK_BODIES = ("link1", "link2", "link3")
 JOINT_NAMES = ("joint1", "joint2", "joint3")
 END_EFFECTOR_FRAME = "end_effector"
 MODEL_SUFFIXES = (".sdf", ".urdf")

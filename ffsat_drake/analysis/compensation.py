@@ -14,7 +14,7 @@ import numpy as np
 from ffsat_drake.analysis import statistics
 from ffsat_drake.analysis.metrics import deviation
 from ffsat_drake.config import COMPENSATIONS
-from ffsat_drake.results import load_results, scenario_of
+from ffsat_drake.results import scenario_of
 from ffsat_drake.util import save_figure
 
 
@@ -40,13 +40,6 @@ def run_record(results: Mapping[str, np.ndarray]) -> dict:
         "e": results["e"],
         "u_cmd": results["u_cmd"],
     }
-
-
-def saved_runs(folder: str | Path) -> list[dict]:
-    """:func:`run_record` of every run saved by ``python -m ffsat_drake.sweep --save-runs`` in
-    ``folder`` (its ``runs/`` subfolder)."""
-    paths = sorted((Path(folder) / "runs").glob("scenario_*.npz"))
-    return [run_record(load_results(path)) for path in paths]
 
 
 def _steady_rms(run: dict, reference: dict, key: str) -> float:

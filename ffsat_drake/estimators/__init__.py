@@ -7,10 +7,13 @@ most, and evaluates no compensation. Two are here, selected per scenario by
 ``!LowPass``; ``!Kalman``) and inserted by ``simulation.build_diagram`` as the system named
 ``"compensation"``::
 
-    plant.state ─► measurement_noise ─(measured_state)─► compensation ─(estimated_state)► controller
-                                                           ▲                                    │
-                                                           └───────────── actuation ────────────┘
-                                                                         (kalman only)
+    plant.state ─► measurement_noise ─► [base_sensor] ─► [measurement_delay]
+        ─(measured_state)─► compensation ─(estimated_state)─► controller
+                              ▲                                  │
+                              └──────────── actuation ───────────┘
+                                           (kalman only)
+
+(``parts.add_compensation``; ``[...]``: when the scenario has them.)
 
 - :class:`StateLowPassFilter` (``lowpass``): a first-order discrete low-pass filter on the
   measured state (the joint angles and rates, and the base state with them: filtering the joints

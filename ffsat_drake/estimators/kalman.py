@@ -175,11 +175,20 @@ class JointKalmanFilter(Estimator):
         self._model_Q = self._accel_std**2 * np.diag(
             [0.25 * self._period**4] * n + [self._period**2] * n
         )
-        nx = plant.num_multibody_states()
-        nu = plant.num_actuators()
+        self._declare_state(plant.num_multibody_states(), n, plant.num_actuators())
+        self._actuation_input = self.DeclareVectorInputPort("actuation", plant.num_actuators())
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._update
+        )
+        self._declare_estimated_state(
+            self._calc_estimated_state,
+            {self.discrete_state_ticket(self._state_index), self.time_ticket()},
+        )
 
-        # Discrete state: [x̂ (nx) | a_r (n) | u read at t_k (nu) | t_k (1) | P | P⁻ of the next
-        # tick | its K], the three 2n x 2n matrices row-major.
+    def _declare_state(self, nx: int, n: int, nu: int) -> None:
+        """The one discrete state: [x̂ (nx) | a_r (n) | u read at t_k (nu) | t_k (1) | P | P⁻ of
+        the next tick | its K | F], the 2n x 2n matrices (and F, n x 2n) row-major."""
         m = 2 * n
         self._x = slice(0, nx)
         self._a = slice(nx, nx + n)
@@ -190,16 +199,6 @@ class JointKalmanFilter(Estimator):
         self._K = slice(self._P_next.stop, self._P_next.stop + m * m)
         self._F = slice(self._K.stop, self._K.stop + n * m)
         self._state_index = self.DeclareDiscreteState(self._F.stop)
-
-        self._actuation_input = self.DeclareVectorInputPort("actuation", nu)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self._update
-        )
-        self._declare_estimated_state(
-            self._calc_estimated_state,
-            {self.discrete_state_ticket(self._state_index), self.time_ticket()},
-        )
 
     # Accessors.
     def get_actuation_input_port(self):
