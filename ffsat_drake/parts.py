@@ -135,7 +135,7 @@ def add_controller(
 
 #: A baseline law's joint servo, linearised: H* q̈_r = −P q_r − D q̇_r, from its settings c, J*
 #: and the n x n identity -> (P, D, its rate gains as the user wrote them).
-_JOINT_SERVOS = {
+JOINT_SERVOS = {
     JointPd: lambda c, J, eye: (c.kp * eye, c.kd * eye, f"kd = {c.kd!r}"),
     GjmRmrc: lambda c, J, eye: (c.kv * c.k * np.linalg.pinv(J) @ J, c.kv * eye, f"kv = {c.kv!r}"),
     GjmTranspose: lambda c, J, eye: (
@@ -156,7 +156,7 @@ def check_joint_servo(scenario: Scenario, plant: MultibodyPlant, context: Contex
     with the base free, ``GeneralizedJacobian.generalized_inertia``, and the law's P and D:
     joint PD k_p, k_d; RMRC k_v k J*⁺J*, k_v; transposed PD J*ᵀk_pJ*, J*ᵀk_dJ* + k_v)."""
     c = scenario.controller
-    servo = _JOINT_SERVOS.get(type(c))
+    servo = JOINT_SERVOS.get(type(c))
     if servo is None:  # the paper's law has no joint servo
         return
     gjm = GeneralizedJacobian(plant, scenario.robot.tasks())
