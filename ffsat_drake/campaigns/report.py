@@ -159,14 +159,43 @@ def _by_vary_point(runs: Sequence[Run]) -> dict[str, list[Run]]:
 
 def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> str:
     """Writes conclusion.md; returns the statements (one per line)."""
+    rows = list(rows)
     found = conclusions(runs, rows)
-    several_points = len({run.group[1:] for run in runs}) > 1
     durations = sorted({run.scenario.duration for run in runs})
     fractions = sorted({run.scenario.steady_fraction for run in runs})
     note = transient_note(durations[0] * fractions[0])
     paths = varied_paths(runs)
+    lines = _statements(found, runs, paths)
+    if paths:  # what the varied field does, before the paper's comparisons at each of its values
+        section, statements = grid.grid_markdown(runs, rows)
+        lines = statements + lines
+    text = [
+        "# Conclusion",
+        "",
+        *[f"- {line}" for line in lines],
+        "",
+        *_method(durations, fractions),
+    ]
+    if note:
+        text += [note, ""]
+        lines.append(note)
     if found:
-        lines = [
+        text += [*_comparison_table(found, paths), ""]
+    if paths:
+        text += [section, ""]
+    laws_text, laws_lines = _laws_compared(runs, rows)
+    text += laws_text
+    lines += laws_lines
+    write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
+    return "\n".join(lines)
+
+
+def _statements(found: list[dict], runs: Sequence[Run], paths: Sequence[str]) -> list[str]:
+    """One statement per conclusion found (where it holds, when the runs have several points),
+    or why there is none."""
+    if found:
+        several_points = len({run.group[1:] for run in runs}) > 1
+        return [
             statement(
                 c,
                 where=", ".join(
@@ -178,21 +207,17 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
             )
             for c in found
         ]
-    elif paths:  # a study of one field: its own section says what it does
-        lines = []
-    else:
-        lines = [
-            "No conclusion: the paper's comparisons need scenarios 4-6 against 7-8 (or 8 against "
-            "7, or 5-6 against 4) with at least one successful run per side."
-        ]
-    if paths:  # what the varied field does, before the paper's comparisons at each of its values
-        section, statements = grid.grid_markdown(runs, rows)
-        lines = statements + lines
-    text = [
-        "# Conclusion",
-        "",
-        *[f"- {line}" for line in lines],
-        "",
+    if paths:  # a study of one field: its own section says what it does
+        return []
+    return [
+        "No conclusion: the paper's comparisons need scenarios 4-6 against 7-8 (or 8 against "
+        "7, or 5-6 against 4) with at least one successful run per side."
+    ]
+
+
+def _method(durations: Sequence[float], fractions: Sequence[float]) -> list[str]:
+    """The Method section: the metric, the statistics, and what the paper says."""
+    return [
         "## Method",
         "",
         f"Metric: `rms_e_steady`, the RMS of |e| in the steady window t >= "
@@ -211,45 +236,45 @@ def write_conclusion(out: Path, runs: Sequence[Run], rows: Iterable[dict]) -> st
         *[f"- {c.source}" for c in COMPARISONS],
         "",
     ]
-    if note:
-        text += [note, ""]
-        lines.append(note)
-    if found:
-        text += [
-            "| comparison | law | scale | Kp | Kd | "
-            + "".join(f"{path} | " for path in paths)
-            + "A | B | gmean A [m] | gmean B [m] | ratio | 95 % CI | p |",
-            "|---|---|---|---|---|" + "---|" * len(paths) + "---|---|---|---|---|---|---|",
-        ]
-        text += [
-            f"| {c['name']} | {c['law']} | {c['scale']:g} | {c['kp']} | {c['kd']} | "
-            + "".join(f"{format_value(value)} | " for value in c["vary"].values())
-            + f"{ids_label(c['a'])} | "
-            f"{ids_label(c['b'])} | {c['gmean_a']:.4g} | {c['gmean_b']:.4g} | {c['ratio']:.4g} | "
-            f"{c['ci_low']:.4g}-{c['ci_high']:.4g} | {c.get('p_value', math.nan):.2g} |"
-            for c in found
-        ]
-        text.append("")
-    if paths:
-        text += [section, ""]
+
+
+def _comparison_table(found: list[dict], paths: Sequence[str]) -> list[str]:
+    """The comparisons found as a Markdown table, a column per varied path."""
+    return [
+        "| comparison | law | scale | Kp | Kd | "
+        + "".join(f"{path} | " for path in paths)
+        + "A | B | gmean A [m] | gmean B [m] | ratio | 95 % CI | p |",
+        "|---|---|---|---|---|" + "---|" * len(paths) + "---|---|---|---|---|---|---|",
+    ] + [
+        f"| {c['name']} | {c['law']} | {c['scale']:g} | {c['kp']} | {c['kd']} | "
+        + "".join(f"{format_value(value)} | " for value in c["vary"].values())
+        + f"{ids_label(c['a'])} | "
+        f"{ids_label(c['b'])} | {c['gmean_a']:.4g} | {c['gmean_b']:.4g} | {c['ratio']:.4g} | "
+        f"{c['ci_low']:.4g}-{c['ci_high']:.4g} | {c.get('p_value', math.nan):.2g} |"
+        for c in found
+    ]
+
+
+def _laws_compared(runs: Sequence[Run], rows: Sequence[dict]) -> tuple[list[str], list[str]]:
+    """With several laws, per point of a vary grid (pooling its points would mix their errors):
+    the laws' section and one statement per noise class (its best law)."""
+    text, lines = [], []
     laws = comparison.laws_of(runs)
-    if len(laws) > 1:  # per point of a vary grid: pooling its points would mix their errors
-        for label, subset in _by_vary_point(runs).items():
-            ranking = comparison.rank_by_noise_class(subset, rows)
-            section = comparison.comparison_markdown(
-                comparison.law_table(subset, rows), ranking, laws
-            )
-            if label:
-                title = "## The control laws compared"
-                section = section.replace(title, f"{title} at {label}", 1)
-            text.append(section)
-            lines += [
-                f"{label + ': ' if label else ''}{r['noise_class']}: {r['best']} tracks best "
-                f"({r['gmeans'][r['best']][0]:.3g} m steady RMS |e|)"
-                for r in ranking
-            ]
-    write_atomically(out / CONCLUSION_FILE, lambda f: f.write("\n".join(text)), mode="w")
-    return "\n".join(lines)
+    if len(laws) <= 1:
+        return text, lines
+    for label, subset in _by_vary_point(runs).items():
+        ranking = comparison.rank_by_noise_class(subset, rows)
+        section = comparison.comparison_markdown(comparison.law_table(subset, rows), ranking, laws)
+        if label:
+            title = "## The control laws compared"
+            section = section.replace(title, f"{title} at {label}", 1)
+        text.append(section)
+        lines += [
+            f"{label + ': ' if label else ''}{r['noise_class']}: {r['best']} tracks best "
+            f"({r['gmeans'][r['best']][0]:.3g} m steady RMS |e|)"
+            for r in ranking
+        ]
+    return text, lines
 
 
 def _group_label(run: Run, varying: Sequence[str]) -> str:
