@@ -375,3 +375,17 @@ def _paper_base_thrusters() -> dict:
 #: of :class:`Thrusters` and :func:`allocate_thrust`: positions and directions in the base
 #: frame [m], ``max_force`` 2 N each.
 PAPER_BASE_THRUSTERS = _paper_base_thrusters()
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "add_reaction_wheels",
+    "wheels_instance",
+    "wheel_joints",
+    "WheelLimits",
+    "Thrusters",
+    "thrust_matrix",
+    "wrench_deficiency",
+    "allocate_thrust",
+    "propellant_mass",
+]

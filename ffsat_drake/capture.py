@@ -247,3 +247,14 @@ def contact_force_on(plant: MultibodyPlant, context: Context, body: RigidBody) -
             if body.index() in (M, N):
                 f_B_W += info.F_Ac_W().translational() * (1 if M == body.index() else -1)
     return f_B_W
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "add_capture_plant",
+    "CapturePlant",
+    "WeldGrasp",
+    "run_with_grasp",
+    "contact_force_on",
+    "net_spatial_force_on",
+]

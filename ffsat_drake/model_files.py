@@ -117,3 +117,10 @@ def model_digest(model_file: str | os.PathLike | None) -> str:
         digest.update(data or b"")
     _cache[key] = (signatures, digest.hexdigest())
     return digest.hexdigest()
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "model_files",
+    "model_digest",
+]

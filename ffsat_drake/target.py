@@ -343,3 +343,14 @@ def make_target_sensor(
         distribution="gaussian",
         name=name,
     )
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "add_target",
+    "set_target_state",
+    "predict_grapple",
+    "TargetPredictor",
+    "make_target_sensor",
+    "default_target_file",
+]

@@ -7,15 +7,19 @@ most, and evaluates no compensation. Two are here, selected per scenario by
 ``!LowPass``; ``!Kalman``) and inserted by ``simulation.build_diagram`` as the system named
 ``"compensation"``::
 
-    plant.state ─► measurement_noise ─(measured_state)─► compensation ─(estimated_state)► controller
-                                                           ▲                                    │
-                                                           └───────────── actuation ────────────┘
-                                                                         (kalman only)
+    plant.state ─► measurement_noise ─► [base_sensor] ─► [measurement_delay]
+        ─(measured_state)─► compensation ─(estimated_state)─► controller
+                              ▲                                  │
+                              └──────────── actuation ───────────┘
+                                           (kalman only)
+
+(``parts.add_compensation``; ``[...]``: when the scenario has them.)
 
 - :class:`StateLowPassFilter` (``lowpass``): a first-order discrete low-pass filter on the
   measured state (the joint angles and rates, and the base state with them: filtering the joints
-  alone destabilises the loop). It adds a pole inside the loop; :func:`lowpass_loop_analysis`
-  gives the phase margin, the closed-loop poles, the noise gains and the tracking lag it causes.
+  alone destabilises the loop). It adds a pole inside the loop;
+  ``loop_analysis.lowpass_loop_analysis`` gives the phase margin, the closed-loop poles, the
+  noise gains and the tracking lag it causes.
 - :class:`JointKalmanFilter` (``kalman``): a Kalman filter of the joint angles and rates that
   predicts the joint acceleration from the commanded torque through the known dynamics,
   M⁻¹(B u − C v), with covariances derived from the uniform noise bounds (variance a²/3).
@@ -50,8 +54,6 @@ from ffsat_drake.estimators.lowpass import (
     DEFAULT_LOWPASS_CUTOFF,
     StateLowPassFilter,
     lowpass_alpha,
-    lowpass_loop_analysis,
-    sampled_loop_is_stable,
 )
 
 __all__ = [
@@ -62,7 +64,5 @@ __all__ = [
     "JointKalmanFilter",
     "StateLowPassFilter",
     "lowpass_alpha",
-    "sampled_loop_is_stable",
-    "lowpass_loop_analysis",
     "steady_state_gain",
 ]
