@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from ffsat_drake.config import COMPENSATIONS, ROBOTS
-from ffsat_drake.util import format_duration
+from ffsat_drake.util import brief, format_duration
 
 #: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT).
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -79,7 +79,7 @@ def _common_options(*, out: str) -> argparse.ArgumentParser:
         "your own robot here",
     )
     parser.add_argument(
-        "--out", type=Path, default=Path(out), metavar="DIR", help=f"output folder ({out})"
+        "--out", type=out_folder, default=Path(out), metavar="DIR", help=f"output folder ({out})"
     )
     parser.add_argument(
         "--jobs",
@@ -97,6 +97,16 @@ def check_jobs(jobs: int) -> None:
         raise UsageError(f"--jobs must be a positive integer, got {jobs}")
 
 
+def out_folder(text: str) -> Path:
+    """The type of every command's ``--out``: a folder's path. An empty one is refused (as a
+    Path it is "." and the results would land in the working directory unasked)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(
+            f"{brief(text)} names no folder (write --out . for the working directory)"
+        )
+    return Path(text)
+
+
 def check_out(out: Path) -> None:
     """Creates ``out`` if needed; UsageError unless it is a writable folder."""
     try:
@@ -104,7 +114,9 @@ def check_out(out: Path) -> None:
         with tempfile.TemporaryFile(dir=out):
             pass
     except OSError as e:
-        raise UsageError(f"--out {str(out)!r} is not a writable folder: {e.strerror}") from None
+        raise UsageError(
+            f"--out {brief(str(out))} is not a writable folder: {e.strerror}"
+        ) from None
 
 
 class Progress:

@@ -9,6 +9,7 @@ import numpy.typing as npt
 from pydrake.systems.framework import Context, LeafSystem
 
 from ffsat_drake.plant import ModelError
+from ffsat_drake.util import brief
 
 
 class SingularityError(RuntimeError):
@@ -34,13 +35,13 @@ def gain_matrix(
     shown = value.tolist() if isinstance(value, np.ndarray) else value
 
     def fail(why: str) -> ValueError:
-        return ValueError(f"{name} = {shown!r} {why}; {allowed}")
+        return ValueError(f"{name} = {brief(shown)} {why}; {allowed}")
 
     if isinstance(value, (str, bytes, bool, np.bool_)):
         raise fail("is not numeric")
     try:
         K = np.array(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # 10**400 overflows a float
         raise fail("is not numeric") from None
     if K.shape not in ((), (size,), (size, size))[: 2 if nonnegative_diagonal else 3]:
         raise fail(f"has shape {K.shape}")

@@ -165,8 +165,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cli.check_jobs(args.jobs)
-        if not args.dask_timeout > 0:
-            raise cli.UsageError(f"--dask-timeout must be a number > 0, got {args.dask_timeout}")
+        if not 0 < args.dask_timeout < math.inf:
+            raise cli.UsageError(
+                f"--dask-timeout must be a number > 0 and finite, got {args.dask_timeout}"
+            )
         campaign = _campaign_from_args(args)
         runs = plan(campaign)
         checked = set()

@@ -24,13 +24,67 @@ def is_real(value) -> bool:
 
 
 def is_finite(value) -> bool:
-    """A finite real number (:func:`is_real` and neither inf nor nan)."""
-    return is_real(value) and math.isfinite(value)
+    """A finite real number (:func:`is_real`, neither inf nor nan, and an integer small enough
+    to be a float: ``10**400`` is not, as ``float(10**400)`` overflows)."""
+    try:
+        return is_real(value) and math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def fits_float(value) -> bool:
+    """A real number that is a float or becomes one: inf and nan do, an integer of 400 digits
+    does not (``float(10**400)`` overflows)."""
+    return is_real(value) and (is_finite(value) or not is_integer(value))
 
 
 def is_integer(value) -> bool:
     """An integer (Python or numpy; not a bool)."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+#: How much of a value an error message quotes (characters), then "…".
+MESSAGE_VALUE_CHARS = 80
+
+
+def clipped(text: str, limit: int = MESSAGE_VALUE_CHARS) -> str:
+    """``text`` if it is at most ``limit`` characters, else its first ``limit`` and "…"."""
+    return text if len(text) <= limit else text[:limit] + "…"
+
+
+def brief(value, limit: int = MESSAGE_VALUE_CHARS) -> str:
+    """``repr(value)`` for a message: the whole of it when it is at most ``limit`` characters,
+    else its first ``limit`` characters and "…". Strings, lists, tuples and mappings are
+    rendered only as far as needed, so a huge value (a 1 MiB string, a list expanded from YAML
+    aliases) costs no more than a short one; the one helper every error message uses."""
+    return clipped(_bounded_repr(value, limit + 1), limit)
+
+
+def _bounded_repr(value, budget: int) -> str:
+    """``repr(value)``, or a prefix of it at least ``budget`` characters long."""
+    budget = max(budget, 1)
+    if isinstance(value, str):
+        return repr(value[:budget])
+    if isinstance(value, list | tuple | dict) and type(value) in (list, tuple, dict):
+        brackets = {list: "[]", tuple: "()", dict: "{}"}[type(value)]
+        parts, used = [], 1
+        items = value.items() if isinstance(value, dict) else value
+        for item in items:
+            if used > budget:
+                break
+            if isinstance(value, dict):
+                key = _bounded_repr(item[0], budget - used)
+                text = f"{key}: {_bounded_repr(item[1], budget - used - len(key))}"
+            else:
+                text = _bounded_repr(item, budget - used)
+            parts.append(text)
+            used += len(text) + 2
+        single = "," if isinstance(value, tuple) and len(value) == 1 else ""
+        return brackets[0] + ", ".join(parts) + single + brackets[1]
+    try:
+        return repr(value)
+    except ValueError:  # an int beyond Python's int-to-str digit limit
+        return f"<an integer of {value.bit_length()} bits>"
 
 
 def write_atomically(path: Path, write: Callable[[io.IOBase], None], mode: str = "wb") -> None:

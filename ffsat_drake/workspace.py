@@ -61,7 +61,11 @@ def _parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=0, metavar="S", help="random sampling seed (default: 0)"
     )
     parser.add_argument(
-        "--out", type=Path, default=Path("workspace"), metavar="DIR", help="output folder"
+        "--out",
+        type=cli.out_folder,
+        default=Path("workspace"),
+        metavar="DIR",
+        help="output folder",
     )
     return parser
 

@@ -237,7 +237,7 @@ def test_cli_subprocess_bad_input_has_no_traceback(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         "python -m ffsat_drake.run: error: scenario_0: duration = -3.0: must be a finite "
-        "number > 0 [s]"
+        "number > 0 [s] and <= 1e+06"
     ]
 
 

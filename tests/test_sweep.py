@@ -557,6 +557,7 @@ def test_interrupted_campaign_resumes_without_redoing_runs(
         (["--campaign", "/nonexistent/c.yaml"], "no such file (expected a campaign YAML file)"),
         (["--seeds", "1", "--config", "/nonexistent/s.yaml"], "/nonexistent/s.yaml"),
         (["--seeds", "1", "--dask-timeout", "0"], "--dask-timeout must be a number > 0"),
+        (["--seeds", "1", "--dask-timeout", "inf"], "must be a number > 0 and finite, got inf"),
         (["--seeds", "1", "--laws", "pid"], "argument --laws: invalid choice: 'pid'"),
         (["--seeds", "1", "--laws", "joint_pd", "joint_pd"], "--laws lists 'joint_pd' more"),
     ],

@@ -175,8 +175,8 @@ def test_vary_composes_with_the_campaigns_other_settings():
     assert scaled[0].scenario.noise.delta_q == 2e-3  # the scale multiplies the varied value
     longer = plan(Campaign(scenarios=[4], seeds=1, duration=1.0, vary={"duration": [0.5]}))
     assert longer[0].scenario.duration == 0.5
-    seeds = plan(Campaign(scenarios=[4], seeds=2, vary={"seed": [5]}))
-    assert [r.scenario.seed for r in seeds] == [5, 1005]  # the seeds count from the varied one
+    with pytest.raises(ConfigError, match="vary seed: the seeds are --seeds N"):  # issue 27
+        plan(Campaign(scenarios=[4], seeds=2, vary={"seed": [5, 1005]}))  # 1005 twice
     with pytest.raises(ConfigError, match="--kp and vary controller.kp both set kp"):
         plan(Campaign(scenarios=[4], seeds=1, kp=[20.0], vary={"controller.kp": [5]}))
 

@@ -18,10 +18,12 @@ again resumes it and a changed configuration is a new run.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
 import itertools
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -46,10 +48,20 @@ from ffsat_drake.config import (
     with_paths,
     without_neutral,
 )
-from ffsat_drake.util import is_finite, is_integer, is_real
+from ffsat_drake.util import brief, fits_float, is_finite, is_integer
 
 SEED_STRIDE = 1000
 """Seed k of a scenario is base + SEED_STRIDE·k (see the module docstring)."""
+
+MAX_RUNS = 100_000
+"""The most runs one campaign may plan (seeds × grid points): the plan holds every run's
+scenario in memory, and 1e5 runs of the paper's 100 s are months of a 2-core machine."""
+
+#: Scenario fields a vary grid may not name, and why.
+_NOT_VARIABLE = {
+    "seed": "the seeds are --seeds N (and --seed BASE): seed k = BASE + 1000·k",
+    "id": "id is not variable: it names the scenario (choose them with --scenarios)",
+}
 
 #: The key of campaign YAML files, and what each holds.
 CAMPAIGN_KEYS = {
@@ -151,7 +163,8 @@ def load_campaign(path: Path) -> Campaign:
     for key, value in document.items():
         if key not in CAMPAIGN_KEYS:
             raise ConfigError(
-                f"unknown key {key!r} (value {value!r}); allowed keys: {', '.join(CAMPAIGN_KEYS)}",
+                f"unknown key {brief(key)} (value {brief(value)}); allowed keys: "
+                f"{', '.join(CAMPAIGN_KEYS)}",
                 file=path,
                 key=key,
                 value=value,
@@ -159,7 +172,7 @@ def load_campaign(path: Path) -> Campaign:
 
         def bad(what, key=key, value=value):
             return ConfigError(
-                f"{key} = {value!r}: must be {what}", file=path, key=key, value=value
+                f"{key} = {brief(value)}: must be {what}", file=path, key=key, value=value
             )
 
         if key == "scenarios":
@@ -173,24 +186,24 @@ def load_campaign(path: Path) -> Campaign:
             setattr(campaign, key, int(value))
         elif key in ("scale_noise", "kp", "kd"):
             items = value if isinstance(value, list) else [value]
-            if not items or not all(is_real(x) for x in items):
+            if not items or not all(fits_float(x) for x in items):
                 raise bad(CAMPAIGN_KEYS[key])
             setattr(campaign, key, [float(x) for x in items])
         elif key == "duration":
-            if not is_real(value):
+            if not fits_float(value):
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.duration = float(value)
         elif key == "compensation":
-            if value not in COMPENSATIONS:
+            if not isinstance(value, str) or value not in COMPENSATIONS:
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.compensation = value
         elif key == "laws":
             items = value if isinstance(value, list) else [value]
-            if not items or not all(item in LAWS for item in items):
+            if not items or not all(isinstance(i, str) and i in LAWS for i in items):
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.laws = list(items)
         elif key == "robot":
-            if value not in ROBOTS:
+            if not isinstance(value, str) or value not in ROBOTS:
                 raise bad(CAMPAIGN_KEYS[key])
             campaign.robot = value
         elif key == "vary":
@@ -199,7 +212,7 @@ def load_campaign(path: Path) -> Campaign:
             campaign.vary = {}
             for field_path, items in value.items():
                 items = items if isinstance(items, list) else [items]
-                scalars = all(isinstance(x, str | bool) or is_real(x) for x in items)
+                scalars = all(isinstance(x, str | bool) or fits_float(x) for x in items)
                 if not isinstance(field_path, str) or not items or not scalars:
                     raise bad("a mapping of field paths to lists of numbers, strings or booleans")
                 campaign.vary[field_path] = list(items)
@@ -239,10 +252,15 @@ def _check_grid(name: str, values: Sequence[float], *, positive: bool) -> None:
     for value in values:
         if not is_finite(value) or value < 0 or (positive and value == 0):
             allowed = "finite numbers > 0" if positive else "finite numbers >= 0"
-            raise ConfigError(f"{name} {value!r}: the values must be {allowed}")
-    repeated = sorted({v for v in values if list(values).count(v) > 1})
+            raise ConfigError(f"{name} {brief(value)}: the values must be {allowed}")
+    repeated = _repeated(values)
     if repeated:
-        raise ConfigError(f"{name} lists {repeated[0]!r} more than once")
+        raise ConfigError(f"{name} lists {brief(repeated[0])} more than once")
+
+
+def _repeated(values: Sequence) -> list:
+    """The values listed more than once, sorted (a Counter: a grid may hold 1e5 values)."""
+    return sorted(value for value, n in collections.Counter(values).items() if n > 1)
 
 
 def _check_laws(laws: Sequence[str]) -> None:
@@ -250,10 +268,10 @@ def _check_laws(laws: Sequence[str]) -> None:
         raise ConfigError("--laws needs at least one law")
     for law in laws:
         if law not in LAWS:
-            raise ConfigError(f"--laws {law!r}: each law must be one of {', '.join(LAWS)}")
-    repeated = sorted({law for law in laws if list(laws).count(law) > 1})
+            raise ConfigError(f"--laws {brief(law)}: each law must be one of {', '.join(LAWS)}")
+    repeated = _repeated(laws)
     if repeated:
-        raise ConfigError(f"--laws lists {repeated[0]!r} more than once")
+        raise ConfigError(f"--laws lists {brief(repeated[0])} more than once")
 
 
 def parse_vary(specs: Sequence[str]) -> dict[str, list[str]]:
@@ -265,7 +283,8 @@ def parse_vary(specs: Sequence[str]) -> dict[str, list[str]]:
         path, values = path.strip(), [v.strip() for v in text.split(",")]
         if not sep or not path or not all(values):
             raise ConfigError(
-                f"--vary {spec!r}: expected PATH=V1,V2,... (e.g. --vary measurement_delay=0,1,2)"
+                f"--vary {brief(spec)}: expected PATH=V1,V2,... "
+                "(e.g. --vary measurement_delay=0,1,2)"
             )
         if path in vary:
             raise ConfigError(f"--vary {path} is given twice: list its values in one --vary")
@@ -274,7 +293,7 @@ def parse_vary(specs: Sequence[str]) -> dict[str, list[str]]:
 
 
 def _point_label(point: Sequence[tuple[str, object]]) -> str:
-    return ", ".join(f"{path} = {value!r}" for path, value in point)
+    return ", ".join(f"{path} = {brief(value)}" for path, value in point)
 
 
 def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Scenario, tuple]]:
@@ -288,9 +307,9 @@ def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Sce
         grids = []
         for path, values in vary.items():
             parsed = [parse_value(base, path, value) for value in values]
-            repeated = [value for value in parsed if parsed.count(value) > 1]
+            repeated = _repeated(parsed)
             if repeated:
-                raise ConfigError(f"{path} lists {repeated[0]!r} more than once")
+                raise ConfigError(f"{path} lists {brief(repeated[0])} more than once")
             grids.append([(path, value) for value in parsed])
         points, seen = [], {}
         for point in itertools.product(*grids):
@@ -308,6 +327,23 @@ def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Sce
     return points
 
 
+def _check_run_count(campaign: Campaign, bases: Sequence[Scenario]) -> None:
+    """ConfigError if ``campaign`` would plan more than :data:`MAX_RUNS` runs over ``bases``
+    (its scenarios × laws): counted from the grids' sizes, before any run is made."""
+    grid = math.prod(len(values) for values in (campaign.vary or {}).values())
+    grid *= len(campaign.scale_noise)
+    points = 0
+    for base in bases:
+        gains = isinstance(base.controller, IoDecoupling)
+        points += grid * math.prod(len(g) for g in (campaign.kp, campaign.kd) if g and gains)
+    if campaign.seeds * points > MAX_RUNS:
+        raise ConfigError(
+            f"the campaign plans {campaign.seeds} seed(s) × {points} grid point(s) = "
+            f"{campaign.seeds * points} runs; at most {MAX_RUNS} (fewer seeds, scenarios, laws "
+            "or grid values)"
+        )
+
+
 def plan(campaign: Campaign) -> list[Run]:
     """Every run of ``campaign``, validated, seed-major (k = 0 for every scenario, law and grid
     point, then k = 1, …: an interrupted campaign has every group partly done). The overrides
@@ -315,9 +351,12 @@ def plan(campaign: Campaign) -> list[Run]:
     if campaign.seeds is None:
         raise ConfigError("--seeds is required: the number of seeds per scenario (>= 1)")
     if not is_integer(campaign.seeds) or campaign.seeds < 1:
-        raise ConfigError(f"--seeds must be a positive integer, got {campaign.seeds!r}")
+        raise ConfigError(f"--seeds must be a positive integer, got {brief(campaign.seeds)}")
     if campaign.seed is not None and campaign.seed < 0:
-        raise ConfigError(f"--seed must be an integer >= 0, got {campaign.seed!r}")
+        raise ConfigError(f"--seed must be an integer >= 0, got {brief(campaign.seed)}")
+    for path in campaign.vary or {}:
+        if path in _NOT_VARIABLE:
+            raise ConfigError(f"vary {path}: {_NOT_VARIABLE[path]}")
     _check_grid("--scale-noise", campaign.scale_noise, positive=False)
     for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
         if values is not None:
@@ -334,6 +373,7 @@ def plan(campaign: Campaign) -> list[Run]:
         for b in chosen
         for law in campaign.laws or [None]
     ]
+    _check_run_count(campaign, bases)
     points = [point for base in bases for point in _vary_points(base, campaign.vary)]
     runs = []
     for k in range(campaign.seeds):

@@ -5,6 +5,7 @@ and the bounds declared with them, plus the few checks that relate several field
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from pathlib import Path
 
@@ -12,12 +13,12 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
-from ffsat_drake.config.controllers import IoDecoupling
+from ffsat_drake.config.controllers import IoDecoupling, JointPd
 from ffsat_drake.config.types import LowPass, Scenario
 from ffsat_drake.estimators import sampled_loop_is_stable
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
-from ffsat_drake.util import is_finite, is_integer
+from ffsat_drake.util import brief, is_finite, is_integer
 
 
 class ConfigError(ValueError):
@@ -48,19 +49,46 @@ _BOUNDS = {
     "[0, 1)": (lambda x: 0 <= x < 1, "a number in [0, 1)"),
 }
 
+#: The most ticks of one sampled part in a run (duration / period): the controller, the noise
+#: draws, the integrator's largest step, a JointPd path's resolution. Each tick ends an
+#: integrator step: the paper's 100 s at 1 ms are 1e5 ticks (1-6 min on a 2-core machine), so
+#: 1e7 ticks (100 times as many) are hours: the longest run this bound lets start.
+MAX_TICKS = 10**7
+#: The most logged samples in a run (duration / log_period): a sample holds ~50 numbers of the
+#: paper's robot (more for larger ones), so 1e6 of them are ~0.4 GB per run (the paper's 1e4).
+MAX_LOG_SAMPLES = 10**6
+
 #: SimulatorConfig's fields (a C++ type: no dataclass metadata) -> bound.
 _SIMULATOR_BOUNDS = {"max_step_size": "> 0", "accuracy": "> 0", "target_realtime_rate": ">= 0"}
 
 
 def _fail(message: str, *, key: str, value, where: dict):
-    raise ConfigError(f"{key} = {shown(value)!r}: {message}", key=key, value=shown(value), **where)
+    value = shown(value)
+    raise ConfigError(f"{key} = {brief(value)}: {message}", key=key, value=value, **where)
 
 
-def _check_number(value, bound: str, unit: str, *, key: str, where: dict) -> None:
-    test, allowed = _BOUNDS[bound]
-    if not (is_finite(value) and test(value)):
+def _limits(meta) -> str:
+    """The ``min`` and ``max`` of a field's metadata in words ("" if it has neither)."""
+    words = [
+        f"{word} {meta[name]:g}" for name, word in (("min", ">="), ("max", "<=")) if name in meta
+    ]
+    return " and ".join(words)
+
+
+def _check_number(value, meta, *, key: str, where: dict) -> None:
+    """A float field's value against its metadata: ``bound``, then ``min`` and ``max``."""
+    test, allowed = _BOUNDS[meta.get("bound", "")]
+    unit = meta.get("unit", "")
+    low, high = meta.get("min", -math.inf), meta.get("max", math.inf)
+    if not (is_finite(value) and test(value) and low <= value <= high):
+        limits = _limits(meta)
         _fail(
-            f"must be {allowed}" + (f" [{unit}]" if unit else ""), key=key, value=value, where=where
+            f"must be {allowed}"
+            + (f" [{unit}]" if unit else "")
+            + (f" and {limits}" if limits else ""),
+            key=key,
+            value=value,
+            where=where,
         )
 
 
@@ -69,16 +97,16 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
     outputs (the size of a gain)."""
     meta = f.metadata
     if f.type is float:
-        _check_number(value, meta.get("bound", ""), meta.get("unit", ""), key=key, where=where)
+        _check_number(value, meta, key=key, where=where)
     elif f.type is int:
         bound = meta.get("bound", "")
-        if bound == "seed":
-            if not (is_integer(value) and 0 <= value <= MAX_SEED):
-                _fail(f"must be an integer in [0, {MAX_SEED}]", key=key, value=value, where=where)
-        elif bound == "> 0" and not (is_integer(value) and value >= 1):
-            _fail("must be an integer >= 1", key=key, value=value, where=where)
-        elif not (is_integer(value) and value >= 0):
-            _fail("must be an integer >= 0", key=key, value=value, where=where)
+        low = {"seed": 0, "> 0": 1}.get(bound, 0)
+        high = MAX_SEED if bound == "seed" else meta.get("max")
+        ok = is_integer(value) and value >= low and (high is None or value <= high)
+        if not ok:
+            allowed = f"in [0, {MAX_SEED}]" if bound == "seed" else f">= {low}"
+            limit = f" and <= {high}" if high is not None and bound != "seed" else ""
+            _fail(f"must be an integer {allowed}{limit}", key=key, value=value, where=where)
     elif f.type is bool:
         if not isinstance(value, bool):
             _fail("must be true or false", key=key, value=value, where=where)
@@ -103,7 +131,7 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
             _fail("must be a mapping of joint names to numbers", key=key, value=value,
                   where=where)  # fmt: skip
         for name, number in value.items():
-            _check_number(number, "", meta.get("unit", ""), key=f"{key}.{name}", where=where)
+            _check_number(number, meta, key=f"{key}.{name}", where=where)
     elif typing.get_origin(f.type) is list:
         (item_type,) = typing.get_args(f.type)
         if not isinstance(value, list) or len(value) < meta.get("min_length", 0):
@@ -143,7 +171,7 @@ def _check_simulator_config(config, *, key: str, where: dict) -> None:
         _fail(f"must be one of {', '.join(schemes)}", key=f"{key}.integration_scheme",
               value=config.integration_scheme, where=where)  # fmt: skip
     for name, bound in _SIMULATOR_BOUNDS.items():
-        _check_number(getattr(config, name), bound, "", key=f"{key}.{name}", where=where)
+        _check_number(getattr(config, name), {"bound": bound}, key=f"{key}.{name}", where=where)
     if config.start_time != 0:
         _fail("must be 0 (every scenario starts at t = 0)", key=f"{key}.start_time",
               value=config.start_time, where=where)  # fmt: skip
@@ -180,7 +208,7 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     this one function); returns it unchanged, or raises ConfigError naming the file (if given),
     the entry, the key, the value and what is allowed."""
     if not isinstance(scenario, Scenario):
-        raise ConfigError(f"expected a Scenario, got {scenario!r}", file=file, entry=entry)
+        raise ConfigError(f"expected a Scenario, got {brief(scenario)}", file=file, entry=entry)
     where = {"file": file, "entry": entry}
     id_field = next(f for f in dataclasses.fields(Scenario) if f.name == "id")
     _check_field(id_field, scenario.id, key="id", where=where)
@@ -189,6 +217,7 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     _check_field(robot_field, scenario.robot, key="robot", where=where)
     m = num_outputs(scenario.robot.tasks())
     _check_dataclass(scenario, prefix="", where=where, m=m)
+    _check_simulatable(scenario, where)
     # The checks that relate several fields.
     inertia = scenario.payload.inertia
     if any(2 * moment > sum(inertia) for moment in inertia) or min(inertia) < 0:
@@ -210,3 +239,60 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     if isinstance(controller, IoDecoupling):
         _check_sampled_loop(scenario, where)
     return scenario
+
+
+def _check_simulatable(scenario: Scenario, where: dict) -> None:
+    """What makes a scenario of valid fields one that cannot be simulated in bounded time and
+    memory: too many ticks or logged samples (:data:`MAX_TICKS`, :data:`MAX_LOG_SAMPLES`), a
+    measurement delay longer than the run, a desired path faster than the control ticks can
+    follow (|ω| >= π / period: beyond the Nyquist rate the sampled path aliases, and the
+    integrator chases it with ever shorter steps)."""
+    duration, controller = scenario.duration, scenario.controller
+    periods = {
+        "controller.period": controller.period,
+        "noise.period": scenario.noise.period,
+        "simulator_config.max_step_size": scenario.simulator_config.max_step_size,
+    }
+    if isinstance(controller, JointPd):
+        periods["controller.path_step"] = controller.path_step
+    for key, period in periods.items():
+        if duration / period > MAX_TICKS:
+            _fail(
+                f"gives duration / {key.rsplit('.', 1)[-1]} = {duration / period:.3g} ticks in "
+                f"the {duration:g} s run; at most {MAX_TICKS:.0e} (raise it or shorten the run)",
+                key=key,
+                value=period,
+                where=where,
+            )
+    if duration / scenario.log_period > MAX_LOG_SAMPLES:
+        _fail(
+            f"gives {duration / scenario.log_period:.3g} logged samples in the {duration:g} s "
+            f"run; at most {MAX_LOG_SAMPLES:.0e} (raise it or shorten the run)",
+            key="log_period",
+            value=scenario.log_period,
+            where=where,
+        )
+    delay = scenario.measurement_delay * controller.period
+    if delay > duration:
+        _fail(
+            f"control periods of {controller.period:g} s are a {delay:g} s delay, longer than "
+            f"the {duration:g} s run; at most {math.floor(duration / controller.period)}",
+            key="measurement_delay",
+            value=scenario.measurement_delay,
+            where=where,
+        )
+    nyquist = math.pi / controller.period
+    for i, effector in enumerate(scenario.robot.end_effectors):
+        prefix = f"robot.end_effectors[{i}]"
+        for key, rate in (
+            (f"{prefix}.trajectory.omega", effector.trajectory.omega),
+            (f"{prefix}.orientation.rate", effector.orientation.rate),
+        ):
+            if abs(rate) >= nyquist:
+                _fail(
+                    f"must be below π / controller.period = {nyquist:.6g} rad/s in size (the "
+                    "Nyquist rate of the control ticks: a faster path cannot be followed)",
+                    key=key,
+                    value=rate,
+                    where=where,
+                )

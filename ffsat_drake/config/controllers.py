@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ffsat_drake.config.fields import _Normalised, _number
+from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
 from ffsat_drake.io_decoupling import MODES, NULL_SPACE_MODES
 
 
@@ -29,7 +29,8 @@ class IoDecoupling(_Normalised):
             as positive, through ``gain_matrix``); the controller itself takes m numbers.
         mode: "sampled" (zero-order hold every ``period``) or "continuous" (the paper's ideal
             law, evaluated at every integrator stage).
-        period: the sampled controller's period [s].
+        period: the sampled controller's period [s], at least 1 µs (``fields.MIN_PERIOD``; as
+            every law's).
         max_condition_number: the largest cond(Ḡ) = σ_max/σ_min the controller accepts;
             beyond it the run stops as a (dynamic) singularity.
         min_singular_value: the smallest σ_min(Ḡ) accepted [(m/s²)/(N m)] (0: no such check).
@@ -44,7 +45,7 @@ class IoDecoupling(_Normalised):
     kd: np.ndarray = field(default_factory=lambda: np.array(50.0), metadata={"gain": True})
     ki: float = _number(0.0, bound=">= 0", unit="1/s³", metadata_extra={"neutral": 0.0})
     mode: str = field(default="sampled", metadata={"choices": MODES})
-    period: float = _number(1e-3, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     max_condition_number: float = _number(1e4, bound="> 1")
     min_singular_value: float = _number(0.0, bound=">= 0")
     null_space: str = field(default="damp_joints", metadata={"choices": NULL_SPACE_MODES})
@@ -67,7 +68,7 @@ class GjmRmrc(_Normalised):
 
     k: float = _number(1.0, bound="> 0", unit="1/s")
     kv: float = _number(50.0, bound="> 0", unit="N m s/rad")
-    period: float = _number(1e-3, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
 
 
@@ -88,7 +89,7 @@ class GjmTranspose(_Normalised):
     kp: float = _number(200.0, bound="> 0", unit="N/m")
     kd: float = _number(100.0, bound="> 0", unit="N s/m")
     kv: float = _number(1.0, bound="> 0", unit="N m s/rad")
-    period: float = _number(1e-3, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
 
 
@@ -111,7 +112,7 @@ class JointPd(_Normalised):
     kd: float = _number(50.0, bound="> 0", unit="N m s/rad")
     path_gain: float = _number(1.0, bound="> 0", unit="1/s")
     path_step: float = _number(1e-2, bound="> 0", unit="s")
-    period: float = _number(1e-3, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
 
 

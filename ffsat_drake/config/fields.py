@@ -7,17 +7,34 @@ from dataclasses import field
 
 import numpy as np
 
-from ffsat_drake.util import is_real
+from ffsat_drake.util import fits_float
+
+#: The shortest period of any sampled part (noise draws, controllers) [s]: a megahertz rate is
+#: beyond any flight computer and sensor; ``config.checks`` bounds the ticks of a run besides.
+MIN_PERIOD = 1e-6
 
 # No `from __future__ import annotations` in the configuration modules: yaml_load_typed reads
 # the field types, which must be real types, not strings.
 
 
-def _number(default, *, bound: str = "", unit: str = "", metadata_extra=None, **kwargs):
+def _number(
+    default,
+    *,
+    bound: str = "",
+    unit: str = "",
+    min: float | None = None,  # noqa: A002 - the metadata key's name
+    max: float | None = None,  # noqa: A002
+    metadata_extra=None,
+    **kwargs,
+):
     """A dataclass field with its allowed range: ``bound`` is "" (any finite number), "> 0",
-    ">= 0", "> 1", "> -1" or "[0, 1)"; ``unit`` is shown in error messages; ``metadata_extra`` adds
-    metadata (``"neutral"``: the value that leaves a run as it was, see :func:`neutral_fields`)."""
-    metadata = {"bound": bound, "unit": unit, **(metadata_extra or {})}
+    ">= 0", "> 1", "> -1" or "[0, 1)"; ``min`` and ``max`` (if given) the smallest and the
+    largest value allowed besides (inclusive); ``unit`` is shown in error messages;
+    ``metadata_extra`` adds metadata (``"neutral"``: the value that leaves a run as it was, see
+    :func:`neutral_fields`). All of it is plain metadata (``bound``, ``min``, ``max``, ``unit``),
+    which ``config.checks`` reads and a reference of the fields can print."""
+    limits = {k: v for k, v in (("min", min), ("max", max)) if v is not None}
+    metadata = {"bound": bound, "unit": unit, **limits, **(metadata_extra or {})}
     if callable(default):
         return field(default_factory=default, metadata=metadata, **kwargs)
     return field(default=default, metadata=metadata, **kwargs)
@@ -29,7 +46,7 @@ def _normalise(obj) -> None:
     Values that do not convert are left for the validator to report."""
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
-        if f.type is float and is_real(value):
+        if f.type is float and fits_float(value):
             setattr(obj, f.name, float(value))
         elif f.type is int and isinstance(value, np.integer):
             setattr(obj, f.name, int(value))
@@ -38,14 +55,14 @@ def _normalise(obj) -> None:
                 items = list(value)
             except TypeError:
                 continue
-            if all(is_real(x) for x in items):
+            if all(fits_float(x) for x in items):
                 setattr(obj, f.name, [float(x) for x in items])
         elif f.type == dict[str, float] and isinstance(value, dict):
-            setattr(obj, f.name, {k: float(v) if is_real(v) else v for k, v in value.items()})
+            setattr(obj, f.name, {k: float(v) if fits_float(v) else v for k, v in value.items()})
         elif f.type is np.ndarray:
             try:
                 setattr(obj, f.name, np.array(value, dtype=float))
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 pass
 
 

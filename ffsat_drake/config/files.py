@@ -37,7 +37,7 @@ from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.reading import DEFAULTS_KEY, read_yaml
 from ffsat_drake.config.types import SEED_BASE, Scenario
 from ffsat_drake.plant import models_dir
-from ffsat_drake.util import is_integer, is_real
+from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, clipped, fits_float, is_integer
 
 PAPER_SCENARIOS_FILE_NAME = "paper_scenarios.yaml"
 #: The shipped robots (``--robot NAME``): name -> the scenarios file in ``models/`` that moves
@@ -47,7 +47,8 @@ ROBOTS = {
     "dual_arm": "dual_arm_scenarios.yaml",
     "redundant_7dof": "redundant_7dof_scenarios.yaml",
 }
-_KEY_PATTERN = re.compile(r"^scenario_([0-9]+)$")
+#: At most 12 digits (the largest id has 10): a longer one is refused before it becomes an int.
+_KEY_PATTERN = re.compile(r"^scenario_([0-9]{1,12})$")
 
 #: The keys of the flat scenario format (before the nested one) and where each went.
 MOVED_KEYS = {
@@ -100,7 +101,7 @@ def _is_part(schema) -> bool:
 def _leaf_ok(schema, value) -> tuple[bool, str]:
     """Whether a raw YAML leaf fits ``schema``, and what the schema wants in words."""
     if schema is float:
-        return is_real(value), "a number"
+        return fits_float(value), "a number (an integer too large for a float is not)"
     if schema is int:
         return is_integer(value), "an integer"
     if schema is bool:
@@ -108,16 +109,16 @@ def _leaf_ok(schema, value) -> tuple[bool, str]:
     if schema is str:
         return isinstance(value, str), "a string"
     if schema == list[float]:
-        return isinstance(value, list) and all(map(is_real, value)), "a list of numbers"
+        return isinstance(value, list) and all(map(fits_float, value)), "a list of numbers"
     if schema == dict[str, float]:
         ok = isinstance(value, dict) and all(
-            isinstance(k, str) and is_real(v) for k, v in value.items()
+            isinstance(k, str) and fits_float(v) for k, v in value.items()
         )
         return ok, "a mapping of joint names to numbers"
     if schema is np.ndarray:
         try:
             ok = not isinstance(value, (str, bool)) and np.array(value, dtype=float).ndim <= 2
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             ok = False
         return ok, (
             "a gain (a number, a list of m numbers, or an m x m list of lists of numbers; m "
@@ -164,7 +165,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                 f"it moved: write {moved}" if moved else f"allowed keys: {_part_hint(current, ())}"
             )
             raise ConfigError(
-                f"unknown key {dotted!r} (value {value!r}); {hint}",
+                f"unknown key {brief(dotted)} (value {brief(value)}); {hint}",
                 key=dotted,
                 value=value,
                 **where,
@@ -174,7 +175,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
         if item_type is not None:
             if not isinstance(value, list):
                 raise ConfigError(
-                    f"{dotted} = {value!r}: must be a list of mappings of "
+                    f"{dotted} = {brief(value)}: must be a list of mappings of "
                     f"{_part_hint(item_type(), ())}",
                     key=dotted,
                     value=value,
@@ -184,7 +185,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
             for i, item in enumerate(value):
                 if not isinstance(item, Mapping) or "_tag" in item:
                     raise ConfigError(
-                        f"{dotted}[{i}] = {item!r}: must be a mapping of "
+                        f"{dotted}[{i}] = {brief(item)}: must be a mapping of "
                         f"{_part_hint(item_type(), ())}",
                         key=f"{dotted}[{i}]",
                         value=item,
@@ -198,23 +199,27 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
             if not ok:
                 changed = dotted in _CHANGED_FORMS and isinstance(value, list)
                 hint = _CHANGED_FORMS[dotted] if changed else f"must be {wanted}"
-                raise ConfigError(f"{dotted} = {value!r}: {hint}", key=dotted, value=value, **where)
+                raise ConfigError(
+                    f"{dotted} = {brief(value)}: {hint}", key=dotted, value=value, **where
+                )
             result[key] = value
             continue
         alternatives = typing.get_args(field_type) or (field_type,)
         part = getattr(current, key)
         if not isinstance(value, Mapping):
             if dotted in _MOVED_VALUES and isinstance(value, str):
-                hint = _MOVED_VALUES[dotted].replace("%s", value)
+                hint = _MOVED_VALUES[dotted].replace("%s", clipped(value))
             else:
                 hint = f"must be a mapping of {_part_hint(part, alternatives)}"
-            raise ConfigError(f"{dotted} = {value!r}: {hint}", key=dotted, value=value, **where)
+            raise ConfigError(
+                f"{dotted} = {brief(value)}: {hint}", key=dotted, value=value, **where
+            )
         tag = value.get("_tag")
         if tag is not None:
             names = _tags(alternatives)
-            if tag not in names:
+            if not isinstance(tag, str) or tag not in names:
                 raise ConfigError(
-                    f"{dotted}: unknown tag {tag}; allowed: {', '.join(names)}",
+                    f"{dotted}: unknown tag {clipped(str(tag))}; allowed: {', '.join(names)}",
                     key=dotted,
                     value=tag,
                     **where,
@@ -300,7 +305,7 @@ def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> 
         return {}
     if not isinstance(mapping, Mapping) or "_tag" in mapping:
         raise ConfigError(
-            f"{mapping!r} is not a mapping of scenario fields", value=mapping, **where
+            f"{brief(mapping)} is not a mapping of scenario fields", value=mapping, **where
         )
     checked = _check_raw(_resolve_paths(dict(mapping), base_dir), base, prefix="", where=where)
     robot = checked.get("robot")
@@ -320,7 +325,7 @@ def _load(base: Scenario, checked: dict, *, where: dict) -> Scenario:
             schema=Scenario, data=yaml_dump(checked), defaults=base, retain_map_defaults=False
         )
     except Exception as e:  # noqa: BLE001 - Drake reports a mismatch as RuntimeError, ValueError, …
-        detail = " ".join(str(e).split())
+        detail = clipped(" ".join(str(e).split()), 4 * MESSAGE_VALUE_CHARS)
         raise ConfigError(f"cannot be read as a scenario: {detail}", **where) from None
 
 
@@ -339,8 +344,9 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
         match = _KEY_PATTERN.match(key) if isinstance(key, str) else None
         if match is None:
             raise ConfigError(
-                f"unknown top-level key {key!r}; allowed: '{DEFAULTS_KEY}', keys starting "
-                "with '_' (ignored), or scenario_<id> with <id> an integer >= 0 (e.g. scenario_9)",
+                f"unknown top-level key {brief(key)}; allowed: '{DEFAULTS_KEY}', keys starting "
+                "with '_' (ignored), or scenario_<id> with <id> an integer >= 0 (e.g. scenario_9, "
+                "at most 12 digits)",
                 file=path,
                 key=key,
                 value=mapping,
@@ -348,8 +354,8 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
         scenario_id = int(match.group(1))
         if scenario_id in entries:
             raise ConfigError(
-                f"{key!r} and {entries[scenario_id][0]!r} both define scenario id {scenario_id}; "
-                "each id may appear once",
+                f"{brief(key)} and {brief(entries[scenario_id][0])} both define scenario id "
+                f"{scenario_id}; each id may appear once",
                 file=path,
                 entry=key,
                 key="id",
@@ -358,7 +364,7 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
         mapping = {} if mapping is None else mapping
         if not isinstance(mapping, Mapping) or "_tag" in mapping:
             raise ConfigError(
-                f"{mapping!r} is not a mapping of scenario fields",
+                f"{brief(mapping)} is not a mapping of scenario fields",
                 file=path,
                 entry=key,
                 key=key,
@@ -369,8 +375,8 @@ def _entries(path: Path, document: dict) -> dict[int, tuple[str, dict]]:
             given = mapping.pop("id")
             if given != scenario_id or not is_integer(given):
                 raise ConfigError(
-                    f"id = {given!r} does not match the key {key!r}; leave id out (the key "
-                    f"sets it) or give {scenario_id}",
+                    f"id = {brief(given)} does not match the key {brief(key)}; leave id out "
+                    f"(the key sets it) or give {scenario_id}",
                     file=path,
                     entry=key,
                     key="id",
@@ -388,14 +394,14 @@ def _apply_file(path: Path, scenarios: dict[int, Scenario]) -> dict[int, Scenari
     if defaults is not None:
         if not isinstance(defaults, Mapping) or "_tag" in defaults:
             raise ConfigError(
-                f"{defaults!r} is not a mapping of scenario fields",
+                f"{brief(defaults)} is not a mapping of scenario fields",
                 key=DEFAULTS_KEY,
                 value=defaults,
                 **where,
             )
         if "id" in defaults:
             raise ConfigError(
-                f"id = {defaults['id']!r} cannot be set in '{DEFAULTS_KEY}' (an id belongs to "
+                f"id = {brief(defaults['id'])} cannot be set in '{DEFAULTS_KEY}' (an id belongs to "
                 "one scenario: use a scenario_<id> key)",
                 key="id",
                 value=defaults["id"],
@@ -429,7 +435,7 @@ def robot_scenarios_file(robot: str) -> Path | None:
     name that is not one."""
     if robot not in ROBOTS:
         raise ConfigError(
-            f"--robot {robot!r} is not a shipped robot; choose one of {', '.join(ROBOTS)}",
+            f"--robot {brief(robot)} is not a shipped robot; choose one of {', '.join(ROBOTS)}",
             key="robot",
             value=robot,
         )
@@ -463,14 +469,17 @@ def scenario_from_dict(data: Mapping, *, file=None) -> Scenario:
     is unknown or a value invalid."""
     if not isinstance(data, Mapping):
         raise ConfigError(
-            f"a scenario must be a mapping of field names to values, got {data!r}", file=file
+            f"a scenario must be a mapping of field names to values, got {brief(data)}", file=file
         )
     data = dict(data)
     scenario_id = data.pop("id", 0)
     entry = f"scenario_{scenario_id}"
     if not is_integer(scenario_id) or scenario_id < 0:
         raise ConfigError(
-            f"id = {scenario_id!r}: must be an integer >= 0", file=file, key="id", value=scenario_id
+            f"id = {brief(scenario_id)}: must be an integer >= 0",
+            file=file,
+            key="id",
+            value=scenario_id,
         )
     where = {"file": file, "entry": entry}
     base = _new_scenario(scenario_id)
@@ -495,10 +504,10 @@ def select(scenarios: Mapping[int, Scenario], ids: Iterable[int] | None = None) 
     for i in ids:
         if not is_integer(i) or int(i) not in scenarios:
             raise ConfigError(
-                f"no scenario with id {i!r}; available ids: {available}", key="id", value=i
+                f"no scenario with id {brief(i)}; available ids: {available}", key="id", value=i
             )
         if int(i) in seen:
-            raise ConfigError(f"scenario id {i!r} is selected twice", key="id", value=i)
+            raise ConfigError(f"scenario id {brief(i)} is selected twice", key="id", value=i)
         seen.add(int(i))
         chosen.append(scenarios[int(i)])
     return chosen

@@ -23,20 +23,24 @@ import numpy as np
 
 from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.types import Scenario
-from ffsat_drake.util import is_integer, is_real
+from ffsat_drake.util import brief, clipped, is_integer, is_real
 
 #: The leaf types a value can be parsed to (a gain, ``np.ndarray``, is set as a scalar float).
 LEAF_TYPES = (int, float, bool, str, np.ndarray)
 
 _TRUE, _FALSE = ("true", "yes", "on"), ("false", "no", "off")
+#: The longest field path (the longest real one has ~50 characters).
+MAX_PATH_CHARS = 200
 
 
 def split_path(path: str) -> tuple[str | int, ...]:
     """The segments of a dotted path: names, and integers for list indices. ConfigError if a
     segment is empty."""
+    if isinstance(path, str) and len(path) > MAX_PATH_CHARS:
+        raise ConfigError(f"{brief(path)}: a field path has at most {MAX_PATH_CHARS} characters")
     if not isinstance(path, str) or not path or any(not s for s in path.split(".")):
         raise ConfigError(
-            f"{path!r}: a field path is names joined by dots, e.g. noise.delta_v or "
+            f"{brief(path)}: a field path is names joined by dots, e.g. noise.delta_v or "
             "joint_sensor.ticks_per_revolution"
         )
     return tuple(int(s) if s.isdigit() else s for s in path.split("."))
@@ -71,7 +75,7 @@ def _walk(scenario: Scenario, path: str) -> tuple[tuple[str | int, ...], object,
                     where = f"scenario {scenario.id}'s {walked} is !{type(node).__name__}, which"
                 else:
                     where = f"{walked} ({type(node).__name__})"
-                raise ConfigError(f"{path}: {where} has no field {segment!r} ({names})")
+                raise ConfigError(f"{path}: {where} has no field {brief(segment)} ({names})")
             node, kind = getattr(node, segment), fields[segment]
         elif isinstance(node, list):
             if not isinstance(segment, int) or segment >= len(node):
@@ -81,11 +85,13 @@ def _walk(scenario: Scenario, path: str) -> tuple[tuple[str | int, ...], object,
             node, kind = node[segment], (typing.get_args(kind) or (object,))[0]
         elif isinstance(node, dict):
             if str(segment) not in node:
-                raise ConfigError(f"{path}: {walked} has no key {segment!r}; its keys: "
-                                  f"{', '.join(map(str, node))}")  # fmt: skip
+                raise ConfigError(f"{path}: {walked} has no key {brief(segment)}; its keys: "
+                                  f"{clipped(', '.join(map(str, node)))}")  # fmt: skip
             node, kind = node[str(segment)], (typing.get_args(kind) or (str, object))[-1]
         else:
-            raise ConfigError(f"{path}: {walked} is a single value, it has no field {segment!r}")
+            raise ConfigError(
+                f"{path}: {walked} is a single value, it has no field {brief(segment)}"
+            )
         walked = ".".join(map(str, segments[:depth]))
     return segments, node, kind
 
@@ -135,7 +141,7 @@ def parse_value(scenario: Scenario, path: str, value):
     elif target is str and isinstance(value, str):
         return value
     what = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}[target]
-    raise ConfigError(f"{path} = {value!r}: must be {what} (the field's type)")
+    raise ConfigError(f"{path} = {brief(value)}: must be {what} (the field's type)")
 
 
 def _replaced(node, segments: tuple, value):

@@ -21,9 +21,9 @@ from ffsat_drake.config.controllers import (
     Controller,
     IoDecoupling,
 )
-from ffsat_drake.config.fields import _Normalised, _number
+from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
-from ffsat_drake.noise import DISTRIBUTIONS
+from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
 from ffsat_drake.sensors import VELOCITY_SOURCES
 from ffsat_drake.tasks import TASK_KINDS, Task
@@ -41,16 +41,18 @@ class UniformNoise(_Normalised):
     ``period``, held in between, each channel independent.
 
     Fields:
-        delta_q: δ0, half-width on each measured joint angle q_r [rad].
+        delta_q: δ0, half-width on each measured joint angle q_r [rad], at most π (a wider
+            error is no measurement of an angle).
         delta_v: δ1, half-width on each measured joint rate q̇_r [rad/s].
         delta_u: δu, half-width on each applied joint torque [N m].
-        period: time between two draws [s] (1 ms: one draw per control tick).
+        period: time between two draws [s] (1 ms: one draw per control tick), at least 1 µs
+            (``fields.MIN_PERIOD``).
     """
 
-    delta_q: float = _number(0.0, bound=">= 0", unit="rad")
+    delta_q: float = _number(0.0, bound=">= 0", unit="rad", max=math.pi)
     delta_v: float = _number(0.0, bound=">= 0", unit="rad/s")
     delta_u: float = _number(0.0, bound=">= 0", unit="N m")
-    period: float = _number(1e-3, bound="> 0", unit="s")
+    period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
 
 
 @dataclass
@@ -64,7 +66,8 @@ class Encoder(_Normalised):
     angle noise δ0.
 
     Fields:
-        ticks_per_revolution: the encoder's resolution (an integer >= 1; 4096 = 12 bits).
+        ticks_per_revolution: the encoder's resolution (an integer in [1, 2**31 - 1]: Drake's
+            ``RotaryEncoders`` takes a C++ int; 4096 = 12 bits).
         offset: its calibration offset [rad]: the reading is of q_r - offset (a bias).
         velocity: "measured" (the true rate plus the uniform noise δ1 of ``noise``) or
             "differentiated" (Drake's ``DiscreteDerivative`` of the readings at the
@@ -76,7 +79,7 @@ class Encoder(_Normalised):
             a cut-off the model calls unstable at the initial pose.
     """
 
-    ticks_per_revolution: int = field(default=4096, metadata={"bound": "> 0"})
+    ticks_per_revolution: int = field(default=4096, metadata={"bound": "> 0", "max": 2**31 - 1})
     offset: float = _number(0.0, unit="rad")
     velocity: str = field(default="measured", metadata={"choices": VELOCITY_SOURCES})
     velocity_cutoff: float = _number(0.0, bound=">= 0", unit="rad/s")
@@ -89,11 +92,11 @@ class GaussianNoise(_Normalised):
     half-width δ has the same variance as σ = δ/√3).
 
     Fields:
-        sigma_q: σ on each joint angle [rad].
+        sigma_q: σ on each joint angle [rad], at most π.
         sigma_v: σ on each joint rate [rad/s].
     """
 
-    sigma_q: float = _number(0.0, bound=">= 0", unit="rad")
+    sigma_q: float = _number(0.0, bound=">= 0", unit="rad", max=math.pi)
     sigma_v: float = _number(0.0, bound=">= 0", unit="rad/s")
 
 
@@ -111,12 +114,13 @@ class BaseNoise(_Normalised):
     each component independent, a new draw every ``noise.period``.
 
     Fields:
-        attitude: the attitude error per axis [rad]: σ (gaussian) or the half-width (uniform).
+        attitude: the attitude error per axis [rad]: σ (gaussian) or the half-width (uniform);
+            at most π.
         rate: the angular-rate error per axis [rad/s], likewise.
         distribution: "gaussian" or "uniform".
     """
 
-    attitude: float = _number(0.0, bound=">= 0", unit="rad")
+    attitude: float = _number(0.0, bound=">= 0", unit="rad", max=math.pi)
     rate: float = _number(0.0, bound=">= 0", unit="rad/s")
     distribution: str = field(default="gaussian", metadata={"choices": DISTRIBUTIONS})
 
@@ -215,8 +219,9 @@ class CircleTrajectory(_Normalised):
 
     Fields:
         radius: r [m] (0 = hold the point ``center``).
-        omega: ω [rad/s], any finite value (negative turns clockwise about the normal); the
-            paper's 0.03π.
+        omega: ω [rad/s] (negative turns clockwise about the normal); the paper's 0.03π.
+            |ω| must be below π / the controller's period (the Nyquist rate of the control
+            ticks), ``config.checks``.
         center: (d_x, d_y, d_z) [m].
         normal: the circle's plane normal (not zero); the paper's (0, 0, 1).
     """
@@ -236,7 +241,8 @@ class OrientationTrajectory(_Normalised):
     """A pose task's desired orientation: R_WEd(t) = Rot(axis, rate t) R_WE(0).
 
     Fields:
-        rate: ρ [rad/s] about ``axis`` (0 = hold the initial orientation).
+        rate: ρ [rad/s] about ``axis`` (0 = hold the initial orientation); |ρ| below π / the
+            controller's period, as ``CircleTrajectory.omega``.
         axis: the world axis of the rotation (not zero).
     """
 
@@ -330,11 +336,13 @@ class Scenario(_Normalised):
     bounds and seeds of the nine paper scenarios are in ``models/paper_scenarios.yaml``.
 
     Fields:
-        id: scenario number (integer >= 0); the paper's are 0-8 (Table 1).
+        id: scenario number (integer in [0, 2**32 - 1 - 1000]: the default seed 1000 + id must
+            be a seed); the paper's are 0-8 (Table 1).
         description: a free-text label for tables and figures.
         seed: noise seed, integer in [0, 2**32 - 1] (``noise.seed_context``); a scenario
             loaded without one gets 1000 + id.
-        duration: simulated time [s] (100 s: 1.5 laps of the circle).
+        duration: simulated time [s] (100 s: 1.5 laps of the circle), at most 1e6 s; every
+            sampled part ticks at most 1e8 times in it (``config.checks.MAX_TICKS``).
         noise: the disturbances (:class:`UniformNoise`).
         joint_sensor: how the joints are measured: ``!AdditiveNoise`` (the paper's, default:
             ``noise``'s δ0 and δ1 added), ``!Encoder`` (quantised angles; rates measured with
@@ -348,29 +356,33 @@ class Scenario(_Normalised):
         robot: the model, its initial joint positions and its end effectors' tasks and paths
             (:class:`Robot`).
         measurement_delay: the measured state reaches the controller this many control
-            periods late (an integer >= 0; Drake's ``DiscreteTimeDelay``; 0: the paper's, none).
+            periods late (an integer in [0, 1e6], its delay line holds that many states, and
+            the delay at most the duration; Drake's ``DiscreteTimeDelay``; 0: the paper's, none).
         torque_limit: every joint's torque is saturated at ± this [N m] after the torque noise
             (Drake's ``Saturation``; the logged ``u`` is what was applied); 0: no limit (the
             paper's).
         payload: a captured object held at an end effector (:class:`Payload`; mass 0: none).
         model_error: the controller's model's relative mass and inertia errors
             (:class:`ModelErrors`; zeros: exact, the paper's).
-        log_period: period of the logged samples [s] (10 ms).
+        log_period: period of the logged samples [s] (10 ms); at most 1e6 samples in a run
+            (``config.checks.MAX_LOG_SAMPLES``).
         steady_fraction: the steady window is t >= steady_fraction * duration.
         simulator_config: Drake's ``SimulatorConfig`` (integrator, accuracy, max step size [s],
             error control, realtime rate, publish every step); start_time must stay 0.
     """
 
-    id: int = field(default=0, metadata={"bound": ">= 0"})
+    id: int = field(default=0, metadata={"bound": ">= 0", "max": MAX_SEED - SEED_BASE})
     description: str = ""
     seed: int = field(default=SEED_BASE, metadata={"bound": "seed"})
-    duration: float = _number(100.0, bound="> 0", unit="s")
+    duration: float = _number(100.0, bound="> 0", unit="s", max=1e6)
     noise: UniformNoise = field(default_factory=UniformNoise)
     joint_sensor: JointSensor = field(default_factory=AdditiveNoise, metadata={"neutral": {}})
     controller: Controller = field(default_factory=IoDecoupling)
     compensation: Compensation = field(default_factory=NoCompensation)
     robot: Robot = field(default_factory=Robot)
-    measurement_delay: int = field(default=0, metadata={"bound": ">= 0", "neutral": 0})
+    measurement_delay: int = field(
+        default=0, metadata={"bound": ">= 0", "max": 10**6, "neutral": 0}
+    )
     torque_limit: float = _number(0.0, bound=">= 0", unit="N m", metadata_extra={"neutral": 0.0})
     base_sensor: BaseSensing = field(default_factory=TrueBaseState, metadata={"neutral": {}})
     payload: Payload = field(default_factory=Payload, metadata={"neutral": "default"})
