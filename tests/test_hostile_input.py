@@ -760,3 +760,11 @@ def test_a_400_digit_number_set_in_python_is_refused_naming_its_key():
         with pytest.raises(ConfigError) as info:
             validate(scenario)
         assert info.value.key == key and "…" in str(info.value)
+
+
+def test_a_long_field_path_is_refused_in_short(tmp_path):
+    long = "noise." + "x" * 5000
+    code, out, err, _ = call(sweep.main, ["--seeds", "1", "--vary", f"{long}=1", "--out",
+                                          str(tmp_path / "c")])  # fmt: skip
+    assert_one_line_refusal(code, out, err, sweep.PROG)
+    assert "a field path has at most 200 characters" in err and "x" * 81 not in err
