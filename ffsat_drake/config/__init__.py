@@ -2,6 +2,7 @@
 validator, and their YAML files. Imports only the systems layer (for its constants and the
 checks the systems define)."""
 
+from ffsat_drake.config.changes import with_changes, with_trajectory
 from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.controllers import (
     LAWS,
@@ -52,8 +53,6 @@ from ffsat_drake.config.types import (
     default_simulator_config,
     neutral_fields,
     scenario_to_dict,
-    with_changes,
-    with_trajectory,
     without_neutral,
 )
 

@@ -18,7 +18,7 @@ from ffsat_drake.config.types import LowPass, Scenario
 from ffsat_drake.loop_analysis import sampled_loop_is_stable
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
-from ffsat_drake.util import brief, is_finite, is_integer
+from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, is_finite, is_integer
 
 
 class ConfigError(ValueError):
@@ -62,9 +62,10 @@ MAX_LOG_SAMPLES = 10**6
 _SIMULATOR_BOUNDS = {"max_step_size": "> 0", "accuracy": "> 0", "target_realtime_rate": ">= 0"}
 
 
-def _fail(message: str, *, key: str, value, where: dict):
+def _fail(message: str, *, key: str, value, where: dict, quoted: str | None = None):
     value = shown(value)
-    raise ConfigError(f"{key} = {brief(value)}: {message}", key=key, value=value, **where)
+    quoted = brief(value) if quoted is None else quoted
+    raise ConfigError(f"{key} = {quoted}: {message}", key=key, value=value, **where)
 
 
 def _limits(meta) -> str:
@@ -116,8 +117,10 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
             allowed = f"one of {', '.join(map(repr, choices))}" if choices else "a string"
             _fail(f"must be {allowed}", key=key, value=value, where=where)
         if meta.get("file") and value and not Path(value).is_file():
+            # A path's end names the file: a long one is quoted by its last characters.
+            tail = value if len(value) <= MESSAGE_VALUE_CHARS else "…" + value[-60:]
             _fail('must be "" (the default) or the path of an existing file', key=key,
-                  value=value, where=where)  # fmt: skip
+                  value=value, where=where, quoted=repr(tail))  # fmt: skip
     elif f.type == list[float]:
         length = meta["length"]
         if not (isinstance(value, list) and len(value) == length and all(map(is_finite, value))):
