@@ -19,7 +19,6 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake.config import Scenario, checks
-from ffsat_drake.noise import MAX_SEED
 
 #: Drake's SimulatorConfig is a C++ type without docstrings per field: its lines here.
 _SIMULATOR_FIELDS = {
@@ -32,7 +31,10 @@ _SIMULATOR_FIELDS = {
     "publish_every_time_step": "whether every step publishes (Drake's option)",
 }
 #: Metadata keys this page renders; any other key is shown as it is, so none goes unseen.
-_KNOWN = {"bound", "unit", "choices", "length", "nonzero", "min_length", "gain", "file", "neutral"}
+_KNOWN = {
+    "bound", "unit", "choices", "length", "nonzero", "min_length", "gain", "file", "neutral",
+    "min", "max",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -114,16 +116,9 @@ def allowed(f: dataclasses.Field) -> str:
     """What the validator accepts for a field, from its type and metadata."""
     meta, parts = f.metadata, []
     if f.type is float:
-        parts.append(checks._BOUNDS[meta.get("bound", "")][1])
+        parts.append(checks.allowed_number(meta))
     elif f.type is int:
-        bound = meta.get("bound", "")
-        parts.append(
-            f"an integer in [0, {MAX_SEED}]"
-            if bound == "seed"
-            else "an integer >= 1"
-            if bound == "> 0"
-            else "an integer >= 0"
-        )
+        parts.append(checks.allowed_integer(meta))
     elif f.type is bool:
         parts.append("true or false")
     elif f.type is str:

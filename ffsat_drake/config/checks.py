@@ -76,6 +76,28 @@ def _limits(meta) -> str:
     return " and ".join(words)
 
 
+def allowed_number(meta) -> str:
+    """What a float field with this metadata may hold, in words (its unit aside): the
+    validator's messages and the configuration reference (``docs/config_reference.py``) both
+    say it so."""
+    limits = _limits(meta)
+    return _BOUNDS[meta.get("bound", "")][1] + (f" and {limits}" if limits else "")
+
+
+def _integer_range(meta) -> tuple[int, int | None]:
+    bound = meta.get("bound", "")
+    low = {"seed": 0, "> 0": 1}.get(bound, 0)
+    return low, MAX_SEED if bound == "seed" else meta.get("max")
+
+
+def allowed_integer(meta) -> str:
+    """What an int field with this metadata may hold, in words (as :func:`allowed_number`)."""
+    low, high = _integer_range(meta)
+    if meta.get("bound") == "seed":
+        return f"an integer in [0, {MAX_SEED}]"
+    return f"an integer >= {low}" + (f" and <= {high}" if high is not None else "")
+
+
 def _check_number(value, meta, *, key: str, where: dict) -> None:
     """A float field's value against its metadata: ``bound``, then ``min`` and ``max``."""
     test, allowed = _BOUNDS[meta.get("bound", "")]
@@ -100,14 +122,9 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
     if f.type is float:
         _check_number(value, meta, key=key, where=where)
     elif f.type is int:
-        bound = meta.get("bound", "")
-        low = {"seed": 0, "> 0": 1}.get(bound, 0)
-        high = MAX_SEED if bound == "seed" else meta.get("max")
-        ok = is_integer(value) and value >= low and (high is None or value <= high)
-        if not ok:
-            allowed = f"in [0, {MAX_SEED}]" if bound == "seed" else f">= {low}"
-            limit = f" and <= {high}" if high is not None and bound != "seed" else ""
-            _fail(f"must be an integer {allowed}{limit}", key=key, value=value, where=where)
+        low, high = _integer_range(meta)
+        if not (is_integer(value) and value >= low and (high is None or value <= high)):
+            _fail(f"must be {allowed_integer(meta)}", key=key, value=value, where=where)
     elif f.type is bool:
         if not isinstance(value, bool):
             _fail("must be true or false", key=key, value=value, where=where)

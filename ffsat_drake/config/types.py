@@ -340,7 +340,7 @@ class Scenario(_Normalised):
         seed: noise seed, integer in [0, 2**32 - 1] (``noise.seed_context``); a scenario
             loaded without one gets 1000 + id.
         duration: simulated time [s] (100 s: 1.5 laps of the circle), at most 1e6 s; every
-            sampled part ticks at most 1e8 times in it (``config.checks.MAX_TICKS``).
+            sampled part ticks at most 1e7 times in it (``config.checks.MAX_TICKS``).
         noise: the disturbances (:class:`UniformNoise`).
         joint_sensor: how the joints are measured: ``!AdditiveNoise`` (the paper's, default:
             ``noise``'s δ0 and δ1 added), ``!Encoder`` (quantised angles; rates measured with
