@@ -6,17 +6,107 @@ options, the output folder check and the progress display.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ffsat_drake.config import COMPENSATIONS, ROBOTS
 from ffsat_drake.util import format_duration
 
-#: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT).
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT), terminated
+#: (128 + SIGTERM).
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C's KeyboardInterrupt would be (:func:`stop_signals`): the
+    command stops the same way, keeping what finished, and exits with EXIT_TERMINATED."""
+
+
+def exit_code(interrupt: KeyboardInterrupt) -> int:
+    """EXIT_TERMINATED for a SIGTERM (:class:`Terminated`), EXIT_INTERRUPTED for Ctrl-C."""
+    return EXIT_TERMINATED if isinstance(interrupt, Terminated) else EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def stop_signals():
+    """While a command works: the first Ctrl-C (SIGINT) raises KeyboardInterrupt and the first
+    SIGTERM :class:`Terminated`, so that the command writes what finished and exits 130 or 143;
+    after either, another one exits at once with that code, whatever the command is doing (its
+    worker processes follow: ``campaigns.executors.local_executor``). A signal ignored when
+    the command started (a shell starts a background job with Ctrl-C ignored) stays ignored.
+    Yields the list of the signals that came (empty, or one). The previous handlers come back
+    on leaving, unless a signal came: then the command is ending, and a second signal must
+    still end it at once."""
+    names = [s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) != signal.SIG_IGN]
+    if threading.current_thread() is not threading.main_thread():
+        names = []
+    previous = {s: signal.getsignal(s) for s in names}
+    came = []
+
+    def now(signum, frame) -> None:
+        code = EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+        with contextlib.suppress(Exception):
+            print(f"\nstopped again: exiting now ({code})", file=sys.stderr)
+        _exit_now(code)
+
+    def first(signum, frame) -> None:
+        came.append(signum)
+        for s in names:
+            signal.signal(s, now)
+        raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+    for s in names:
+        signal.signal(s, first)
+    try:
+        yield came
+    finally:
+        if not came:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+
+def stoppable(main: Callable[..., int]) -> Callable[..., int]:
+    """A command's ``main(argv)`` run under :func:`stop_signals`; a stop that reaches it
+    (before any work began, or after the command kept what finished) is its exit code, not a
+    traceback. After a stop the process ends there (``os._exit``, the output flushed): what
+    finished is written and the workers are told to go, and the interpreter's own exit would
+    join a stopped pool's threads (a wait without end if one is stuck) with Python's signal
+    handlers gone, where a second Ctrl-C would kill it with -2 instead of 130."""
+
+    @functools.wraps(main)
+    def wrapped(argv: Sequence[str] | None = None) -> int:
+        with stop_signals() as stopped:
+            try:
+                code = main(argv)
+            except KeyboardInterrupt as e:
+                code = exit_code(e)
+        if stopped:
+            _exit_now(code)
+        return code
+
+    return wrapped
+
+
+def _exit_now(code: int) -> None:
+    """Ends the process with ``code``, the output flushed and the pool's named semaphores
+    removed (``multiprocessing``'s own first exit step, which waits for nothing; skipped, its
+    resource tracker would warn of "leaked semaphore objects")."""
+    from multiprocessing import util
+
+    with contextlib.suppress(Exception):
+        util._run_finalizers(0)
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
 
 
 class UsageError(ValueError):

@@ -273,6 +273,7 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
     return changed
 
 
+@cli.stoppable
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -324,12 +325,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=display.line,
             display=display,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print(
             f"interrupted: finished scenarios are kept in {args.out}/ (summary.md lists them)",
             file=sys.stderr,
         )
-        return cli.EXIT_INTERRUPTED
+        return cli.exit_code(e)
     print()
     print((args.out / "summary.md").read_text().split("\n\n", 1)[1].split("\n\n")[0])
     return cli.EXIT_OK if ok else cli.EXIT_FAILED

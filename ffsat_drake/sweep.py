@@ -154,6 +154,7 @@ def _campaign_from_args(args: argparse.Namespace) -> Campaign:
     return campaign
 
 
+@cli.stoppable
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -226,13 +227,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 progress=display.line,
                 status=status if live else None,
             )
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             print(
                 f"interrupted: finished runs are kept in {args.out / CAMPAIGN_FILE}; run the "
                 "same command again to resume",
                 file=sys.stderr,
             )
-            return cli.EXIT_INTERRUPTED
+            return cli.exit_code(e)
     rate = result["ran"] / result["wall_time"] * 3600 if result["ran"] else math.nan
     print()
     print(statistics_table(result["statistics"], paths=varied_paths(runs)))

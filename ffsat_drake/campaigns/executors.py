@@ -18,6 +18,8 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from multiprocessing import forkserver
+from multiprocessing.managers import SyncManager
 
 from ffsat_drake.analysis.metrics import summarize
 from ffsat_drake.config import ConfigError, Scenario
@@ -27,36 +29,95 @@ from ffsat_drake.util import package_version
 
 @contextlib.contextmanager
 def interrupt_deferred():
-    """Holds back Ctrl-C while a finished simulation's files and its summary row are written,
-    so the two always agree; the interrupt is raised right after. Ctrl-C ignored (a shell
-    starts a background job so) stays ignored, here as everywhere else."""
-    if threading.current_thread() is not threading.main_thread() or not callable(
-        signal.getsignal(signal.SIGINT)
-    ):
+    """Holds back Ctrl-C (and SIGTERM, when a Python handler takes it: ``cli.stop_signals``)
+    while a finished simulation's files and its summary row are written, so the two always
+    agree; the signal's handler runs right after (KeyboardInterrupt, by default). A signal
+    ignored (a shell starts a background job with Ctrl-C ignored) or left to the system's
+    default action stays so, here as everywhere else."""
+    held = [s for s in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(s))]
+    if threading.current_thread() is not threading.main_thread() or not held:
         yield
         return
     received = []
-    previous = signal.signal(signal.SIGINT, lambda *_: received.append(True))
+    previous = {s: signal.signal(s, lambda signum, _: received.append(signum)) for s in held}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     if received:
-        raise KeyboardInterrupt
+        previous[received[0]](received[0], None)
 
 
-def _ignore_sigint() -> None:
-    # Workers leave Ctrl-C to the parent, which shuts the pool down and keeps what finished.
+def _context() -> multiprocessing.context.BaseContext:
+    """Where worker processes come from: a clean single-threaded forkserver that has imported
+    ``ffsat_drake.simulation`` (pydrake) once (fork itself is unsafe from a process with
+    threads, e.g. a Jupyter kernel). The pools and the progress mapping's manager share it."""
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["ffsat_drake.simulation"])
+    if threading.current_thread() is threading.main_thread():
+        # Started with Ctrl-C ignored (kept across its exec), so that a Ctrl-C from the
+        # terminal, which reaches the whole process group, cannot kill it in its seconds of
+        # preloading with a traceback; it ignores Ctrl-C afterwards anyway, and so do its
+        # children. This process's own Ctrl-C is ignored only for the spawn itself.
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            forkserver.ensure_running()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+    return context
+
+
+def _lifeline(context) -> tuple:
+    """(reader, writer): a one-way pipe whose write end only this process holds (a forkserver
+    child gets only the descriptors passed to it). Nothing is ever written: the reader sees the
+    end of the pipe when the writer is closed, or when this process dies by any signal,
+    SIGKILL included (the kernel closes its descriptors)."""
+    return context.Pipe(duplex=False)
+
+
+#: A child's exit code when its lifeline ends (its owner died or closed it).
+ORPHANED = 70
+
+
+def _start_child(lifeline) -> None:
+    """The first thing a worker (or the progress mapping's manager) does: leave Ctrl-C to the
+    parent, which shuts the pool down and keeps what finished, and exit at once when the
+    ``lifeline`` ends. The forkserver is the worker's parent and outlives a killed main process
+    (each child holds it open), so the pipe, not the parent pid, says the owner is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        try:
+            lifeline.recv_bytes()  # blocks without the GIL; nothing is ever sent
+        except (EOFError, OSError):
+            pass
+        os._exit(ORPHANED)
+
+    threading.Thread(target=watch, name="ffsat-lifeline", daemon=True).start()
+
+
+class _LocalPool(ProcessPoolExecutor):
+    """A ProcessPoolExecutor whose workers exit when this process dies or the pool shuts down
+    (:func:`_start_child`); a worker still busy at ``shutdown`` is not waited for."""
+
+    def __init__(self, jobs: int):
+        context = _context()
+        reader, self._lifeline = _lifeline(context)
+        super().__init__(
+            max_workers=jobs, mp_context=context, initializer=_start_child, initargs=(reader,)
+        )
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        super().shutdown(wait=wait, cancel_futures=cancel_futures)
+        self._lifeline.close()  # every worker still alive exits now
 
 
 def local_executor(jobs: int) -> ProcessPoolExecutor:
-    """A pool of ``jobs`` worker processes. They fork from a clean single-threaded forkserver
-    that has imported ``ffsat_drake.simulation`` (pydrake) once: fork itself is unsafe from a
-    process with threads, e.g. a Jupyter kernel. They ignore Ctrl-C (the caller stops them)."""
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["ffsat_drake.simulation"])
-    return ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
+    """A pool of ``jobs`` worker processes (forked from :func:`_context`'s forkserver). They
+    ignore Ctrl-C (the caller stops them), and exit when this process dies, by any signal, or
+    the pool shuts down: none outlives its owner by more than an instant."""
+    return _LocalPool(jobs)
 
 
 def map_unordered(
@@ -73,8 +134,8 @@ def map_unordered(
     instead of raising (a dead local worker breaks the whole pool: the calls still pending then
     yield their errors too). ``on_wait()``, if given, is called every ``poll`` seconds while
     the executor works (a progress display). The caller's KeyboardInterrupt, or closing this
-    generator, cancels what has not finished and stops local workers; the executor itself stays
-    the caller's."""
+    generator, cancels what has not finished and stops local workers (:func:`local_executor`'s
+    shut down at once); the executor itself stays the caller's."""
     if executor is None:
         for i, args in enumerate(calls):
             yield i, fn(*args), None
@@ -120,14 +181,18 @@ def local_pool(jobs: int):
 class SimulatedTimes:
     """The simulated time of each running simulation, for a progress display: ``times``, the
     mapping the simulations write (``simulation.run_one``'s ``times``), shared with local worker
-    processes through a ``multiprocessing.Manager`` when there are any, else a dict that calls
-    ``redraw()`` at each write (in this process nothing else runs while a simulation does)."""
+    processes through a ``multiprocessing`` manager process when there are any (it exits when
+    this process dies or :meth:`close` is called), else a dict that calls ``redraw()`` at each
+    write (in this process nothing else runs while a simulation does)."""
 
     def __init__(self, redraw, *, shared: bool):
         self._redraw = redraw
         self._manager = None
         if shared:
-            self._manager = multiprocessing.Manager()
+            context = _context()
+            reader, self._lifeline = _lifeline(context)
+            self._manager = SyncManager(ctx=context)
+            self._manager.start(_start_child, (reader,))
             self.times = self._manager.dict()
         else:
             self.times = _Notifying(redraw)
@@ -135,6 +200,7 @@ class SimulatedTimes:
     def close(self) -> None:
         if self._manager is not None:
             self._manager.shutdown()
+            self._lifeline.close()
 
 
 class _Notifying(dict):
