@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import math
 import os
 import signal
 import sys
@@ -178,6 +179,16 @@ def _common_options(*, out: str) -> argparse.ArgumentParser:
         default=os.cpu_count() or 1,
         help="worker processes (default: the number of CPU cores)",
     )
+    parser.add_argument(
+        "--max-wall-time",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wall-clock budget of each run [s]: a run still going after it is recorded as "
+        "stopped, with how far it got, and the others go on (default 0: none); a run whose "
+        "integrator steps collapse (a diverging loop, e.g. a coarse differentiated encoder) "
+        "can otherwise take hours",
+    )
     return parser
 
 
@@ -185,6 +196,12 @@ def check_jobs(jobs: int) -> None:
     """UsageError unless ``jobs`` is a positive integer."""
     if jobs < 1:
         raise UsageError(f"--jobs must be a positive integer, got {jobs}")
+
+
+def check_max_wall_time(seconds: float) -> None:
+    """UsageError unless ``seconds`` is a finite number >= 0 (0: no budget)."""
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise UsageError(f"--max-wall-time must be a finite number >= 0 [s], got {seconds}")
 
 
 def check_out(out: Path) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -104,10 +105,12 @@ def run(
     figures: bool = True,
     progress: Callable[[str], None] = print,
     display: cli.Progress | None = None,
+    max_wall_time: float = 0.0,
 ) -> tuple[list[dict], bool]:
     """Runs ``scenarios`` into ``out``; returns (summary rows, whether every scenario succeeded).
     ``progress`` gets a line per finished scenario; a live ``display`` (on a terminal) also
-    shows each running scenario's simulated time and the time left.
+    shows each running scenario's simulated time and the time left. ``max_wall_time`` [s] > 0
+    stops a scenario still running after it (``simulation.run_one``: status ``stopped``).
 
     A KeyboardInterrupt is re-raised after what finished has been written, with the summary
     marking the unfinished scenarios ``interrupted``.
@@ -170,7 +173,12 @@ def run(
         calls = [(scenario, times.times if times else None) for scenario in todo]
         with local_pool(jobs) as executor:
             for i, outcome, lost in map_unordered(
-                run_one, calls, executor=executor, on_wait=redraw if live else None
+                functools.partial(run_one, max_wall_time=max_wall_time)
+                if max_wall_time
+                else run_one,
+                calls,
+                executor=executor,
+                on_wait=redraw if live else None,
             ):
                 if lost is not None:  # the worker died: this scenario failed, the others go on
                     outcome = {
@@ -249,6 +257,7 @@ def _parser() -> argparse.ArgumentParser:
 def _configure(args: argparse.Namespace) -> list[Scenario]:
     """The scenarios the command line asks for, validated; raises ConfigError/UsageError."""
     cli.check_jobs(args.jobs)
+    cli.check_max_wall_time(args.max_wall_time)
     scenarios = load_scenarios(args.config, robot=args.robot or "paper")
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
     changed = [
@@ -324,6 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             resume=args.resume,
             progress=display.line,
             display=display,
+            max_wall_time=args.max_wall_time,
         )
     except KeyboardInterrupt as e:
         print(

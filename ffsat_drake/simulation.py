@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, EventStatus, System
 from pydrake.systems.primitives import (
     DiscreteTimeDelay,
@@ -304,12 +304,21 @@ def _check_joint_rate_filter(scenario: Scenario, plant: MultibodyPlant, context:
 REPORT_FRACTION = 0.005
 
 
+class WallTimeLimit(RuntimeError):
+    """A run stopped by its wall-clock budget (``simulate``'s ``max_wall_time``)."""
+
+
 def simulate(
-    scenario: Scenario, *, report: Callable[[float], None] | None = None
+    scenario: Scenario,
+    *,
+    report: Callable[[float], None] | None = None,
+    max_wall_time: float = 0.0,
 ) -> dict[str, np.ndarray]:
     """Runs ``scenario`` and returns the results arrays (the README lists them), ``meta``
     included. ``report(t)``, if given, hears of the simulated time t every
-    :data:`REPORT_FRACTION` of the duration (a Simulator monitor: it changes no step).
+    :data:`REPORT_FRACTION` of the duration. ``max_wall_time`` [s] > 0 bounds the run's wall
+    time (0: none): a run still going then raises WallTimeLimit, which says how far it got.
+    Both are a Simulator monitor: it changes no step.
 
     Raises SingularityError (from the controller) if the arm reaches a dynamic singularity.
     """
@@ -317,20 +326,24 @@ def simulate(
     built = build_diagram(scenario)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
-    if report is not None:
+    if report is not None or max_wall_time > 0:
         step = REPORT_FRACTION * scenario.duration
         due = [0.0]
 
         def monitor(monitored: Context) -> EventStatus:
             t = monitored.get_time()
-            if t >= due[0]:
+            if report is not None and t >= due[0]:
                 due[0] = t + step
                 report(t)
+            if max_wall_time > 0 and time.perf_counter() - start > max_wall_time:
+                return EventStatus.ReachedTermination(None, "the wall-time limit")
             return EventStatus.Succeeded()
 
         simulator.set_monitor(monitor)
     simulator.Initialize()
-    simulator.AdvanceTo(scenario.duration)
+    status = simulator.AdvanceTo(scenario.duration)
+    if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+        raise _wall_time_limit(simulator, scenario, max_wall_time)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
     timer = getattr(built.controller, "compute_time", None)  # a stand-in may have none
     ticks, seconds = timer() if timer else (0, 0.0)
@@ -341,12 +354,31 @@ def simulate(
     return results
 
 
-def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -> dict:
+def _wall_time_limit(simulator: Simulator, scenario: Scenario, limit: float) -> WallTimeLimit:
+    """What a run stopped by its budget tells: where it got, and its integrator's steps (a
+    collapse of the step size, e.g. a diverging loop, is the usual cause of a crawl)."""
+    t, steps = simulator.get_context().get_time(), simulator.get_num_steps_taken()
+    mean = f"{t / steps:.2g} s" if steps else "none"
+    return WallTimeLimit(
+        f"stopped at t = {t:.6g} s of {scenario.duration:g} s by the wall-time limit of "
+        f"{limit:g} s: {steps} integrator steps, {mean} on average (the ticks cap them at "
+        f"{scenario.controller.period:g} s; far smaller steps mean fast or diverging motion)"
+    )
+
+
+def run_one(
+    scenario: Scenario,
+    times: MutableMapping | None = None,
+    key=None,
+    *,
+    max_wall_time: float = 0.0,
+) -> dict:
     """Simulates one scenario; never raises for a failed simulation (the error is returned), so
-    a worker's failure is recorded and the others go on: {"id", "status" ("ok" or "failed"),
-    "results" (if ok), "error" (if failed), "wall_time"}. With ``times`` (a mapping shared with
-    the caller, e.g. a ``multiprocessing.Manager().dict()``), ``times[key]`` follows the
-    simulated time (``key`` defaults to the scenario id), for a progress display."""
+    a worker's failure is recorded and the others go on: {"id", "status" ("ok", "failed", or
+    "stopped" by ``max_wall_time`` [s] > 0, ``simulate``'s), "results" (if ok), "error" (if
+    not), "wall_time"}. With ``times`` (a mapping shared with the caller, e.g. a
+    ``multiprocessing.Manager().dict()``), ``times[key]`` follows the simulated time (``key``
+    defaults to the scenario id), for a progress display."""
     start = time.perf_counter()
     report = None
     if times is not None:
@@ -356,11 +388,11 @@ def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -
             times[key] = t
 
     try:
-        results = simulate(scenario, report=report)
+        results = simulate(scenario, report=report, max_wall_time=max_wall_time)
     except Exception as e:  # noqa: BLE001 - a failed scenario is data, not a crash
         return {
             "id": scenario.id,
-            "status": "failed",
+            "status": "stopped" if isinstance(e, WallTimeLimit) else "failed",
             "error": f"{type(e).__name__}: {e}",
             "wall_time": time.perf_counter() - start,
         }

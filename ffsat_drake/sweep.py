@@ -166,6 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cli.check_jobs(args.jobs)
+        cli.check_max_wall_time(args.max_wall_time)
         if not args.dask_timeout > 0:
             raise cli.UsageError(f"--dask-timeout must be a number > 0, got {args.dask_timeout}")
         campaign = _campaign_from_args(args)
@@ -226,6 +227,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 campaign=campaign,
                 progress=display.line,
                 status=status if live else None,
+                max_wall_time=args.max_wall_time,
             )
         except KeyboardInterrupt as e:
             print(

@@ -218,18 +218,25 @@ class _Notifying(dict):
 
 
 def evaluate(
-    scenario: Scenario, seed: int, keep_results: bool = False, times=None, key=None
+    scenario: Scenario,
+    seed: int,
+    keep_results: bool = False,
+    times=None,
+    key=None,
+    *,
+    max_wall_time: float = 0.0,
 ) -> dict:
     """Simulates ``scenario`` with noise seed ``seed`` and returns plain data: ``status``
-    ("ok" or "failed"), ``metrics`` (metrics.METRICS; empty if failed), ``error``, ``wall_time``
-    and ``cpu_time`` [s] (their ratio shows how much of a core the run had), ``worker``
-    (host:pid) and, with ``keep_results``, the results arrays. Never raises for a
-    failed simulation. Builds its own diagram: a worker needs only this function and the values.
-    ``times[key]`` follows the simulated time if ``times`` is given (``simulation.run_one``).
+    ("ok", "failed", or "stopped" by ``max_wall_time`` [s] > 0), ``metrics``
+    (metrics.METRICS; empty if not ok), ``error``, ``wall_time`` and ``cpu_time`` [s] (their
+    ratio shows how much of a core the run had), ``worker`` (host:pid) and, with
+    ``keep_results``, the results arrays. Never raises for a failed simulation. Builds its
+    own diagram: a worker needs only this function and the values. ``times[key]`` follows
+    the simulated time if ``times`` is given (``simulation.run_one``).
     """
     scenario = dataclasses.replace(scenario, seed=seed)
     cpu_start = time.process_time()
-    outcome = run_one(scenario, times, key)
+    outcome = run_one(scenario, times, key, max_wall_time=max_wall_time)
     report = {
         "status": outcome["status"],
         "metrics": {},

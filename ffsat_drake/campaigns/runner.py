@@ -4,6 +4,7 @@ it finishes, then the report.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
@@ -46,6 +47,7 @@ def run_campaign(
     campaign: Campaign | None = None,
     progress: Callable[[str], None] = print,
     status: Callable[[int, int, list], None] | None = None,
+    max_wall_time: float = 0.0,
 ) -> dict:
     """Runs the ``runs`` not yet in ``out/campaign.csv`` on ``executor`` (None: in this
     process; see ``executors.map_unordered``), appending each row as it finishes, then writes
@@ -55,7 +57,9 @@ def run_campaign(
 
     ``progress`` gets a line per finished run. For a live display, ``status(done, todo,
     running)`` is called while the runs go on, ``running`` a list of (run, simulated time) of
-    the runs under way (local processes or this one: a Dask worker cannot write back)."""
+    the runs under way (local processes or this one: a Dask worker cannot write back).
+    ``max_wall_time`` [s] > 0 stops a run still going after it (status ``stopped``, redone on
+    resume as a lost run is: the budget, not the configuration, ended it)."""
     start = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     path = out / CAMPAIGN_FILE
@@ -93,7 +97,10 @@ def run_campaign(
 
         loop_start = time.perf_counter()
         for i, report, error in map_unordered(
-            evaluate, calls, executor=executor, on_wait=on_wait if status else None
+            functools.partial(evaluate, max_wall_time=max_wall_time) if max_wall_time else evaluate,
+            calls,
+            executor=executor,
+            on_wait=on_wait if status else None,
         ):
             run = todo[i]
             report = report if error is None else lost(error)
