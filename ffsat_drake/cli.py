@@ -96,13 +96,24 @@ def stoppable(main: Callable[..., int]) -> Callable[..., int]:
     return wrapped
 
 
+#: How long [s] an ending command waits for its worker processes to go (they exit as soon as
+#: they see it end: ``campaigns.executors.local_executor``).
+CHILDREN_GRACE = 5.0
+
+
 def _exit_now(code: int) -> None:
     """Ends the process with ``code``, the output flushed and the pool's named semaphores
-    removed (``multiprocessing``'s own first exit step, which waits for nothing; skipped, its
-    resource tracker would warn of "leaked semaphore objects")."""
+    removed (``multiprocessing``'s own first exit step; skipped, its resource tracker would
+    warn of "leaked semaphore objects") once the workers are gone (up to CHILDREN_GRACE s): a
+    worker still starting reads them by name. (``map_unordered`` defers Ctrl-C while it forks
+    them, so every worker started is one of ``active_children``.)"""
+    import multiprocessing
     from multiprocessing import util
 
+    deadline = time.monotonic() + CHILDREN_GRACE
     with contextlib.suppress(Exception):
+        while multiprocessing.active_children() and time.monotonic() < deadline:
+            time.sleep(0.05)
         util._run_finalizers(0)
     with contextlib.suppress(Exception):
         sys.stdout.flush()

@@ -140,7 +140,10 @@ def map_unordered(
         for i, args in enumerate(calls):
             yield i, fn(*args), None
         return
-    pending = {executor.submit(fn, *args): i for i, args in enumerate(calls)}
+    # A local pool forks its workers in submit: a Ctrl-C mid-fork would leave one to start
+    # after this process has ended and removed the pool's semaphores (a traceback).
+    with interrupt_deferred():
+        pending = {executor.submit(fn, *args): i for i, args in enumerate(calls)}
     try:
         while pending:
             done, _ = wait(pending, timeout=poll if on_wait else None, return_when=FIRST_COMPLETED)
