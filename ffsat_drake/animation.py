@@ -15,15 +15,20 @@ holds one (the run CLI's pools use ``forkserver``).
 
 from __future__ import annotations
 
+import json
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 from pydrake.geometry import (
+    Convex,
     GeometryId,
     GeometryInstance,
     MakePhongIllustrationProperties,
+    Mesh,
     Meshcat,
     MeshcatParams,
     MeshcatVisualizer,
@@ -34,8 +39,10 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.config import Scenario
+from ffsat_drake.plant import ModelError
 from ffsat_drake.util import write_atomically
 
 #: Frames per second of the recording (the visualiser's publish period is its inverse).
@@ -86,6 +93,84 @@ def check_html_path(path: str | os.PathLike) -> Path:
             f"animation file {str(path)!r}: the folder {str(folder)!r} is not writable"
         )
     return path
+
+
+class MeshOutsideModelError(ModelError):
+    """A mesh the model names (or a file a mesh names: an OBJ's materials and their textures,
+    a glTF's buffers and images) lies outside the folders a page may embed from."""
+
+
+def mesh_folders(scenario: Scenario, allowed: Sequence[str | os.PathLike] = ()) -> list[Path]:
+    """The folders whose files the page may embed, symlinks resolved: the model file's own
+    folder (its ``package.xml`` package, if it has one, is that folder), the ``ffsat_drake``
+    package it resolves ``package://ffsat_drake/`` through, and ``allowed``."""
+    from ffsat_drake.plant import default_model_file, models_dir
+
+    model = Path(scenario.robot.model_file or default_model_file())
+    return [Path(folder).resolve() for folder in (model.parent, models_dir(), *allowed)]
+
+
+def check_meshes(scenario: Scenario, allowed: Sequence[str | os.PathLike] = ()) -> list[Path]:
+    """The files the page of ``scenario`` would embed (every Mesh and Convex shape of the
+    model's scene graph, the files they name), symlinks resolved; MeshOutsideModelError if one
+    lies outside :func:`mesh_folders`: Meshcat would put any file a model names — a symlink
+    to ``/etc/shadow`` included — in the page. Loads the model, simulates nothing."""
+    from ffsat_drake.builders import robot_args
+    from ffsat_drake.plant import add_satellite
+
+    _, scene_graph = add_satellite(DiagramBuilder(), **robot_args(scenario))
+    inspector = scene_graph.model_inspector()
+    meshes = []
+    for geometry in inspector.GetAllGeometryIds():
+        shape = inspector.GetShape(geometry)
+        if isinstance(shape, (Mesh, Convex)) and shape.source().is_path():
+            meshes.append(Path(shape.source().path()))
+    folders = mesh_folders(scenario, allowed)
+    files = []
+    for mesh in meshes:
+        for name in (mesh, *_named_files(mesh)):
+            path = name.resolve()
+            if not any(path.is_relative_to(folder) for folder in folders):
+                raise MeshOutsideModelError(
+                    f"the model names the mesh file {str(name)!r}, which is {str(path)!r}: "
+                    f"outside {', '.join(repr(str(f)) for f in folders)}; the page embeds "
+                    "only files under the model's folder or its package (--allow-mesh-dir DIR "
+                    "allows one more)"
+                )
+            files.append(path)
+    return files
+
+
+def _named_files(mesh: Path) -> list[Path]:
+    """The files a mesh file names, which Meshcat embeds with it: an OBJ's material libraries
+    (``mtllib``) and their texture maps (``map_*``), a glTF's buffers and images (``uri``, not
+    ``data:``). Unreadable or malformed: none (Drake reports the mesh itself)."""
+    try:
+        if mesh.suffix.lower() == ".obj":
+            libraries = [
+                mesh.parent / line.split(None, 1)[1].strip()
+                for line in mesh.read_text(errors="replace").splitlines()
+                if line.startswith("mtllib ")
+            ]
+            textures = [
+                library.parent / line.split()[-1]
+                for library in libraries
+                if library.is_file()
+                for line in library.read_text(errors="replace").splitlines()
+                if line.lstrip().startswith("map_") and len(line.split()) > 1
+            ]
+            return libraries + textures
+        if mesh.suffix.lower() == ".gltf":
+            document = json.loads(mesh.read_text())
+            entries = [*document.get("buffers", []), *document.get("images", [])]
+            return [
+                mesh.parent / unquote(e["uri"])
+                for e in entries
+                if isinstance(e.get("uri"), str) and not e["uri"].startswith("data:")
+            ]
+    except (OSError, ValueError, AttributeError, TypeError):
+        pass
+    return []
 
 
 def start_meshcat(*, port: int | None = None) -> Meshcat:
@@ -189,6 +274,7 @@ def record_animation(
     *,
     meshcat: Meshcat | None = None,
     frame_rate: float = DEFAULT_FRAME_RATE,
+    allowed_mesh_dirs: Sequence[str | os.PathLike] = (),
 ) -> Path:
     """Simulates ``scenario`` (seeded as ``simulation.simulate`` does) with a Meshcat
     visualiser, and writes the recording as a standalone HTML page at ``path`` (atomically: a
@@ -200,14 +286,19 @@ def record_animation(
     live in a browser at ``meshcat.web_url()`` (the scene is replaced); by default a temporary
     server on localhost is used.
 
-    Raises AnimationPathError for an unusable path (before simulating), SingularityError if the
-    arm reaches a dynamic singularity (nothing is written then).
+    The page embeds the model's mesh files: only those under the model's folder, its
+    package or ``allowed_mesh_dirs`` (:func:`check_meshes`).
+
+    Raises AnimationPathError for an unusable path and MeshOutsideModelError for a mesh
+    elsewhere (both before simulating), SingularityError if the arm reaches a dynamic
+    singularity (nothing is written then).
     """
     from ffsat_drake.simulation import build_diagram, make_simulator
 
     path = check_html_path(path)
     if not (math.isfinite(frame_rate) and frame_rate > 0):
         raise ValueError(f"frame_rate = {frame_rate!r}; must be a finite number > 0 [1/s]")
+    check_meshes(scenario, allowed_mesh_dirs)
     meshcat = meshcat or start_meshcat()
     meshcat.Delete(DESIRED_PATH.rsplit("/", 1)[0])  # our paths; the visualiser replaces its own
     meshcat.DeleteRecording()

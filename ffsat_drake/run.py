@@ -251,6 +251,15 @@ def _parser() -> argparse.ArgumentParser:
             "the folder must exist)"
         ),
     )
+    parser.add_argument(
+        "--allow-mesh-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="with --animation: a folder whose mesh files the page may embed besides the "
+        "model's own folder and package (repeatable); a mesh elsewhere is refused",
+    )
     return parser
 
 
@@ -288,7 +297,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed as one line
         return int(e.code or 0)
-    from ffsat_drake.animation import AnimationPathError, check_html_path, record_animation
+    from ffsat_drake.animation import (
+        AnimationPathError,
+        check_html_path,
+        check_meshes,
+        record_animation,
+    )
     from ffsat_drake.plant import ModelError
     from ffsat_drake.simulation import check_scenario
     from ffsat_drake.trajectory import UnreachableTrajectoryError
@@ -301,6 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             cli.check_out(args.out)
         else:
             check_html_path(args.animation)
+            check_meshes(scenarios[0], args.allow_mesh_dir)
     except (
         ConfigError,
         cli.UsageError,
@@ -313,7 +328,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenario = scenarios[0]
         print(f"recording scenario {scenario.id} ({scenario.duration:g} s) into {args.animation}")
         try:
-            record_animation(scenario, args.animation)
+            record_animation(scenario, args.animation, allowed_mesh_dirs=args.allow_mesh_dir)
         except Exception as e:  # noqa: BLE001 - a failed simulation, reported as one line
             what = f"scenario {scenario.id} failed: {type(e).__name__}: {e}"
             return cli.error_line(PROG, what, code=cli.EXIT_FAILED)
