@@ -37,15 +37,17 @@ def exit_code(interrupt: KeyboardInterrupt) -> int:
 
 
 @contextlib.contextmanager
-def stop_signals():
+def stop_signals(*, hold_after: bool = False):
     """While a command works: the first Ctrl-C (SIGINT) raises KeyboardInterrupt and the first
     SIGTERM :class:`Terminated`, so that the command writes what finished and exits 130 or 143;
     after either, another one exits at once with that code, whatever the command is doing (its
     worker processes follow: ``campaigns.executors.local_executor``). A signal ignored when
     the command started (a shell starts a background job with Ctrl-C ignored) stays ignored.
-    Yields the list of the signals that came (empty, or one). The previous handlers come back
-    on leaving, unless a signal came: then the command is ending, and a second signal must
-    still end it at once."""
+    Yields the list of the signals that came (empty, or one). On leaving with none: the
+    previous handlers come back, or with ``hold_after`` (the process's own command, which
+    only exits after this) the two signals are ignored to the end: the work is done and
+    written, and a Ctrl-C in the interpreter's exit would be a traceback or a death by SIGINT
+    (-2). After a signal the handlers stay: a second one must still end the command at once."""
     names = [s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) != signal.SIG_IGN]
     if threading.current_thread() is not threading.main_thread():
         names = []
@@ -71,7 +73,7 @@ def stop_signals():
     finally:
         if not came:
             for s, handler in previous.items():
-                signal.signal(s, handler)
+                signal.signal(s, signal.SIG_IGN if hold_after else handler)
 
 
 def stoppable(main: Callable[..., int]) -> Callable[..., int]:
@@ -80,15 +82,21 @@ def stoppable(main: Callable[..., int]) -> Callable[..., int]:
     traceback. After a stop the process ends there (``os._exit``, the output flushed): what
     finished is written and the workers are told to go, and the interpreter's own exit would
     join a stopped pool's threads (a wait without end if one is stuck) with Python's signal
-    handlers gone, where a second Ctrl-C would kill it with -2 instead of 130."""
+    handlers gone, where a second Ctrl-C would kill it with -2 instead of 130. ``command =
+    True`` (``python -m``: the process ends after it) holds the signals after a finished
+    command (``stop_signals``' ``hold_after``)."""
 
     @functools.wraps(main)
-    def wrapped(argv: Sequence[str] | None = None) -> int:
-        with stop_signals() as stopped:
-            try:
-                code = main(argv)
-            except KeyboardInterrupt as e:
-                code = exit_code(e)
+    def wrapped(argv: Sequence[str] | None = None, *, command: bool = False) -> int:
+        stopped = [True]  # a stop before stop_signals yields is one too
+        try:
+            with stop_signals(hold_after=command) as stopped:
+                try:
+                    code = main(argv)
+                except KeyboardInterrupt as e:
+                    code = exit_code(e)
+        except KeyboardInterrupt as e:  # it came as the command ended: its work is written
+            code = exit_code(e)
         if stopped:
             _exit_now(code)
         return code

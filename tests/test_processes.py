@@ -167,8 +167,29 @@ def test_ctrl_c_at_random_moments_never_hangs(tmp_path, interruptible):
         if process.poll() is None:
             _interrupt(process)
         code, stderr, _ = _finish(process, seen)
-        assert code in (cli.EXIT_INTERRUPTED, cli.EXIT_OK), (attempt, code, stderr)
         assert "Traceback" not in stderr, (attempt, stderr)
+        if code == cli.EXIT_OK:  # it was done (and written) before the interrupt came
+            summary = (tmp_path / f"out_{attempt}" / "summary.md").read_text()
+            assert "| 1 | ok |" in summary and "interrupted" not in summary, (attempt, code)
+        else:
+            assert code == cli.EXIT_INTERRUPTED, (attempt, code, stderr)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("row", ["| 0 |", "| 1 |"])
+def test_ctrl_c_as_the_command_ends_is_no_traceback(row, tmp_path, interruptible):
+    """A Ctrl-C while the finished command prints its table (row 0) or exits (row 1): 130 or
+    0, never a traceback nor a death by SIGINT (-2) in the interpreter's exit."""
+    process = _start("run", RUN, tmp_path / "out")
+    seen = set()
+    for line in process.stdout:
+        seen |= descendants(process.pid)
+        if line.startswith(row):
+            _interrupt(process)
+            break
+    code, stderr, _ = _finish(process, seen)
+    assert code in (cli.EXIT_INTERRUPTED, cli.EXIT_OK), (code, stderr)
+    assert "Traceback" not in stderr
 
 
 @pytest.mark.slow
