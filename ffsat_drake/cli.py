@@ -6,18 +6,127 @@ options, the output folder check and the progress display.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
+import math
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ffsat_drake.config import COMPENSATIONS, ROBOTS
 from ffsat_drake.util import brief, format_duration
 
-#: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT).
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: Exit codes: success, a simulation failed, bad input, interrupted (128 + SIGINT), terminated
+#: (128 + SIGTERM).
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C's KeyboardInterrupt would be (:func:`stop_signals`): the
+    command stops the same way, keeping what finished, and exits with EXIT_TERMINATED."""
+
+
+def exit_code(interrupt: KeyboardInterrupt) -> int:
+    """EXIT_TERMINATED for a SIGTERM (:class:`Terminated`), EXIT_INTERRUPTED for Ctrl-C."""
+    return EXIT_TERMINATED if isinstance(interrupt, Terminated) else EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def stop_signals(*, hold_after: bool = False):
+    """While a command works: the first Ctrl-C (SIGINT) raises KeyboardInterrupt and the first
+    SIGTERM :class:`Terminated`, so that the command writes what finished and exits 130 or 143;
+    after either, another one exits at once with that code, whatever the command is doing (its
+    worker processes follow: ``campaigns.executors.local_executor``). A signal ignored when
+    the command started (a shell starts a background job with Ctrl-C ignored) stays ignored.
+    Yields the list of the signals that came (empty, or one). On leaving with none: the
+    previous handlers come back, or with ``hold_after`` (the process's own command, which
+    only exits after this) the two signals are ignored to the end: the work is done and
+    written, and a Ctrl-C in the interpreter's exit would be a traceback or a death by SIGINT
+    (-2). After a signal the handlers stay: a second one must still end the command at once."""
+    names = [s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) != signal.SIG_IGN]
+    if threading.current_thread() is not threading.main_thread():
+        names = []
+    previous = {s: signal.getsignal(s) for s in names}
+    came = []
+
+    def now(signum, frame) -> None:
+        code = EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
+        with contextlib.suppress(Exception):
+            print(f"\nstopped again: exiting now ({code})", file=sys.stderr)
+        _exit_now(code)
+
+    def first(signum, frame) -> None:
+        came.append(signum)
+        for s in names:
+            signal.signal(s, now)
+        raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+    for s in names:
+        signal.signal(s, first)
+    try:
+        yield came
+    finally:
+        if not came:
+            for s, handler in previous.items():
+                signal.signal(s, signal.SIG_IGN if hold_after else handler)
+
+
+def stoppable(main: Callable[..., int]) -> Callable[..., int]:
+    """A command's ``main(argv)`` run under :func:`stop_signals`; a stop that reaches it
+    (before any work began, or after the command kept what finished) is its exit code, not a
+    traceback. After a stop the process ends there (``os._exit``, the output flushed): what
+    finished is written and the workers are told to go, and the interpreter's own exit would
+    join a stopped pool's threads (a wait without end if one is stuck) with Python's signal
+    handlers gone, where a second Ctrl-C would kill it with -2 instead of 130. ``command =
+    True`` (``python -m``: the process ends after it) holds the signals after a finished
+    command (``stop_signals``' ``hold_after``)."""
+
+    @functools.wraps(main)
+    def wrapped(argv: Sequence[str] | None = None, *, command: bool = False) -> int:
+        stopped = [True]  # a stop before stop_signals yields is one too
+        try:
+            with stop_signals(hold_after=command) as stopped:
+                try:
+                    code = main(argv)
+                except KeyboardInterrupt as e:
+                    code = exit_code(e)
+        except KeyboardInterrupt as e:  # it came as the command ended: its work is written
+            code = exit_code(e)
+        if stopped:
+            _exit_now(code)
+        return code
+
+    return wrapped
+
+
+#: How long [s] an ending command waits for its worker processes to go (they exit as soon as
+#: they see it end: ``campaigns.executors.local_executor``).
+CHILDREN_GRACE = 5.0
+
+
+def _exit_now(code: int) -> None:
+    """Ends the process with ``code``, the output flushed and the pool's named semaphores
+    removed (``multiprocessing``'s own first exit step; skipped, its resource tracker would
+    warn of "leaked semaphore objects") once the workers are gone (up to CHILDREN_GRACE s): a
+    worker still starting reads them by name. (``map_unordered`` defers Ctrl-C while it forks
+    them, so every worker started is one of ``active_children``.)"""
+    import multiprocessing
+    from multiprocessing import util
+
+    deadline = time.monotonic() + CHILDREN_GRACE
+    with contextlib.suppress(Exception):
+        while multiprocessing.active_children() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        util._run_finalizers(0)
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(code)
 
 
 class UsageError(ValueError):
@@ -89,6 +198,16 @@ def _common_options(*, out: str) -> argparse.ArgumentParser:
         default=os.cpu_count() or 1,
         help="worker processes (default: the number of CPU cores)",
     )
+    parser.add_argument(
+        "--max-wall-time",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wall-clock budget of each run [s]: a run still going after it is recorded as "
+        "stopped, with how far it got, and the others go on (default 0: none); a run whose "
+        "integrator steps collapse (a diverging loop, e.g. a coarse differentiated encoder) "
+        "can otherwise take hours",
+    )
     return parser
 
 
@@ -106,6 +225,12 @@ def out_folder(text: str) -> Path:
             f"{brief(text)} names no folder (write --out . for the working directory)"
         )
     return Path(text)
+
+
+def check_max_wall_time(seconds: float) -> None:
+    """UsageError unless ``seconds`` is a finite number >= 0 (0: no budget)."""
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise UsageError(f"--max-wall-time must be a finite number >= 0 [s], got {seconds}")
 
 
 def check_out(out: Path) -> None:

@@ -236,10 +236,13 @@ def run(
     figures: bool = True,
     progress: Callable[[str], None] = print,
     display: cli.Progress | None = None,
+    max_wall_time: float = 0.0,
 ) -> tuple[list[dict], bool]:
     """Runs ``scenarios`` into ``out``; returns (the summary rows of these scenarios, whether
     every one succeeded). ``progress`` gets a line per finished scenario; a live ``display``
     (on a terminal) also shows each running scenario's simulated time and the time left.
+    ``max_wall_time`` [s] > 0 stops a scenario still running after it
+    (``simulation.run_one``: status ``stopped``).
 
     A KeyboardInterrupt is re-raised after what finished has been written, with the summary
     marking the unfinished scenarios ``interrupted``; ``campaigns.folder.FolderInUse`` if
@@ -263,6 +266,7 @@ def run(
                 outputs=files,
                 progress=progress,
                 status=cli.runs_status(display, files.label) if live else None,
+                max_wall_time=max_wall_time,
             )
     finally:
         if live:
@@ -314,12 +318,22 @@ def _parser() -> argparse.ArgumentParser:
             "the folder must exist)"
         ),
     )
+    parser.add_argument(
+        "--allow-mesh-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="with --animation: a folder whose mesh files the page may embed besides the "
+        "model's own folder and package (repeatable); a mesh elsewhere is refused",
+    )
     return parser
 
 
 def _configure(args: argparse.Namespace) -> list[Scenario]:
     """The scenarios the command line asks for, validated; raises ConfigError/UsageError."""
     cli.check_jobs(args.jobs)
+    cli.check_max_wall_time(args.max_wall_time)
     scenarios = load_scenarios(args.config, robot=args.robot or "paper")
     chosen = select(scenarios, args.scenarios) if args.scenarios else list(scenarios.values())
     changed = [
@@ -344,12 +358,18 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
     return changed
 
 
+@cli.stoppable
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed as one line
         return int(e.code or 0)
-    from ffsat_drake.animation import AnimationPathError, check_html_path, record_animation
+    from ffsat_drake.animation import (
+        AnimationPathError,
+        check_html_path,
+        check_meshes,
+        record_animation,
+    )
     from ffsat_drake.plant import ModelError
     from ffsat_drake.simulation import check_scenario
     from ffsat_drake.trajectory import UnreachableTrajectoryError
@@ -363,6 +383,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             read_campaign(args.out / CAMPAIGN_FILE, run_columns())  # a sweep's with --vary?
         else:
             check_html_path(args.animation)
+            check_meshes(scenarios[0], args.allow_mesh_dir)
     except (
         ConfigError,
         cli.UsageError,
@@ -375,7 +396,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         scenario = scenarios[0]
         print(f"recording scenario {scenario.id} ({scenario.duration:g} s) into {args.animation}")
         try:
-            record_animation(scenario, args.animation)
+            record_animation(scenario, args.animation, allowed_mesh_dirs=args.allow_mesh_dir)
         except Exception as e:  # noqa: BLE001 - a failed simulation, reported as one line
             what = f"scenario {scenario.id} failed: {type(e).__name__}: {e}"
             return cli.error_line(PROG, what, code=cli.EXIT_FAILED)
@@ -396,6 +417,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 resume=args.resume,
                 progress=display.line,
                 display=display,
+                max_wall_time=args.max_wall_time,
             )
     except FolderInUse as e:
         return cli.error_line(PROG, e)
@@ -403,16 +425,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cli.error_line(PROG, e, code=cli.EXIT_FAILED)
     except OSError as e:  # outside the runs (the lock file, the terminal): one line too
         return cli.error_line(PROG, describe_os_error(e), code=cli.EXIT_FAILED)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print(
             f"interrupted: finished scenarios are kept in {args.out}/ (summary.md lists them)",
             file=sys.stderr,
         )
-        return cli.EXIT_INTERRUPTED
+        return cli.exit_code(e)
     print()
     print((args.out / "summary.md").read_text().split("\n\n", 1)[1].split("\n\n")[0])
     return cli.EXIT_OK if ok else cli.EXIT_FAILED
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(command=True))

@@ -163,6 +163,7 @@ def _campaign_from_args(args: argparse.Namespace) -> Campaign:
     return campaign
 
 
+@cli.stoppable
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = _parser().parse_args(argv)
@@ -174,6 +175,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cli.check_jobs(args.jobs)
+        cli.check_max_wall_time(args.max_wall_time)
         if not 0 < args.dask_timeout < math.inf:
             raise cli.UsageError(
                 f"--dask-timeout must be a number > 0 and finite, got {args.dask_timeout}"
@@ -236,16 +238,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                 campaign=campaign,
                 progress=display.line,
                 status=status if live else None,
+                max_wall_time=args.max_wall_time,
             )
         except OutputError as e:
             return cli.error_line(PROG, e, code=cli.EXIT_FAILED)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as e:
             print(
                 f"interrupted: finished runs are kept in {args.out / CAMPAIGN_FILE}; run the "
                 "same command again to resume",
                 file=sys.stderr,
             )
-            return cli.EXIT_INTERRUPTED
+            return cli.exit_code(e)
     rate = result["ran"] / result["wall_time"] * 3600 if result["ran"] else math.nan
     print()
     print(statistics_table(result["statistics"], paths=varied_paths(runs)))
@@ -258,4 +261,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(command=True))

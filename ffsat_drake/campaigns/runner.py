@@ -11,6 +11,7 @@ every finished run's row is on disk.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
@@ -110,6 +111,7 @@ def run_campaign(
     outputs: CampaignFiles | None = None,
     progress: Callable[[str], None] = print,
     status: Callable[[int, int, list], None] | None = None,
+    max_wall_time: float = 0.0,
 ) -> dict:
     """Runs the ``runs`` not done in ``out/campaign.csv`` on ``executor`` (None: in this
     process; see ``executors.map_unordered``), appending each row as it finishes, then writes
@@ -125,7 +127,9 @@ def run_campaign(
 
     ``progress`` gets a line per finished run. For a live display, ``status(done, todo,
     running)`` is called while the runs go on, ``running`` a list of (run, simulated time) of
-    the runs under way (local processes or this one: a Dask worker cannot write back)."""
+    the runs under way (local processes or this one: a Dask worker cannot write back).
+    ``max_wall_time`` [s] > 0 stops a run still going after it (status ``stopped``, redone on
+    resume as a lost run is: the budget, not the configuration, ended it)."""
     start = time.perf_counter()
     if outputs is None:
         outputs = CampaignFiles(
@@ -136,11 +140,11 @@ def run_campaign(
             stack.enter_context(folder_lock(out, note=progress))
         except OSError as e:
             raise OutputError(f"cannot use {out}: {describe_os_error(e)}", e) from None
-        result = _loop(runs, out, executor, outputs, progress, status)
+        result = _loop(runs, out, executor, outputs, progress, status, max_wall_time)
     return {**result, "wall_time": time.perf_counter() - start}
 
 
-def _loop(runs, out, executor, outputs, progress, status) -> dict:
+def _loop(runs, out, executor, outputs, progress, status, max_wall_time) -> dict:
     path = out / CAMPAIGN_FILE
     columns = run_columns(varied_paths(runs))
     rows, damaged = read_store(path, columns)
@@ -174,9 +178,10 @@ def _loop(runs, out, executor, outputs, progress, status) -> dict:
         keep = outputs.keep_results
         calls = [(run.scenario, run.scenario.seed, keep, shared, run.key) for run in todo]
         loop_start = time.perf_counter()
-        results = map_unordered(
-            evaluate, calls, executor=executor, on_wait=on_wait if status else None
+        task = (
+            functools.partial(evaluate, max_wall_time=max_wall_time) if max_wall_time else evaluate
         )
+        results = map_unordered(task, calls, executor=executor, on_wait=on_wait if status else None)
         with contextlib.closing(results):  # an error or Ctrl-C here stops the workers at once
             for i, report, error in results:
                 run = todo[i]
