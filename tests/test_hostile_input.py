@@ -216,15 +216,7 @@ def _replace(node, path, make):
     if not path:
         return make(node)
     head, rest = path[0], path[1:]
-    if isinstance(node, dict):
-        copy = dict(node)
-        new = _replace(node[head], rest, make)
-        if new is _DELETE:
-            del copy[head]
-        else:
-            copy[head] = new
-        return copy
-    copy = list(node)
+    copy = dict(node) if isinstance(node, dict) else list(node)
     new = _replace(node[head], rest, make)
     if new is _DELETE:
         del copy[head]
