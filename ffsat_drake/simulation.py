@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import platform
+import sys
 import time
 from collections.abc import Callable, MutableMapping, Sequence
 
@@ -113,6 +114,30 @@ def check_scenario(scenario: Scenario) -> None:
 REPORT_FRACTION = 0.005
 
 
+#: After this wall time [s] a run checks whether it crawls (:func:`crawl_note`), and says so
+#: once.
+CRAWL_NOTE_AFTER = 10.0
+#: A run crawls when its integrator's mean step is below this fraction of the control period
+#: (a sampled run's steps are the period, the ticks end them; the continuous law's about a
+#: quarter of it; the audit's diverging 10-bit encoder run's 2.5 % by t = 0.4 s, and falling).
+CRAWL_STEP_FRACTION = 0.05
+
+
+def crawl_note(scenario: Scenario, t: float, steps: int, wall: float) -> str | None:
+    """What a run that crawls says early (None if it does not): its integrator's steps
+    average under :data:`CRAWL_STEP_FRACTION` of the control period (the ticks cap them at
+    the period), the mark of fast or diverging motion, which a wall-time budget bounds."""
+    period = scenario.controller.period
+    if steps == 0 or t / steps >= CRAWL_STEP_FRACTION * period:
+        return None
+    return (
+        f"scenario {scenario.id} seed {scenario.seed} crawls: t = {t:.3g} s of "
+        f"{scenario.duration:g} s after {wall:.0f} s of wall time, {steps} integrator steps of "
+        f"{t / steps:.2g} s on average against {period:g} s ticks (fast or diverging motion); "
+        "bound it with --max-wall-time S"
+    )
+
+
 class WallTimeLimit(RuntimeError):
     """A run stopped by its wall-clock budget (``simulate``'s ``max_wall_time``)."""
 
@@ -123,12 +148,14 @@ def simulate(
     report: Callable[[float], None] | None = None,
     parts: Sequence[Part] = PARTS,
     max_wall_time: float = 0.0,
+    note: Callable[[str], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs ``scenario`` and returns the results arrays (the README lists them), ``meta``
     included. ``report(t)``, if given, hears of the simulated time t every
     :data:`REPORT_FRACTION` of the duration. ``max_wall_time`` [s] > 0 bounds the run's wall
     time (0: none): a run still going then raises WallTimeLimit, which says how far it got.
-    Both are a Simulator monitor: it changes no step. ``parts``: the diagram's parts
+    ``note(text)``, if given, hears once, early, of a run that crawls (:func:`crawl_note`).
+    All three are a Simulator monitor: it changes no step. ``parts``: the diagram's parts
     (``build_diagram``).
 
     Raises SingularityError (from the controller) if the arm reaches a dynamic singularity.
@@ -137,16 +164,22 @@ def simulate(
     built = build_diagram(scenario, parts=parts)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
-    if report is not None or max_wall_time > 0:
+    if report is not None or max_wall_time > 0 or note is not None:
         step = REPORT_FRACTION * scenario.duration
-        due = [0.0]
+        due, noted = [0.0], [note is None]
 
         def monitor(monitored: Context) -> EventStatus:
             t = monitored.get_time()
             if report is not None and t >= due[0]:
                 due[0] = t + step
                 report(t)
-            if max_wall_time > 0 and time.perf_counter() - start > max_wall_time:
+            wall = time.perf_counter() - start
+            if not noted[0] and wall > CRAWL_NOTE_AFTER:
+                text = crawl_note(scenario, t, simulator.get_num_steps_taken(), wall)
+                if text:
+                    noted[0] = True
+                    note(text)
+            if max_wall_time > 0 and wall > max_wall_time:
                 return EventStatus.ReachedTermination(None, "the wall-time limit")
             return EventStatus.Succeeded()
 
@@ -177,6 +210,10 @@ def _wall_time_limit(simulator: Simulator, scenario: Scenario, limit: float) -> 
     )
 
 
+def _to_stderr(text: str) -> None:
+    print(f"note: {text}", file=sys.stderr, flush=True)
+
+
 def run_one(
     scenario: Scenario,
     times: MutableMapping | None = None,
@@ -189,7 +226,8 @@ def run_one(
     "stopped" by ``max_wall_time`` [s] > 0, ``simulate``'s), "results" (if ok), "error" (if
     not), "wall_time"}. With ``times`` (a mapping shared with the caller, e.g. a
     ``multiprocessing.Manager().dict()``), ``times[key]`` follows the simulated time (``key``
-    defaults to the scenario id), for a progress display."""
+    defaults to the scenario id), for a progress display. A run that crawls says so once on
+    stderr while it goes on (:func:`crawl_note`), so that a log shows why it takes long."""
     start = time.perf_counter()
     report = None
     if times is not None:
@@ -199,7 +237,7 @@ def run_one(
             times[key] = t
 
     try:
-        results = simulate(scenario, report=report, max_wall_time=max_wall_time)
+        results = simulate(scenario, report=report, max_wall_time=max_wall_time, note=_to_stderr)
     except Exception as e:  # noqa: BLE001 - a failed scenario is data, not a crash
         return {
             "id": scenario.id,

@@ -16,10 +16,11 @@ import math
 import numpy as np
 import pytest
 
-from ffsat_drake import run, sweep
+from ffsat_drake import run, simulation, sweep
 from ffsat_drake.campaigns.grid import stopped_at
 from ffsat_drake.campaigns.plan import Campaign, plan
 from ffsat_drake.campaigns.runner import run_campaign
+from ffsat_drake.config import Encoder
 from ffsat_drake.simulation import run_one
 
 
@@ -85,3 +86,29 @@ def test_a_stopped_run_is_redone_on_resume(tmp_path):
     assert not first["ok"] and [r["status"] for r in first["rows"]] == ["stopped"]
     again = run_campaign(runs=runs, out=tmp_path, figures=False, max_wall_time=0.3)
     assert again["todo"] == again["ran"] == 1
+
+
+def test_the_crawl_note_needs_steps_far_below_the_ticks(paper):
+    """A run crawls when its mean step is under 5 % of the control period (1 ms here): the
+    paper's sampled run takes steps of about 1 ms (its ticks end every step), the continuous
+    law ~2.7e-4 s, the audit's 10-bit encoder run ~2.5e-5 s by t = 0.4 s (15 861 steps)."""
+    s = paper[4]
+    assert simulation.crawl_note(s, 0.4, 15861, 12.0).startswith("scenario 4 seed 1004 crawls")
+    assert "--max-wall-time" in simulation.crawl_note(s, 0.4, 15861, 12.0)
+    assert simulation.crawl_note(s, 0.4, 400, 12.0) is None  # 1 ms steps
+    assert simulation.crawl_note(s, 2.0, 7281, 12.0) is None  # the continuous law's
+    assert simulation.crawl_note(s, 0.4, 39, 12.0) is None  # 10 ms
+    assert simulation.crawl_note(s, 0.0, 0, 12.0) is None
+
+
+@pytest.mark.slow  # a 4 s budget
+def test_a_crawling_run_says_so_early(paper, monkeypatch, capsys):
+    """The audit's crawl, told on stderr while it goes on (here after 1 s of wall time instead
+    of 10, and stopped by a 4 s budget): a log shows why the run takes so long."""
+    monkeypatch.setattr(simulation, "CRAWL_NOTE_AFTER", 1.0)
+    sensor = Encoder(ticks_per_revolution=1024, velocity="differentiated")
+    scenario = dataclasses.replace(paper[4], duration=20.0, joint_sensor=sensor)
+    outcome = run_one(scenario, max_wall_time=4.0)
+    assert outcome["status"] == "stopped"
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "note: scenario 4 seed 1004 crawls: t = " in err
