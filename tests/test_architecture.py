@@ -30,6 +30,7 @@ LAYERS = {
     "ffsat_drake.sensors": 1,
     "ffsat_drake.trajectory": 1,
     "ffsat_drake.estimators": 1,
+    "ffsat_drake.identification": 1,
     "ffsat_drake.loop_analysis": 1,
     "ffsat_drake.config": 2,
     "ffsat_drake.config.paths": 2,
