@@ -216,12 +216,14 @@ class JointExcitation:
     """A short joint motion that starts and ends at rest: for joint j and s = (t − start) /
     duration in [0, 1],
 
-        Δq_j(t) = (a / 2) sin²(π s) (sin(2π (j + 1) s) + sin(2π (j + 4) s)),
+        Δq_j(t) = (a / 2) sin²(π s) (sin(2π (j + 1) s) + sin(2π (j + 1 + n) s)),
 
-    zero outside. Every joint moves at two frequencies of its own (no two joints share one),
+    zero outside (j = 0 … n − 1). Every joint moves at two frequencies of its own (no two joints
+    share one),
     |Δq_j| ≤ a; Δq, Δq̇ and Δq̈ are 0 at both ends (the window and the whole periods), so it
-    joins the reference smoothly. Added to the joint reference; small enough (a is the
-    issue's 0.05 rad) not to strain the grasp."""
+    joins the reference smoothly: added to the joint reference, it ends where the reference
+    was. The grasp it keeps is that of ``plant.attach_payload`` (a composite body, a weld): the
+    motion cannot break it; the forces a real gripper would feel are not checked here."""
 
     def __init__(self, *, num_joints: int, start: float, duration: float, amplitude: float):
         if not (is_integer(num_joints) and num_joints >= 1):
@@ -255,7 +257,7 @@ class JointExcitation:
         w = np.sin(np.pi * s) ** 2
         dw = np.pi * np.sin(2 * np.pi * s)
         ddw = 2 * np.pi**2 * np.cos(2 * np.pi * s)
-        k = 2 * np.pi * np.array([[j + 1, j + 4] for j in range(self._n)], dtype=float)
+        k = 2 * np.pi * np.array([[j + 1, j + 1 + self._n] for j in range(self._n)], dtype=float)
         f = np.sin(k * s).sum(axis=1)
         df = (k * np.cos(k * s)).sum(axis=1)
         ddf = (-(k**2) * np.sin(k * s)).sum(axis=1)
@@ -320,7 +322,7 @@ def planned_states(
     base moving as zero momentum makes it (v_b = J_b q̇_r, J_b = −H_b⁻¹ H_bm, ``gjm``); ``context``'s
     mass properties are the model it is planned with (the robot and a guess of the payload).
     The base pose is integrated by the classical Runge-Kutta method at ``step`` [s]
-    (the excitation's fastest component has a period of duration / (n + 4))."""
+    (the excitation's fastest component has a period of duration / (2n))."""
     check_plant(plant)
     context = context.Clone()
     q_r0 = plant.GetPositions(context)[joint_position_indices(plant)]
