@@ -34,9 +34,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia, UnitInertia
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from ffsat_drake.plant import (
     base_velocity_indices,
@@ -420,7 +421,16 @@ class MomentumPayloadEstimator(LeafSystem):
         )
         self._sums = self.DeclareDiscreteState(n * n + n + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._start, self._accumulate)
-        tickets = {self.discrete_state_ticket(self._sums)}
+        # One solve of the normal equations per update, shared by the two outputs.
+        self._solution = self.DeclareCacheEntry(
+            "the least-squares estimate and its covariance",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=lambda context, value: value.set_value(self._solve(context)),
+            ),
+            {self.discrete_state_ticket(self._sums)},
+        )
+        tickets = {self._solution.ticket()}
         self._estimate_output = self.DeclareVectorOutputPort(
             "payload_estimate", n, self._calc_estimate, prerequisites_of_calc=tickets
         )
@@ -467,13 +477,13 @@ class MomentumPayloadEstimator(LeafSystem):
         return pi, inverse * residual / (6 * count - n)
 
     def _calc_estimate(self, context: Context, output: BasicVector) -> None:
-        solved = self._solve(context)
+        solved = self._solution.Eval(context)
         output.SetFromVector(
             np.full(NUM_PARAMETERS, np.nan) if solved is None else project_to_physical(solved[0])
         )
 
     def _calc_covariance(self, context: Context, output: BasicVector) -> None:
-        solved = self._solve(context)
+        solved = self._solution.Eval(context)
         nan = np.full(NUM_PARAMETERS**2, np.nan)
         output.SetFromVector(nan if solved is None else solved[1].ravel())
 
