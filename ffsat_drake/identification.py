@@ -388,6 +388,12 @@ class MomentumPayloadEstimator(LeafSystem):
       unprojected π̂, with σ̂² = ‖Y π̂ + h‖² / (6N − 10) the residual variance pooled over the
       six momentum components (ordinary least squares: it takes their errors as independent
       and alike, which the noise only approximates); NaN with the estimate.
+
+    Noise in the measured rates enters Y as well as h (errors in variables): least squares is
+    then biased by O(noise²), which the covariance leaves out. On the paper's robot with the
+    issue's payload and excitation, at 1e-5 rad/s of joint and gyro noise, the mass comes out
+    1.6e-4 of itself (≈ 1 σ) low (6e-5 from the joint rates, 1e-4 from the gyro); a larger
+    excitation shrinks it as (noise / rate)².
     """
 
     def __init__(

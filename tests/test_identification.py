@@ -312,7 +312,11 @@ def test_noisy_run_is_within_its_covariance():
     a star tracker and gyro of the same amplitudes): every parameter within 4 standard
     deviations of the truth (the covariance's own), and those deviations small: the mass to
     0.1 %. Measured: |z| ≤ 0.54 (seed 1), mass σ 1.4e-3 kg; I_xx, the weakest, σ 0.017 kg m²
-    (a third of its value: 0.05 rad of excitation under this noise)."""
+    (a third of its value: 0.05 rad of excitation under this noise). Why 4 and not 2: over
+    seeds 1-7 |z| reached 3.3, the mass sat 1.3 σ low on average and the rms z of m, m c_x,
+    m c_z was 1.3-1.8: the rates' noise is in the regressor too (errors in variables), which
+    biases least squares by O(noise²) (at 1e-6 rad the shift is gone) and which the residual
+    variance does not see."""
     _, estimates, covariance = _identify(noise=1e-4, seed=1)
     pi = payload_parameters(**PAYLOAD)
     sigma = np.sqrt(np.diag(covariance.reshape(10, 10)))
