@@ -1,6 +1,8 @@
 """What every control law shares: its gains as matrices (the one gain check, for the controllers'
-arguments and the scenario files), the task-count check, and the error a law raises when it can
-no longer give a meaningful torque (a dynamic singularity, a non-finite value)."""
+arguments and the scenario files), the task-count check, the error a law raises when it can
+no longer give a meaningful torque (a dynamic singularity, a non-finite value), and the paper
+law's modes and null-space choices (here, light to import: the configuration names them
+without loading the law's numba kernels)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,11 @@ from pydrake.systems.framework import Context, LeafSystem
 
 from ffsat_drake.plant import ModelError
 from ffsat_drake.util import brief
+
+#: The paper law's modes: its ideal continuous form, or sampled with a zero-order hold.
+MODES = ("continuous", "sampled")
+#: What a redundant robot's joints do in the task's null space (``io_decoupling``).
+NULL_SPACE_MODES = ("damp_joints", "base_rate")
 
 
 class SingularityError(RuntimeError):

@@ -32,7 +32,13 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, ValueProducer
 
-from ffsat_drake.control import check_task_count, gain_matrix, singularity_error
+from ffsat_drake.control import (
+    MODES,
+    NULL_SPACE_MODES,
+    check_task_count,
+    gain_matrix,
+    singularity_error,
+)
 from ffsat_drake.decoupling_law import general_law, square_law_3
 from ffsat_drake.plant import (
     base_velocity_indices,
@@ -43,8 +49,6 @@ from ffsat_drake.plant import (
 from ffsat_drake.tasks import PAPER_TASKS, StackedTasks, Task, desired_size, num_outputs
 from ffsat_drake.util import check_number
 
-MODES = ("continuous", "sampled")
-NULL_SPACE_MODES = ("damp_joints", "base_rate")
 _KV = JacobianWrtVariable.kV
 
 

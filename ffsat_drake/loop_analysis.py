@@ -24,7 +24,6 @@ import math
 
 import numpy as np
 import numpy.typing as npt
-from scipy.linalg import solve_discrete_lyapunov
 
 from ffsat_drake.estimators.lowpass import lowpass_alpha
 from ffsat_drake.util import check_number
@@ -55,6 +54,8 @@ def lowpass_loop_analysis(
     - ``tracking_gain``: |e| / |y_d| for the sinusoid y_d = sin(ω t) (ω = ``omega``, the paper's
       circle): the lag's steady tracking error per metre of circle radius.
     """
+    from scipy.linalg import solve_discrete_lyapunov  # here: ~0.5 s to import
+
     h = check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
     a = 1.0 if cutoff is None else lowpass_alpha(cutoff, h)
     # State s_k = [y_k, ẏ_k, f_(k-1), g_(k-1)]; f_k = (1 - a) f_(k-1) + a (y_k + n_k).

@@ -39,7 +39,7 @@ from ffsat_drake.config import (
     validate,
     with_changes,
 )
-from ffsat_drake.io_decoupling import MODES
+from ffsat_drake.control import MODES
 from ffsat_drake.results import load_results, save_results, saved_run_key, scenario_of
 from ffsat_drake.util import write_atomically
 

@@ -17,7 +17,6 @@ import numpy as np
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import Context
 
-from ffsat_drake.decoupling_law import rotation_error_into
 from ffsat_drake.plant import END_EFFECTOR_FRAME
 
 TASK_KINDS = ("position", "pose")
@@ -92,6 +91,10 @@ def jacobian_rows_into(plant, context: Context, frame: Frame, pose: bool, out: n
 
 def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:
     """The orientation error e_R: the rotation vector θ k of R_WE · R_WEdᵀ (world)."""
+    # Imported here and in StackedTasks: the numba kernels cost ~1 s and ~90 MB to import,
+    # which the configuration (it names the task kinds) and every command would pay first.
+    from ffsat_drake.decoupling_law import rotation_error_into
+
     out = np.empty(3)
     rotation_error_into(np.asarray(R_WE, dtype=float), np.ravel(R_WEd).astype(float), out)
     return out
@@ -128,6 +131,9 @@ class StackedTasks:
                 zero_rows += range(row + 3, row + 6)
             row += task.size
         self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
+        from ffsat_drake.decoupling_law import rotation_error_into  # see rotation_error
+
+        self._rotation_error_into = rotation_error_into
 
     def fill(
         self,
@@ -154,7 +160,7 @@ class StackedTasks:
                 continue
             X_WE = plant.CalcRelativeTransform(context, W, frame)
             y[row : row + 3] = X_WE.translation()
-            rotation_error_into(
+            self._rotation_error_into(
                 X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
             )
             if Jdot_v is not None:

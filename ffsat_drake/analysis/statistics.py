@@ -14,7 +14,6 @@ import warnings
 from collections.abc import Iterable
 
 import numpy as np
-from scipy import stats
 
 #: The confidence level used when none is given.
 CONFIDENCE = 0.95
@@ -45,6 +44,8 @@ def describe(values: Iterable[float], *, confidence: float = CONFIDENCE) -> dict
         return {"count": n, "mean": mean, "std": nan, "sem": nan, "ci_low": nan, "ci_high": nan}
     std = float(np.std(x, ddof=1))
     sem = std / math.sqrt(n)
+    from scipy import stats  # here: scipy.stats takes ~1 s to import, every command would wait
+
     half = float(stats.t.ppf(0.5 + 0.5 * confidence, n - 1)) * sem
     return {
         "count": n,
@@ -85,6 +86,8 @@ def welch(
             "ci_high": diff,
             "p_value": 1.0 if diff == 0.0 else 0.0,
         }
+    from scipy import stats
+
     with warnings.catch_warnings():
         if constant_x or constant_y:  # its variance is exactly 0, not a precision loss
             warnings.filterwarnings("ignore", "Precision loss", RuntimeWarning)
@@ -107,6 +110,8 @@ def geometric_mean(values: Iterable[float]) -> float:
         return math.nan
     if np.any(x <= 0):
         raise ValueError("a geometric mean needs positive values")
+    from scipy import stats
+
     return float(stats.gmean(x))
 
 

@@ -23,7 +23,6 @@ from multiprocessing.managers import SyncManager
 
 from ffsat_drake.analysis.metrics import summarize
 from ffsat_drake.config import ConfigError, Scenario
-from ffsat_drake.simulation import run_one
 from ffsat_drake.util import package_version
 
 
@@ -237,6 +236,8 @@ def evaluate(
     own diagram: a worker needs only this function and the values. ``times[key]`` follows
     the simulated time if ``times`` is given (``simulation.run_one``).
     """
+    from ffsat_drake.simulation import run_one  # here: a command refuses bad input first
+
     scenario = dataclasses.replace(scenario, seed=seed)
     cpu_start = time.process_time()
     outcome = run_one(scenario, times, key, max_wall_time=max_wall_time)

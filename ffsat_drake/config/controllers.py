@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
-from ffsat_drake.io_decoupling import MODES, NULL_SPACE_MODES
+from ffsat_drake.control import MODES, NULL_SPACE_MODES
 
 
 @dataclass
