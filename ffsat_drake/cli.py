@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ffsat_drake.campaigns.executors import swallowed_interrupts
 from ffsat_drake.config import COMPENSATIONS, ROBOTS
 from ffsat_drake.util import brief, format_duration
 
@@ -66,11 +67,23 @@ def stop_signals(*, hold_after: bool = False):
             signal.signal(s, now)
         raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
+    hook = sys.unraisablehook
+
+    def keep_swallowed(unraisable) -> None:
+        """A stop raised in a weakref callback or ``__del__`` is lost there ("Exception
+        ignored"): keep it for the run loop to raise (``executors.swallowed_interrupts``)."""
+        if came and isinstance(unraisable.exc_value, KeyboardInterrupt):
+            swallowed_interrupts.append(unraisable.exc_value)
+        else:
+            hook(unraisable)
+
     for s in names:
         signal.signal(s, first)
+    sys.unraisablehook = keep_swallowed
     try:
         yield came
     finally:
+        sys.unraisablehook = hook
         if not came:
             for s, handler in previous.items():
                 signal.signal(s, signal.SIG_IGN if hold_after else handler)

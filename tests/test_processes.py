@@ -218,3 +218,26 @@ def test_sigterm_is_held_while_files_are_written():
     assert reached_end
     for s, handler in saved.items():  # a signal came: they now exit at once; put them back
         signal.signal(s, handler)
+
+
+def test_an_interrupt_python_swallowed_still_stops_the_loop(capsys):
+    """A Ctrl-C that lands in a weakref callback or a ``__del__`` is printed as "Exception
+    ignored" and lost (CI saw it once in 12 random interrupts): ``stop_signals`` keeps it and
+    the run loop raises it at its next call, with no traceback printed."""
+    from ffsat_drake.campaigns import executors
+
+    class RaisesOnDelete:
+        def __del__(self):
+            raise KeyboardInterrupt  # where the first signal's handler would have raised
+
+    calls, handlers = [], {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with pytest.raises(KeyboardInterrupt), cli.stop_signals() as came:
+            came.append(signal.SIGINT)  # the first Ctrl-C came, its raise went to __del__
+            RaisesOnDelete()  # collected at once: the KeyboardInterrupt is "unraisable"
+            list(executors.map_unordered(calls.append, [(1,), (2,)], executor=None))
+    finally:  # after a stop the command's handlers stay (a second one exits): not pytest's
+        for s, handler in handlers.items():
+            signal.signal(s, handler)
+    assert calls == [] and executors.swallowed_interrupts == []
+    assert "Traceback" not in capsys.readouterr().err

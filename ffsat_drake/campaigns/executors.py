@@ -119,6 +119,18 @@ def local_executor(jobs: int) -> ProcessPoolExecutor:
     return _LocalPool(jobs)
 
 
+#: Interrupts that Python could not raise where they came: a signal handler's
+#: KeyboardInterrupt raised inside a weakref callback or a ``__del__`` is printed as "Exception
+#: ignored" and lost. ``cli.stop_signals`` keeps them here; :func:`map_unordered` raises them at
+#: its next wait, so the command still stops (and prints no traceback).
+swallowed_interrupts: list[KeyboardInterrupt] = []
+
+
+def _raise_swallowed_interrupt() -> None:
+    if swallowed_interrupts:
+        raise swallowed_interrupts.pop()
+
+
 def map_unordered(
     fn: Callable,
     calls: Sequence[tuple],
@@ -132,11 +144,14 @@ def map_unordered(
     whose worker died, or whose result could not be sent back, yields ``(i, None, error)``
     instead of raising (a dead local worker breaks the whole pool: the calls still pending then
     yield their errors too). ``on_wait()``, if given, is called every ``poll`` seconds while
-    the executor works (a progress display). The caller's KeyboardInterrupt, or closing this
+    the executor works (a progress display). An interrupt Python swallowed
+    (:data:`swallowed_interrupts`) is raised at the next call or wait. The caller's
+    KeyboardInterrupt, or closing this
     generator, cancels what has not finished and stops local workers (:func:`local_executor`'s
     shut down at once); the executor itself stays the caller's."""
     if executor is None:
         for i, args in enumerate(calls):
+            _raise_swallowed_interrupt()
             yield i, fn(*args), None
         return
     # A local pool forks its workers in submit: a Ctrl-C mid-fork would leave one to start
@@ -145,7 +160,8 @@ def map_unordered(
         pending = {executor.submit(fn, *args): i for i, args in enumerate(calls)}
     try:
         while pending:
-            done, _ = wait(pending, timeout=poll if on_wait else None, return_when=FIRST_COMPLETED)
+            _raise_swallowed_interrupt()
+            done, _ = wait(pending, timeout=poll, return_when=FIRST_COMPLETED)
             if not done and on_wait is not None:
                 on_wait()
             for future in done:
