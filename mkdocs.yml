@@ -103,5 +103,6 @@ nav:
           - Speed: benchmarks/RESULTS.md
           - Campaign throughput: benchmarks/RESULTS_sweep.md
           - The laws' cost per tick: benchmarks/RESULTS_laws.md
+          - Planning: benchmarks/RESULTS_plan.md
           - Other measurements: benchmarks/README.md
       - Changelog: CHANGELOG.md
