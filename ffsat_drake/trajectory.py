@@ -125,7 +125,11 @@ class OrientationTrajectorySource(Diagram):
         )
         self._amplitudes, self._phases = np.hypot(a, b), np.arctan2(b, a)
         builder = DiagramBuilder()
-        constant = builder.AddNamedSystem("constant", ConstantVectorSource(self._offset))
+        # Held (ρ = 0): R0 itself; the offset alone would be R0 + S²R0, its sine terms missing.
+        held = np.concatenate([self._R0.ravel(), np.zeros(6)])
+        constant = builder.AddNamedSystem(
+            "constant", ConstantVectorSource(self._offset if self._rate else held)
+        )
         if self._rate == 0.0:
             builder.ExportOutput(constant.get_output_port(), "desired_orientation")
         else:

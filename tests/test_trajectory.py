@@ -120,7 +120,11 @@ def test_orientation_source_against_drakes_rotation():
             np.testing.assert_allclose(out[9:12], rate * k, rtol=0, atol=1e-16)
             np.testing.assert_array_equal(out[12:], 0.0)
     held = OrientationTrajectorySource(R_WE0=R0.matrix(), rate=0.0, axis=[0.0, 0.0, 1.0])
-    np.testing.assert_array_equal(held.evaluate(50.0)[:9], R0.matrix().ravel())
+    context = held.CreateDefaultContext()
+    context.SetTime(50.0)
+    for out in (held.get_output_port().Eval(context), held.evaluate(50.0)):  # the port too
+        np.testing.assert_array_equal(out[:9], R0.matrix().ravel())
+        np.testing.assert_array_equal(out[9:], 0.0)
 
 
 def test_rotation_error_against_drakes_angle_axis():
