@@ -7,10 +7,12 @@ unknown payload), the joint and base sensors, the compensation and the desired t
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, System
 
+from ffsat_drake.actuators import add_reaction_wheels
 from ffsat_drake.baselines import (
     GjmRmrcController,
     GjmTransposeController,
@@ -50,13 +52,21 @@ from ffsat_drake.trajectory import (
 
 
 def robot_args(scenario: Scenario) -> dict:
-    """The scenario's robot as the keyword arguments of ``plant.make_satellite_plant``."""
-    robot = scenario.robot
-    return {
+    """The scenario's robot as the keyword arguments of ``plant.make_satellite_plant`` (and
+    ``add_satellite``): with its reaction wheels (``Scenario.reaction_wheels``), if any, added
+    before ``Finalize``, so every plant of the scenario (the simulated one, the controller's
+    and an estimator's model) has them."""
+    robot, wheels = scenario.robot, scenario.reaction_wheels
+    args = {
         "model_file": robot.model_file or None,
         "base_body": robot.base_body,
         "frames": [e.frame for e in robot.end_effectors],
     }
+    if wheels.axes:
+        args["before_finalize"] = functools.partial(
+            add_reaction_wheels, axes=wheels.axes, inertia=wheels.inertia, base_body=robot.base_body
+        )
+    return args
 
 
 def make_robot_plant(scenario: Scenario) -> MultibodyPlant:
@@ -71,7 +81,7 @@ def make_controller(scenario: Scenario) -> System:
     model of the robot."""
     c = scenario.controller
     plant = make_satellite_plant(**robot_args(scenario))
-    model = {"plant": plant, "tasks": scenario.robot.tasks()}
+    model = {"plant": plant, "tasks": scenario.tasks()}
     model["plant_context"] = model_context(scenario, plant)
     return CONTROLLERS[type(c)](c, scenario, **model)
 
@@ -238,7 +248,7 @@ def model_acceleration_gain(scenario: Scenario):
     true = plant.CreateDefaultContext()
     apply_payload(scenario, plant, true)
     model = model_context(scenario, plant) or plant.CreateDefaultContext()
-    return GeneralizedJacobian(plant, scenario.robot.tasks()).acceleration_gain(true, model)
+    return GeneralizedJacobian(plant, scenario.tasks()).acceleration_gain(true, model)
 
 
 def make_compensation(scenario: Scenario) -> System | None:
@@ -272,26 +282,32 @@ def circle_source(trajectory) -> CircleTrajectorySource:
 
 
 def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
-    """The scenario's desired trajectory, every end effector's, as one system; a pose task's
-    orientation starts from the frame's orientation at the initial joint positions."""
+    """The scenario's desired trajectory, every end effector's and the base's, as one system;
+    a pose task's orientation starts from the frame's orientation at the initial joint
+    positions, and the base's attitude (``Scenario.base_task``) is held at its start."""
     end_effectors = scenario.robot.end_effectors
     plant = context = None
-    orientations = []
-    for e in end_effectors:
-        if e.task != "pose":
-            orientations.append(None)
-            continue
+
+    def initial_orientation(frame: str):
+        nonlocal plant, context
         if plant is None:
             plant = make_robot_plant(scenario)
             context = plant.CreateDefaultContext()
-        R_WE0 = plant.GetFrameByName(e.frame).CalcPoseInWorld(context).rotation().matrix()
-        orientations.append(
-            OrientationTrajectorySource(
-                R_WE0=R_WE0, rate=e.orientation.rate, axis=e.orientation.axis
-            )
+        return plant.GetFrameByName(frame).CalcPoseInWorld(context).rotation().matrix()
+
+    circles = [circle_source(e.trajectory) for e in end_effectors]
+    orientations = [
+        OrientationTrajectorySource(
+            R_WE0=initial_orientation(e.frame), rate=e.orientation.rate, axis=e.orientation.axis
         )
+        if e.task == "pose"
+        else None
+        for e in end_effectors
+    ]
+    if scenario.base_task == "attitude":
+        R_WB0 = initial_orientation(scenario.robot.base_body)
+        circles.append(None)
+        orientations.append(OrientationTrajectorySource(R_WE0=R_WB0, rate=0.0, axis=[0, 0, 1]))
     return DesiredTrajectorySource(
-        tasks=scenario.robot.tasks(),
-        circles=[circle_source(e.trajectory) for e in end_effectors],
-        orientations=orientations,
+        tasks=scenario.tasks(), circles=circles, orientations=orientations
     )

@@ -34,7 +34,7 @@ class GeneralizedJacobian:
 
     def __init__(self, plant: MultibodyPlant, tasks: Sequence[Task] = PAPER_TASKS):
         self._plant = check_plant(plant)
-        self._frames = [(plant.GetFrameByName(t.frame), t.kind == "pose") for t in tasks]
+        self._frames = [(plant.GetFrameByName(t.frame), t.kind, t.size) for t in tasks]
         self._m = num_outputs(tasks)
         self._B = plant.MakeActuationMatrix()
         self._base_v = base_velocity_indices(plant)
@@ -44,9 +44,8 @@ class GeneralizedJacobian:
         """J (m x nv): ẏ = J v, in Drake's generalized velocities."""
         J = np.empty((self._m, self._plant.num_velocities()))
         row = 0
-        for frame, pose in self._frames:
-            size = 6 if pose else 3
-            jacobian_rows_into(self._plant, context, frame, pose, J[row : row + size])
+        for frame, kind, size in self._frames:
+            jacobian_rows_into(self._plant, context, frame, kind, J[row : row + size])
             row += size
         return J
 

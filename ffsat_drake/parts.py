@@ -30,8 +30,16 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort, System
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Saturation, VectorLogSink
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    Multiplexer,
+    Saturation,
+    VectorLogSink,
+)
 
+from ffsat_drake.actuators import WheelLimits, wheels_instance
 from ffsat_drake.builders import (
     apply_payload,
     make_base_sensor,
@@ -159,7 +167,7 @@ def check_joint_servo(scenario: Scenario, plant: MultibodyPlant, context: Contex
     servo = JOINT_SERVOS.get(type(c))
     if servo is None:  # the paper's law has no joint servo
         return
-    gjm = GeneralizedJacobian(plant, scenario.robot.tasks())
+    gjm = GeneralizedJacobian(plant, scenario.tasks())
     H, (J, _) = gjm.generalized_inertia(context), gjm.calc(context)
     P, D, rate_gains = servo(c, J, np.eye(H.shape[0]))
     radius = joint_servo_spectral_radius(inertia=H, stiffness=P, damping=D, period=c.period)
@@ -216,7 +224,7 @@ def check_joint_rate_filter(scenario: Scenario, plant: MultibodyPlant, context: 
         and loop is not None
     ):
         return
-    G = GeneralizedJacobian(plant, scenario.robot.tasks()).rate_amplification(context)
+    G = GeneralizedJacobian(plant, scenario.tasks()).rate_amplification(context)
     if G is None:
         return
     if joint_rate_filter_is_stable(cutoff=sensor.velocity_cutoff, amplification=G, **loop):
@@ -251,6 +259,40 @@ def add_actuation(scenario: Scenario, *, builder: DiagramBuilder, wiring: Scenar
         applied = saturation.get_output_port()
     wiring.actuation = applied
     wiring.log("u", applied, _as("u"))
+
+
+def add_wheel_limits(
+    scenario: Scenario, *, builder: DiagramBuilder, wiring: ScenarioDiagram
+) -> None:
+    """The reaction wheels' torque and speed limits (``Scenario.reaction_wheels``,
+    ``actuators.WheelLimits``, named "wheel_limits") on the wheels' share of the actuation
+    (the last w entries of u: the wheels' actuators follow the arm's), after the torque noise
+    and ``torque_limit``; u is then re-logged as applied. Logs each wheel's speed relative to
+    the base (``wheel_speed``, K x w) and whether a limit changed its command
+    (``wheel_at_limit``, K x w, 1.0 or 0.0). Nothing without wheels. The robot part added the
+    wheels to the plant (``builders.robot_args``: ``before_finalize``)."""
+    plant, wheels = wiring.plant, scenario.reaction_wheels
+    instance = wheels_instance(plant)
+    if instance is None:
+        return
+    w = plant.num_actuated_dofs(instance)
+    n = plant.num_actuators() - w
+    limits = builder.AddNamedSystem(
+        "wheel_limits",
+        WheelLimits(num_wheels=w, max_torque=wheels.max_torque, max_speed=wheels.max_speed),
+    )
+    split = builder.AddNamedSystem("split_actuation", Demultiplexer([n, w]))
+    join = builder.AddNamedSystem("join_actuation", Multiplexer([n, w]))
+    wheel_state = plant.get_state_output_port(instance)
+    builder.Connect(wiring.actuation, split.get_input_port())
+    builder.Connect(split.get_output_port(0), join.get_input_port(0))
+    builder.Connect(split.get_output_port(1), limits.GetInputPort("torque_command"))
+    builder.Connect(wheel_state, limits.GetInputPort("wheel_state"))
+    builder.Connect(limits.GetOutputPort("torque"), join.get_input_port(1))
+    wiring.actuation = join.get_output_port()
+    wiring.log("u", wiring.actuation, _as("u"))
+    wiring.log("wheel_state", wheel_state, lambda x: {"wheel_speed": x[:, w:]})
+    wiring.log("wheel_at_limit", limits.GetOutputPort("at_limit"), _as("wheel_at_limit"))
 
 
 def add_trajectory(scenario: Scenario, *, builder: DiagramBuilder, wiring: ScenarioDiagram) -> None:
@@ -347,6 +389,7 @@ PARTS: tuple[Part, ...] = (
     add_controller,
     add_joint_sensor,
     add_actuation,
+    add_wheel_limits,
     add_trajectory,
     add_base_sensor,
     add_delay,
@@ -378,6 +421,7 @@ __all__ = [
     "add_controller",
     "add_joint_sensor",
     "add_actuation",
+    "add_wheel_limits",
     "add_trajectory",
     "add_base_sensor",
     "add_delay",

@@ -97,7 +97,7 @@ def check_scenario(scenario: Scenario) -> None:
     every end effector's path is reachable from the initial pose. Raises ModelError,
     ValueError or UnreachableTrajectoryError."""
     plant = make_robot_plant(scenario)
-    check_task_count(num_outputs(scenario.robot.tasks()), plant.num_actuators())
+    check_task_count(num_outputs(scenario.tasks()), plant.num_actuators())
     if not plant.HasFrameNamed(payload_frame(scenario)):
         raise ModelError(f"payload.frame = {scenario.payload.frame!r}: the model has no such frame")
     context = plant.CreateDefaultContext()
@@ -188,7 +188,7 @@ def run_one(scenario: Scenario, times: MutableMapping | None = None, key=None) -
 def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str, np.ndarray]:
     """The results arrays: those of the true state (``_true_outputs``) and the joint names,
     then each part's logs as the part says (``ScenarioDiagram.log``)."""
-    plant, tasks = built.plant, scenario.robot.tasks()
+    plant, tasks = built.plant, scenario.tasks()
     nq = plant.num_positions()
     t = logs["state"].sample_times()
     x = logs["state"].data().T
@@ -216,11 +216,11 @@ def _true_outputs(
     rotation error), the base's orientation as unwrapped Euler angles, the COM, the momentum,
     and the Generalized Jacobian's manipulability and σ_min (``gjm``), all of the true system
     (its payload included)."""
-    plant, tasks = built.plant, scenario.robot.tasks()
+    plant, tasks = built.plant, scenario.tasks()
     context = plant.CreateDefaultContext()
     apply_payload(scenario, plant, context)
     frames = [plant.GetFrameByName(task.frame) for task in tasks]
-    poses = [task.kind == "pose" for task in tasks]
+    kinds = [task.kind for task in tasks]
     starts = desired_starts(tasks)
     base = base_body_of(plant)
     K, m = len(t), num_outputs(tasks)
@@ -232,18 +232,20 @@ def _true_outputs(
     for k in range(K):  # the fewest pydrake calls per sample: this loop is most of the cost
         plant.SetPositionsAndVelocities(context, x[k])
         column = 0
-        for frame, pose, start in zip(frames, poses, starts, strict=True):
+        for frame, kind, start in zip(frames, kinds, starts, strict=True):
             X_WE = frame.CalcPoseInWorld(context)
             V_WE = frame.CalcSpatialVelocityInWorld(context)
-            y[k, column : column + 3] = X_WE.translation()
-            y_dot[k, column : column + 3] = V_WE.translational()
-            if pose:
-                R_WE = X_WE.rotation().matrix()
-                y[k, column + 3 : column + 6] = rotation_vector(R_WE)
-                y_dot[k, column + 3 : column + 6] = V_WE.rotational()
-                R_d = desired[k, start + 9 : start + 18].reshape(3, 3)
-                e_rotation[(k, column + 3)] = rotation_error(R_WE, R_d)
-            column += 6 if pose else 3
+            if kind != "orientation":
+                y[k, column : column + 3] = X_WE.translation()
+                y_dot[k, column : column + 3] = V_WE.translational()
+                column += 3
+            if kind != "position":  # the orientation rows, R_d at the start of their block
+                R_WE, r_d = X_WE.rotation().matrix(), start + (9 if kind == "pose" else 0)
+                y[k, column : column + 3] = rotation_vector(R_WE)
+                y_dot[k, column : column + 3] = V_WE.rotational()
+                R_d = desired[k, r_d : r_d + 9].reshape(3, 3)
+                e_rotation[(k, column)] = rotation_error(R_WE, R_d)
+                column += 3
         R_WB[k] = plant.EvalBodyPoseInWorld(context, base).rotation().matrix()
         com[k], momentum[k] = com_and_momentum(plant, context)
         gjm_measures[k] = manipulability(gjm.calc(context)[0])

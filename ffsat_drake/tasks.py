@@ -5,7 +5,9 @@ results, so that all three stack the outputs the same way.
 A ``position`` task has 3 outputs, y = p_WE (world). A ``pose`` task has 6: the position, then
 the orientation, whose error is the rotation vector e_R = θ k of R_WE · R_WEdᵀ (world frame, θ in
 [0, π]) and whose rate is the angular velocity ω_WE (world); near e_R = 0, ė_R = ω_WE − ω_WEd.
-Several tasks stack in the order given: y = [y_1; y_2; ...], m outputs in all.
+An ``orientation`` task has 3, the orientation rows alone (the base's attitude held,
+``Scenario.base_task``). Several tasks stack in the order given: y = [y_1; y_2; ...], m outputs
+in all.
 """
 
 from __future__ import annotations
@@ -20,16 +22,26 @@ from pydrake.systems.framework import Context
 from ffsat_drake.decoupling_law import rotation_error_into
 from ffsat_drake.plant import END_EFFECTOR_FRAME
 
-TASK_KINDS = ("position", "pose")
-#: Size of one task's block of the desired trajectory: (p_d, ṗ_d, p̈_d), and for a pose task
-#: also (R_WEd row by row, ω_d, α_d), all in world.
-DESIRED_SIZES = {"position": 9, "pose": 24}
-_AXES = {"position": ("x", "y", "z"), "pose": ("x", "y", "z", "rx", "ry", "rz")}
+TASK_KINDS = ("position", "pose", "orientation")
+#: The kinds an end effector may have (``config.EndEffector.task``); the base's is orientation.
+END_EFFECTOR_KINDS = ("position", "pose")
+#: Size of one task's block of the desired trajectory: (p_d, ṗ_d, p̈_d), for a pose task
+#: followed by (R_WEd row by row, ω_d, α_d), for an orientation task that alone, all in world.
+DESIRED_SIZES = {"position": 9, "pose": 24, "orientation": 15}
+_AXES = {
+    "position": ("x", "y", "z"),
+    "pose": ("x", "y", "z", "rx", "ry", "rz"),
+    "orientation": ("rx", "ry", "rz"),
+}
+_SIZES = {kind: len(axes) for kind, axes in _AXES.items()}
+#: Where a task's orientation block (R_d, ω_d, α_d) starts within its desired block.
+_ORIENTATION_START = {"pose": 9, "orientation": 0}
 
 
 @dataclass(frozen=True)
 class Task:
-    """Track frame ``frame``'s position (``kind = "position"``) or pose (``"pose"``)."""
+    """Track frame ``frame``'s position (``kind = "position"``), pose (``"pose"``) or
+    orientation (``"orientation"``)."""
 
     frame: str
     kind: str = "position"
@@ -76,16 +88,19 @@ def desired_starts(tasks: Sequence[Task]) -> list[int]:
 _P_EoE = np.zeros(3)
 
 
-def jacobian_rows_into(plant, context: Context, frame: Frame, pose: bool, out: np.ndarray) -> None:
+def jacobian_rows_into(plant, context: Context, frame: Frame, kind: str, out: np.ndarray) -> None:
     """Writes one task's rows of the stacked Jacobian (ẏ = J v, Drake's generalized
     velocities, world frame) into ``out``: 3 rows (∂ṗ_WE/∂v) for a position task, 6 for a pose
-    task (then ∂ω_WE/∂v). The one definition of a task's Jacobian: the controllers and the
-    Generalized Jacobian (``gjm``) both use it."""
+    task (then ∂ω_WE/∂v), 3 (∂ω_WE/∂v) for an orientation task. The one definition of a task's
+    Jacobian: the controllers and the Generalized Jacobian (``gjm``) both use it."""
     W, kV = plant.world_frame(), JacobianWrtVariable.kV
-    if not pose:
+    if kind == "position":
         out[:] = plant.CalcJacobianTranslationalVelocity(context, kV, frame, _P_EoE, W, W)
         return
     J_s = plant.CalcJacobianSpatialVelocity(context, kV, frame, _P_EoE, W, W)
+    if kind == "orientation":
+        out[:] = J_s[:3]
+        return
     out[:3] = J_s[3:]
     out[3:] = J_s[:3]
 
@@ -118,14 +133,16 @@ class StackedTasks:
         # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
         self._layout, gather, zero_rows, row = [], np.zeros((3, m), dtype=int), [], 0
         for task, start in zip(tasks, desired_starts(tasks), strict=True):
-            pose = task.kind == "pose"
-            self._layout.append((row, start, plant.GetFrameByName(task.frame), pose))
+            self._layout.append((row, start, plant.GetFrameByName(task.frame), task.kind))
+            rotation = row + 3 if task.kind == "pose" else row  # the orientation rows
             for part in range(3):  # y_d, ẏ_d, ÿ_d
-                gather[part, row : row + 3] = start + 3 * part + np.arange(3)
-                if pose:  # (0, ω_d, α_d)
-                    gather[part, row + 3 : row + 6] = start + 15 + 3 * part + np.arange(3)
-            if pose:
-                zero_rows += range(row + 3, row + 6)
+                if task.kind != "orientation":
+                    gather[part, row : row + 3] = start + 3 * part + np.arange(3)
+                if task.kind != "position":  # (0, ω_d, α_d), after R_d
+                    r_d = start + _ORIENTATION_START[task.kind]
+                    gather[part, rotation : rotation + 3] = r_d + 6 + 3 * part + np.arange(3)
+            if task.kind != "position":
+                zero_rows += range(rotation, rotation + 3)
             row += task.size
         self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
 
@@ -143,9 +160,9 @@ class StackedTasks:
         plant, W, p, kV = self._plant, self._W, self._p_EoE, JacobianWrtVariable.kV
         np.take(desired, self._gather, out=stacked_desired)
         stacked_desired[self._zero_rows] = 0.0
-        for row, start, frame, pose in self._layout:
-            jacobian_rows_into(plant, context, frame, pose, J[row : row + (6 if pose else 3)])
-            if not pose:
+        for row, start, frame, kind in self._layout:
+            jacobian_rows_into(plant, context, frame, kind, J[row : row + _SIZES[kind]])
+            if kind == "position":
                 y[row : row + 3] = plant.CalcPointsPositions(context, frame, p, W)[:, 0]
                 if Jdot_v is not None:
                     Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
@@ -153,11 +170,14 @@ class StackedTasks:
                     )[:, 0]
                 continue
             X_WE = plant.CalcRelativeTransform(context, W, frame)
-            y[row : row + 3] = X_WE.translation()
+            rotation, r_d = (row + 3, start + 9) if kind == "pose" else (row, start)
+            if kind == "pose":
+                y[row : row + 3] = X_WE.translation()
             rotation_error_into(
-                X_WE.rotation().matrix(), desired[start + 9 : start + 18], y[row + 3 : row + 6]
+                X_WE.rotation().matrix(), desired[r_d : r_d + 9], y[rotation : rotation + 3]
             )
             if Jdot_v is not None:
                 A = plant.CalcBiasSpatialAcceleration(context, kV, frame, _P_EoE, W, W)
-                Jdot_v[row : row + 3] = A.translational()
-                Jdot_v[row + 3 : row + 6] = A.rotational()
+                if kind == "pose":
+                    Jdot_v[row : row + 3] = A.translational()
+                Jdot_v[rotation : rotation + 3] = A.rotational()

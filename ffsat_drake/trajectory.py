@@ -160,7 +160,8 @@ class OrientationTrajectorySource(Diagram):
 
 class DesiredTrajectorySource(Diagram):
     """Every task's desired trajectory, stacked in task order (``tasks.DESIRED_SIZES``): a
-    position task's circle (9 values), a pose task's circle and orientation (24).
+    position task's circle (9 values), a pose task's circle and orientation (24), an
+    orientation task's orientation alone (15: its circle is None).
 
     .. pydrake_system::
 
@@ -169,7 +170,8 @@ class DesiredTrajectorySource(Diagram):
         - desired_trajectory
     """
 
-    def __init__(self, *, tasks: Sequence[Task], circles: Sequence[CircleTrajectorySource],
+    def __init__(self, *, tasks: Sequence[Task],
+                 circles: Sequence[CircleTrajectorySource | None],
                  orientations: Sequence[OrientationTrajectorySource | None]):  # fmt: skip
         super().__init__()
         self._tasks = tuple(tasks)
@@ -178,7 +180,8 @@ class DesiredTrajectorySource(Diagram):
         builder = DiagramBuilder()
         sources = []
         for i, (circle, orientation) in enumerate(zip(circles, orientations, strict=True)):
-            sources.append(builder.AddNamedSystem(f"circle_{i}", circle).get_output_port())
+            if circle is not None:
+                sources.append(builder.AddNamedSystem(f"circle_{i}", circle).get_output_port())
             if orientation is not None:
                 system = builder.AddNamedSystem(f"orientation_{i}", orientation)
                 sources.append(system.get_output_port())
@@ -189,14 +192,15 @@ class DesiredTrajectorySource(Diagram):
         builder.BuildInto(self)
 
     @property
-    def circles(self) -> tuple[CircleTrajectorySource, ...]:
+    def circles(self) -> tuple[CircleTrajectorySource | None, ...]:
         return self._circles
 
     def evaluate(self, t: np.ndarray) -> np.ndarray:
         """The output at the times ``t``: (len(t), size)."""
         parts = []
         for circle, orientation in zip(self._circles, self._orientations, strict=True):
-            parts.append(circle.evaluate(np.atleast_1d(t)))
+            if circle is not None:
+                parts.append(circle.evaluate(np.atleast_1d(t)))
             if orientation is not None:
                 parts.append(orientation.evaluate(np.atleast_1d(t)))
         return np.hstack(parts)
@@ -206,9 +210,10 @@ class DesiredTrajectorySource(Diagram):
         the rotation vector of R_WEd and ω_d."""
         y_d, yd_dot = [], []
         for circle, orientation in zip(self._circles, self._orientations, strict=True):
-            c = circle.evaluate(np.atleast_1d(t))
-            y_d.append(c[:, :3])
-            yd_dot.append(c[:, 3:6])
+            if circle is not None:
+                c = circle.evaluate(np.atleast_1d(t))
+                y_d.append(c[:, :3])
+                yd_dot.append(c[:, 3:6])
             if orientation is not None:
                 o = orientation.evaluate(np.atleast_1d(t))
                 y_d.append(np.array([rotation_vector(R.reshape(3, 3)) for R in o[:, :9]]))

@@ -98,6 +98,13 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
                   where=where)  # fmt: skip
         if meta.get("nonzero") and not any(value):
             _fail("must not be the zero vector", key=key, value=value, where=where)
+    elif f.type == list[list[float]]:
+        ok = isinstance(value, list) and all(
+            isinstance(v, list) and len(v) == 3 and all(map(is_finite, v)) for v in value
+        )
+        if not ok or (meta.get("unit_vectors") and value and not _unit_rows(value)):
+            _fail("must be a list of unit 3-vectors (norm 1 within 1e-6)", key=key, value=value,
+                  where=where)  # fmt: skip
     elif f.type == dict[str, float]:
         if not (isinstance(value, dict) and all(isinstance(k, str) for k in value)):
             _fail("must be a mapping of joint names to numbers", key=key, value=value,
@@ -128,6 +135,10 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
             names = " or ".join(f"!{t.__name__}" for t in alternatives)
             _fail(f"must be {names}", key=key, value=value, where=where)
         _check_dataclass(value, prefix=f"{key}.", where=where, m=m)
+
+
+def _unit_rows(rows: list) -> bool:
+    return bool(np.all(np.abs(np.linalg.norm(np.asarray(rows, dtype=float), axis=1) - 1) <= 1e-6))
 
 
 def _check_dataclass(obj, *, prefix: str, where: dict, m: int = 3) -> None:
@@ -188,7 +199,7 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     where["entry"] = entry if entry is not None else f"scenario_{scenario.id}"
     robot_field = next(f for f in dataclasses.fields(Scenario) if f.name == "robot")
     _check_field(robot_field, scenario.robot, key="robot", where=where)
-    m = num_outputs(scenario.robot.tasks())
+    m = num_outputs(scenario.tasks())
     _check_dataclass(scenario, prefix="", where=where, m=m)
     # The checks that relate several fields.
     inertia = scenario.payload.inertia
@@ -210,4 +221,28 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
         )
     if isinstance(controller, IoDecoupling):
         _check_sampled_loop(scenario, where)
+    _check_base_task(scenario, where)
     return scenario
+
+
+#: Why each baseline law cannot take a base task (``Scenario.base_task``).
+_NO_BASE_TASK = {
+    "GjmRmrc": "its joint servo integrates J*⁺ ẏ_d, which the held attitude's rows would make "
+    "the wheels' rates, untested",
+    "GjmTranspose": "its torque J*ᵀ K e mixes metres and radians in one gain",
+    "JointPd": "it resolves a joint path from the end effectors' circles only",
+}
+
+
+def _check_base_task(scenario: Scenario, where: dict) -> None:
+    """``base_task`` "pose" needs thrusters (not yet wired into scenarios); any base task needs
+    the paper's law (the baselines refuse it, :data:`_NO_BASE_TASK`)."""
+    task = scenario.base_task
+    if task == "pose":
+        _fail("is not available yet: holding the base's position needs thrusters, which "
+              "scenarios do not wire yet; use 'attitude' or 'none'", key="base_task",
+              value=task, where=where)  # fmt: skip
+    law = type(scenario.controller).__name__
+    if task != "none" and law in _NO_BASE_TASK:
+        _fail(f"needs controller !IoDecoupling; !{law} cannot take it ({_NO_BASE_TASK[law]})",
+              key="base_task", value=task, where=where)  # fmt: skip

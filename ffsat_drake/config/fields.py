@@ -44,6 +44,10 @@ def _normalise(obj) -> None:
                 continue
             if all(is_real(x) for x in items):
                 setattr(obj, f.name, [float(x) for x in items])
+        elif f.type == list[list[float]] and isinstance(value, list | tuple):
+            rows = [list(row) if isinstance(row, list | tuple) else row for row in value]
+            if all(isinstance(row, list) and all(map(is_real, row)) for row in rows):
+                setattr(obj, f.name, [[float(x) for x in row] for row in rows])
         elif f.type == dict[str, float] and isinstance(value, dict):
             setattr(obj, f.name, {k: float(v) if is_real(v) else v for k, v in value.items()})
         elif f.type is np.ndarray:

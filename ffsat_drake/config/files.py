@@ -46,6 +46,7 @@ ROBOTS = {
     "paper": None,
     "dual_arm": "dual_arm_scenarios.yaml",
     "redundant_7dof": "redundant_7dof_scenarios.yaml",
+    "paper_wheels": "paper_wheels_scenarios.yaml",
 }
 _KEY_PATTERN = re.compile(r"^scenario_([0-9]+)$")
 

@@ -22,11 +22,12 @@ from ffsat_drake.config.controllers import (
     IoDecoupling,
 )
 from ffsat_drake.config.fields import _Normalised, _number, plain_data
+from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
 from ffsat_drake.sensors import VELOCITY_SOURCES
-from ffsat_drake.tasks import TASK_KINDS, Task
+from ffsat_drake.tasks import END_EFFECTOR_KINDS, Task
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types, which
 # must be real types, not strings.
@@ -259,7 +260,7 @@ class EndEffector(_Normalised):
     """
 
     frame: str = END_EFFECTOR_FRAME
-    task: str = field(default="position", metadata={"choices": TASK_KINDS})
+    task: str = field(default="position", metadata={"choices": END_EFFECTOR_KINDS})
     trajectory: CircleTrajectory = field(default_factory=CircleTrajectory)
     orientation: OrientationTrajectory = field(default_factory=OrientationTrajectory)
 
@@ -355,6 +356,8 @@ class Scenario(_Normalised):
         payload: a captured object held at an end effector (:class:`Payload`; mass 0: none).
         model_error: the controller's model's relative mass and inertia errors
             (:class:`ModelErrors`; zeros: exact, the paper's).
+        reaction_wheels: wheels in the base (:class:`ReactionWheels`; no axes: none).
+        base_task: "none" (the paper's), "attitude" (hold the base's start orientation), "pose".
         log_period: period of the logged samples [s] (10 ms).
         steady_fraction: the steady window is t >= steady_fraction * duration.
         simulator_config: Drake's ``SimulatorConfig`` (integrator, accuracy, max step size [s],
@@ -375,9 +378,18 @@ class Scenario(_Normalised):
     base_sensor: BaseSensing = field(default_factory=TrueBaseState, metadata={"neutral": {}})
     payload: Payload = field(default_factory=Payload, metadata={"neutral": "default"})
     model_error: ModelErrors = field(default_factory=ModelErrors, metadata={"neutral": "default"})
+    reaction_wheels: ReactionWheels = field(
+        default_factory=ReactionWheels, metadata={"neutral": "default"}
+    )
+    base_task: str = field(default="none", metadata={"choices": BASE_TASKS, "neutral": "none"})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
+
+    def tasks(self) -> tuple[Task, ...]:
+        """What the controller tracks: the end effectors' tasks, then the base's (if any)."""
+        base = (Task(self.robot.base_body, "orientation"),) if self.base_task == "attitude" else ()
+        return self.robot.tasks() + base
 
     # Equal iff the plain data is equal (ndarray and SimulatorConfig have no usable ==).
     def __eq__(self, other):
