@@ -204,3 +204,25 @@ def test_a_wheel_torque_limit_below_the_need_saturates_and_is_never_exceeded():
     assert np.abs(r["u"][:, 3:]).max() <= limit
     assert r["wheel_at_limit"][0].any()
     assert np.abs(r["e"][:, 3:]).max() > 1e-3
+
+
+# --- the shipped robot ---------------------------------------------------------------------
+
+
+def test_the_shipped_wheeled_robot_holds_its_base():
+    """``--robot paper_wheels``: the paper's nine, their noise and seeds, on the satellite with
+    three orthogonal wheels and base_task attitude. Scenario 0 for 1 s: the base turns by less
+    than 1e-6 rad where the free-floating one turns by degrees, and no wheel limit is met."""
+    from ffsat_drake.config import load_scenarios
+
+    paper, wheeled = load_scenarios(), load_scenarios(robot="paper_wheels")
+    assert sorted(wheeled) == sorted(paper) == list(range(9))
+    for i, scenario in wheeled.items():
+        assert scenario.noise == paper[i].noise and scenario.seed == paper[i].seed
+        assert scenario.reaction_wheels.axes == AXES and scenario.base_task == "attitude"
+    r = simulate(dataclasses.replace(wheeled[0], duration=1.0))
+    free = simulate(dataclasses.replace(paper[0], duration=1.0))
+    turned = np.abs(r["euler_xyz"] - r["euler_xyz"][0]).max()
+    assert turned < 1e-6 < 1e-2 < np.abs(free["euler_xyz"] - free["euler_xyz"][0]).max()
+    assert not r["wheel_at_limit"].any()
+    assert np.abs(r["u"][:, 3:]).max() <= wheeled[0].reaction_wheels.max_torque
