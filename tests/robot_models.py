@@ -62,7 +62,7 @@ from ffsat_drake.config import (
 from ffsat_drake.plant import joint_names
 
 #: The shipped robots (``--robot NAME``), and with them the test-only model.
-SHIPPED = ["paper", "dual_arm", "redundant_7dof"]
+SHIPPED = ["paper", "dual_arm", "redundant_7dof", "paper_wheels"]
 ROBOTS = [*SHIPPED, "planar_4r"]
 
 _ROD = """  <link name="{name}">

@@ -32,8 +32,9 @@ def _task_velocity(plant, context, tasks) -> np.ndarray:
     out = []
     for task in tasks:
         V = plant.GetFrameByName(task.frame).CalcSpatialVelocityInWorld(context)
-        out.append(V.translational())
-        if task.kind == "pose":
+        if task.kind != "orientation":
+            out.append(V.translational())
+        if task.kind != "position":
             out.append(V.rotational())
     return np.concatenate(out)
 
@@ -56,7 +57,7 @@ def test_gjm_is_the_zero_momentum_velocity(name, planar_4r_file):
     scenario = robot_scenario(name, planar_4r_file)
     plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
-    tasks = scenario.robot.tasks()
+    tasks = scenario.tasks()
     gjm = GeneralizedJacobian(plant, tasks)
     rng = np.random.default_rng(15)
     for _ in range(50):
@@ -81,7 +82,7 @@ def test_rate_amplification_is_what_a_joint_rate_error_does_to_the_task_velocity
     scenario = robot_scenario(name, planar_4r_file)
     plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
-    tasks = scenario.robot.tasks()
+    tasks = scenario.tasks()
     gjm = GeneralizedJacobian(plant, tasks)
     B = plant.MakeActuationMatrix()
     rng = np.random.default_rng(17)
@@ -105,7 +106,7 @@ def test_momentum_term(name, planar_4r_file):
     scenario = robot_scenario(name, planar_4r_file)
     plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
-    tasks = scenario.robot.tasks()
+    tasks = scenario.tasks()
     gjm = GeneralizedJacobian(plant, tasks)
     rng = np.random.default_rng(16)
     B = plant.MakeActuationMatrix()
@@ -172,7 +173,7 @@ def test_gbar_is_gjm_times_inverse_generalized_inertia(name, planar_4r_file):
     controller = make_controller(scenario)
     plant = make_robot_plant(scenario)
     context = plant.CreateDefaultContext()
-    gjm = GeneralizedJacobian(plant, scenario.robot.tasks())
+    gjm = GeneralizedJacobian(plant, scenario.tasks())
     desired = np.zeros(controller.get_desired_trajectory_input_port().size())
     rng = np.random.default_rng(18)
     B = plant.MakeActuationMatrix()

@@ -54,13 +54,19 @@ def test_shipped_robots_run_table_1(planar_4r_file):
 
 @pytest.mark.parametrize(
     ("name", "n", "m"),
-    [("paper", 3, 3), ("dual_arm", 6, 6), ("redundant_7dof", 7, 6), ("planar_4r", 4, 3)],
+    [
+        ("paper", 3, 3),
+        ("dual_arm", 6, 6),
+        ("redundant_7dof", 7, 6),
+        ("planar_4r", 4, 3),
+        ("paper_wheels", 6, 6),  # 3 joints and 3 wheels; the end effector and the base
+    ],
 )
 def test_sizes(name, n, m, planar_4r_file):
     s = robot_scenario(name, planar_4r_file)
     plant = make_robot_plant(s)
     assert plant.num_actuators() == n and len(joint_names(plant)) == n
-    assert num_outputs(s.robot.tasks()) == m
+    assert num_outputs(s.tasks()) == m
 
 
 # ---------------------------------------------------------------------------------------------
@@ -72,8 +78,9 @@ def _task_accelerations(plant, context, tasks) -> np.ndarray:
     out = []
     for task in tasks:
         A = plant.GetFrameByName(task.frame).CalcSpatialAccelerationInWorld(context)
-        out.append(A.translational())
-        if task.kind == "pose":
+        if task.kind != "orientation":
+            out.append(A.translational())
+        if task.kind != "position":
             out.append(A.rotational())
     return np.concatenate(out)
 
@@ -84,7 +91,7 @@ def test_gbar_and_law_against_forward_dynamics(name, planar_4r_file):
     controller = make_controller(scenario)
     plant = make_robot_plant(scenario)  # the simulated model: not the controller's
     context = plant.CreateDefaultContext()
-    tasks = scenario.robot.tasks()
+    tasks = scenario.tasks()
     m, n = num_outputs(tasks), plant.num_actuators()
     desired = trajectory_source(scenario).evaluate(np.array([3.0]))[0]
     rng = np.random.default_rng(14)
@@ -106,12 +113,7 @@ def test_gbar_and_law_against_forward_dynamics(name, planar_4r_file):
         scale = np.abs(G_fd).max()
         np.testing.assert_allclose(law["G"], G_fd, rtol=0, atol=1e-10 * scale)
         # The law's torque gives ÿ = ÿ_d - Kd ė - Kp e (eqs. 38-39).
-        ydd_d = np.concatenate(
-            [
-                desired[s + 6 : s + 9] if k == "p" else desired[s + 21 : s + 24]
-                for s, k in _rows(tasks)
-            ]
-        )
+        ydd_d = np.concatenate([desired[i : i + 3] for i in _rows(tasks)])
         v_cmd = ydd_d - Kd @ law["e_dot"] - Kp @ law["e"]
         ydd = accel(law["u"])
         np.testing.assert_allclose(ydd, v_cmd, rtol=0, atol=1e-9 * max(1.0, np.abs(v_cmd).max()))
@@ -122,13 +124,15 @@ def test_gbar_and_law_against_forward_dynamics(name, planar_4r_file):
 
 
 def _rows(tasks):
-    """(block start, "p" for position rows / "r" for orientation rows) per 3 outputs."""
+    """Where each 3 outputs' ÿ_d is in the desired vector: p̈_d after (p_d, ṗ_d); α_d after
+    (R_d, ω_d) in an orientation block (a pose task's after its position's 9)."""
     rows, start = [], 0
     for task in tasks:
-        rows.append((start, "p"))
-        if task.kind == "pose":
-            rows.append((start, "r"))
-        start += 9 if task.kind == "position" else 24
+        if task.kind != "orientation":
+            rows.append(start + 6)
+        if task.kind != "position":
+            rows.append(start + (9 if task.kind == "pose" else 0) + 12)
+        start += {"position": 9, "pose": 24, "orientation": 15}[task.kind]
     return rows
 
 
