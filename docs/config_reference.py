@@ -32,7 +32,8 @@ _SIMULATOR_FIELDS = {
     "publish_every_time_step": "whether every step publishes (Drake's option)",
 }
 #: Metadata keys this page renders; any other key is shown as it is, so none goes unseen.
-_KNOWN = {"bound", "unit", "choices", "length", "nonzero", "min_length", "gain", "file", "neutral"}
+_KNOWN = {"bound", "unit", "choices", "length", "nonzero", "min_length", "gain", "file", "neutral",
+          "unit_vectors"}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -137,6 +138,8 @@ def allowed(f: dataclasses.Field) -> str:
             parts.append("not the zero vector")
     elif f.type == dict[str, float]:
         parts.append("a mapping of joint names to finite numbers")
+    elif f.type == list[list[float]]:
+        parts.append("a list of unit 3-vectors (norm 1 within 1e-6)")
     elif typing.get_origin(f.type) is list:
         parts.append(f"a list of at least {meta.get('min_length', 0)}")
     elif meta.get("gain"):

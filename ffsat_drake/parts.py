@@ -13,7 +13,7 @@ extend, with the systems' names::
       ▲            (the joint sensor)                                                  │
       │                                                  trajectory ─► controller ◄────┘
       │                                                                    │ u_cmd (also read
-      └─ plant.actuation ◄─ [torque_limit] ◄─ torque_noise ◄───────────────┘ by a Kalman filter)
+      └─ plant ◄─ [wheel_limits] ◄─ [torque_limit] ◄─ torque_noise ◄───────┘ by a Kalman filter)
 
 ``[...]``: only when the scenario asks for it. Order matters: Drake seeds the random sources in
 the order they were added (``noise.seed_context``), so the joint sensor's noise, the torque noise
