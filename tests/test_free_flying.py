@@ -14,8 +14,11 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.config import (
     ConfigError,
+    Encoder,
     IoDecoupling,
     JointPd,
+    Kalman,
+    LowPass,
     ReactionWheels,
     Scenario,
     neutral_fields,
@@ -25,7 +28,7 @@ from ffsat_drake.config import (
 )
 from ffsat_drake.parts import PARTS, ScenarioDiagram, add_robot
 from ffsat_drake.plant import base_body_of
-from ffsat_drake.simulation import simulate
+from ffsat_drake.simulation import check_scenario, simulate
 
 KP, KD = 10.0, 50.0  # the paper's gains (IoDecoupling's defaults)
 AXES = np.eye(3).tolist()
@@ -80,8 +83,6 @@ def test_bad_wheel_and_base_task_settings_are_refused_in_one_line(changes, messa
 
 def test_base_attitude_without_wheels_is_refused_before_simulating():
     """m = 6 outputs against the arm's 3 joints: the under-actuated rule's message."""
-    from ffsat_drake.simulation import check_scenario
-
     with pytest.raises(ValueError, match="needs 6 outputs, the robot has 3 actuated"):
         check_scenario(validate(Scenario(base_task="attitude")))
 
@@ -204,6 +205,22 @@ def test_a_wheel_torque_limit_below_the_need_saturates_and_is_never_exceeded():
     assert np.abs(r["u"][:, 3:]).max() <= limit
     assert r["wheel_at_limit"][0].any()
     assert np.abs(r["e"][:, 3:]).max() > 1e-3
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{"compensation": Kalman()}, {"compensation": LowPass()}, {"joint_sensor": Encoder()}],
+    ids=["kalman", "lowpass", "encoders"],
+)
+def test_the_estimators_and_encoders_take_the_wheels_as_joints(changes):
+    """The Kalman filter, the low-pass and the encoders on a wheeled plant (the wheels are
+    joints to them): the loop still holds the base, sampled and noiseless, within 1e-4 rad over
+    0.5 s (the free-floating base turns by 0.075 rad in that time)."""
+    scenario = Scenario(duration=0.5, reaction_wheels=STRONG, base_task="attitude", **changes)
+    check_scenario(validate(scenario))
+    r = simulate(scenario)
+    assert r["u"].shape[1] == 6
+    assert np.abs(r["e"][:, 3:]).max() < 1e-4
 
 
 # --- the shipped robot ---------------------------------------------------------------------
