@@ -75,6 +75,7 @@ nav:
       - Laws, Generalized Jacobian, workspace: guide/laws.md
       - Disturbances and sensors: guide/disturbances.md
       - Compensation: guide/compensation.md
+      - Free flying: guide/free-flying.md
       - The model and the paper's open choices: guide/model.md
       - Notebooks and the 3D view: guide/notebooks.md
   - Notebooks:
