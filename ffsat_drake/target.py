@@ -34,7 +34,7 @@ from scipy.integrate import solve_ivp
 
 from ffsat_drake.noise import RandomNoise
 from ffsat_drake.plant import PACKAGE_NAME, check_plant, models_dir
-from ffsat_drake.util import is_finite
+from ffsat_drake.util import check_number, is_finite
 
 TARGET_MODEL_FILE_NAME = "target_box.sdf"
 TARGET_BODY = "target"
@@ -327,8 +327,7 @@ def make_target_sensor(
         "velocity_noise": velocity_noise,
     }
     for key, value in levels.items():
-        if not (is_finite(value) and value >= 0):
-            raise ValueError(f"{key} = {value!r}; expected a finite standard deviation >= 0")
+        check_number(key, value, minimum=0.0, inclusive=True)
     sigmas = (
         [attitude_noise / 2] * 4
         + [position_noise] * 3
