@@ -154,7 +154,7 @@ def test_off_leaves_the_run_key(paper):
     data = scenario_to_dict(s)
     for name in ("description", "measurement_delay", "torque_limit", "joint_sensor"):
         data.pop(name)
-    for name in ("base_sensor", "payload", "model_error"):
+    for name in ("base_sensor", "payload", "model_error", "reaction_wheels", "base_task"):
         data.pop(name)
     data["controller"].pop("ki")
     data["robot"]["model_file"] = f"sha256:{model_digest(None)}"  # its bytes (test_model_files)
