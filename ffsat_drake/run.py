@@ -364,6 +364,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed as one line
         return int(e.code or 0)
+    try:  # the files first: bad input is refused before the simulation's modules load
+        scenarios = _configure(args)
+    except (ConfigError, cli.UsageError) as e:
+        return cli.error_line(PROG, e)
     from ffsat_drake.animation import (
         AnimationPathError,
         check_html_path,
@@ -375,7 +379,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ffsat_drake.trajectory import UnreachableTrajectoryError
 
     try:
-        scenarios = _configure(args)
         for scenario in scenarios:
             check_scenario(scenario)
         if args.animation is None:

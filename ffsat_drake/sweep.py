@@ -169,11 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed as one line
         return int(e.code or 0)
-    from ffsat_drake.plant import ModelError
-    from ffsat_drake.simulation import check_scenario
-    from ffsat_drake.trajectory import UnreachableTrajectoryError
-
-    try:
+    try:  # the files first: bad input is refused before the simulation's modules load
         cli.check_jobs(args.jobs)
         cli.check_max_wall_time(args.max_wall_time)
         if not 0 < args.dask_timeout < math.inf:
@@ -182,6 +178,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         campaign = _campaign_from_args(args)
         runs = plan(campaign)
+    except (ConfigError, cli.UsageError) as e:
+        return cli.error_line(PROG, e)
+    from ffsat_drake.plant import ModelError
+    from ffsat_drake.simulation import check_scenario
+    from ffsat_drake.trajectory import UnreachableTrajectoryError
+
+    try:
         checked = set()
         for run in runs:  # once per scenario and vary point (a varied path may move the model)
             if (run.scenario.id, run.varied) not in checked:

@@ -101,12 +101,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # --help, or a usage error already printed as one line
         return int(e.code or 0)
+    try:  # the file first: bad input is refused before the simulation's modules load
+        scenarios = load_scenarios(args.config, robot=args.robot)
+        (scenario,) = select(scenarios, [args.scenario])
+    except ConfigError as e:
+        return cli.error_line(PROG, e)
     from ffsat_drake.builders import make_robot_plant
     from ffsat_drake.plant import ModelError
 
     try:
-        scenarios = load_scenarios(args.config, robot=args.robot)
-        (scenario,) = select(scenarios, [args.scenario])
         _check_samples(args.samples, make_robot_plant(scenario).num_actuators())
         cli.check_out(args.out)
     except (ConfigError, cli.UsageError, ModelError) as e:

@@ -726,6 +726,21 @@ def test_a_campaign_value_of_the_wrong_kind_is_one_line(tmp_path):
             load_campaign(_write(tmp_path, text))
 
 
+#: Runs ``python -m MODULE ARGS`` and writes the process's peak RSS (VmHWM, KiB) and whether
+#: the simulation's modules were loaded.
+_WRAPPER = """
+import re, runpy, sys
+sys.argv = [{module!r}, *{args!r}]
+try:
+    runpy.run_module({module!r}, run_name="__main__", alter_sys=True)
+finally:
+    status = open("/proc/self/status").read()
+    with open({report!r}, "w") as f:
+        hwm = re.search(r"VmHWM:\\s+(\\d+)", status)[1]
+        f.write(f"{{hwm}} {{'ffsat_drake.simulation' in sys.modules}}")
+"""
+
+
 @pytest.mark.parametrize(
     "argv, expected",
     [
@@ -735,13 +750,21 @@ def test_a_campaign_value_of_the_wrong_kind_is_one_line(tmp_path):
     ids=["run /dev/zero", "sweep alias bomb"],
 )
 def test_the_commands_refuse_in_one_line(tmp_path, argv, expected):
+    """As a user runs them, in a process of their own: one line, exit 2, nothing written, and
+    under the issue's 200 MB peak (the process's own high-water mark, VmHWM: ``ru_maxrss`` would
+    carry over the forking parent's, a test worker's); the simulation's modules are never
+    loaded. A wrapper runs the command as ``python -m`` does and reports both."""
     bomb = _write(tmp_path, BOMB_ANCHORS + "\nseeds: 1\nvary: {noise.delta_q: *a9}\n")
     argv = [str(bomb) if a == "BOMB" else a for a in argv] + ["--out", str(tmp_path / "out")]
-    done = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=300,
-                          cwd=ROOT)  # fmt: skip
+    report = tmp_path / "report.txt"
+    wrapper = _WRAPPER.format(module=argv[1], args=argv[2:], report=str(report))
+    done = subprocess.run([sys.executable, "-c", wrapper], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT)  # fmt: skip
     assert done.returncode == 2 and done.stdout == "", done.stderr
     assert done.stderr.count("\n") == 1 and expected in done.stderr, done.stderr
     assert not (tmp_path / "out").exists()
+    peak_kib, simulation_loaded = report.read_text().split()
+    assert int(peak_kib) < 200 * 1024 and simulation_loaded == "False"
 
 
 def test_a_400_digit_number_set_in_python_is_refused_naming_its_key():
