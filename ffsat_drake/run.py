@@ -31,7 +31,6 @@ from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign, run_column
 from ffsat_drake.config import (
     LAWS,
     ConfigError,
-    IoDecoupling,
     Scenario,
     law_name,
     load_scenarios,
@@ -350,7 +349,7 @@ def _configure(args: argparse.Namespace) -> list[Scenario]:
         for s in chosen
     ]
     for s in changed:
-        if args.controller is not None and not isinstance(s.controller, IoDecoupling):
+        if args.controller is not None and not s.controller.has_modes:
             raise cli.UsageError(
                 f"--controller {args.controller}: only the io_decoupling law has modes; "
                 f"{law_name(s.controller)} always runs sampled at its period"

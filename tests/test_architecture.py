@@ -176,3 +176,43 @@ def test_no_module_is_much_over_500_lines(path):
 def test_no_docstring_cites_a_file_outside_the_repository():
     for path in PACKAGE.rglob("*.py"):
         assert "DESIGN.md" not in path.read_text(encoding="utf-8"), path
+
+
+#: The modules that own the scenario parts' alternatives: the systems each is built into
+#: (``builders``) and the part that wires them (``parts``).
+ALTERNATIVES_OWNERS = {"ffsat_drake.builders", "ffsat_drake.parts"}
+
+
+def _alternative_names() -> set[str]:
+    """The class names of every alternative of a Scenario field (the Unions' members)."""
+    import dataclasses
+    import typing
+
+    from ffsat_drake.config import Scenario
+
+    return {
+        kind.__name__
+        for f in dataclasses.fields(Scenario)
+        for kind in typing.get_args(f.type)
+        if isinstance(kind, type) and typing.get_origin(f.type) is typing.Union
+    }
+
+
+def test_only_the_parts_switch_on_a_configuration_alternative():
+    """Behaviour that depends on which alternative a scenario holds lives with it: the
+    dataclass declares it (``IoDecoupling.takes_paper_gains``, ``check``, ``LowPass.loop_cutoff``,
+    ...) or the part that builds it switches (``builders``, ``parts``). Nowhere else does an
+    ``isinstance`` name an alternative."""
+    names = _alternative_names()
+    assert {"IoDecoupling", "JointPd", "LowPass", "Kalman", "Encoder", "BaseNoise"} <= names
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        module = module_name(path, PACKAGE)
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Call) and getattr(node.func, "id", "") == "isinstance"):
+                continue
+            kinds = node.args[1]
+            used = {n.id for n in ast.walk(kinds) if isinstance(n, ast.Name)} & names
+            if used and module not in ALTERNATIVES_OWNERS:
+                found.append(f"{module}:{node.lineno} {sorted(used)}")
+    assert found == []

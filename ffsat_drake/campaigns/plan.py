@@ -35,7 +35,6 @@ from ffsat_drake.config import (
     LAWS,
     ROBOTS,
     ConfigError,
-    IoDecoupling,
     Scenario,
     law_name,
     load_scenarios,
@@ -245,7 +244,7 @@ def run_key(scenario: Scenario) -> str:
 
 
 def _gain_label(controller, name: str) -> str:
-    if not isinstance(controller, IoDecoupling):
+    if not controller.takes_paper_gains:
         return "-"
     gain = np.asarray(getattr(controller, name), dtype=float)
     return repr(float(gain)) if gain.ndim == 0 else json.dumps(gain.tolist())
@@ -339,7 +338,7 @@ def _check_run_count(campaign: Campaign, bases: Sequence[Scenario]) -> None:
     grid *= len(campaign.scale_noise)
     points = 0
     for base in bases:
-        gains = isinstance(base.controller, IoDecoupling)
+        gains = base.controller.takes_paper_gains
         points += grid * math.prod(len(g) for g in (campaign.kp, campaign.kd) if g and gains)
     if campaign.seeds * points > MAX_RUNS:
         raise ConfigError(
@@ -383,7 +382,7 @@ def plan(campaign: Campaign) -> list[Run]:
     runs = []
     for k in range(campaign.seeds):
         for base, varied in points:
-            gains = isinstance(base.controller, IoDecoupling)  # the grids are the paper law's
+            gains = base.controller.takes_paper_gains  # the grids are the paper law's
             for scale in campaign.scale_noise:
                 for kp in (campaign.kp if gains else None) or [None]:
                     for kd in (campaign.kd if gains else None) or [None]:

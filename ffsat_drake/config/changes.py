@@ -4,9 +4,7 @@ compensation, the noise scale), as ``run``, ``sweep`` and the campaign plan appl
 
 import dataclasses
 
-import numpy as np
-
-from ffsat_drake.config.controllers import LAWS, IoDecoupling
+from ffsat_drake.config.controllers import LAWS
 from ffsat_drake.config.types import COMPENSATIONS, CircleTrajectory, Scenario
 
 
@@ -47,13 +45,8 @@ def with_changes(
             controller = law  # validate reports it
         elif not isinstance(controller, kind):
             controller = kind()
-    if isinstance(controller, IoDecoupling):
-        if mode is not None:
-            controller = dataclasses.replace(controller, mode=mode)
-        if kp is not None:
-            controller = dataclasses.replace(controller, kp=np.array(kp, dtype=float))
-        if kd is not None:
-            controller = dataclasses.replace(controller, kd=np.array(kd, dtype=float))
+    if hasattr(controller, "with_paper_overrides"):  # a law (an unknown name: validate says)
+        controller = controller.with_paper_overrides(mode=mode, kp=kp, kd=kd)
     changes["controller"] = controller
     if compensation is not None:
         kind = COMPENSATIONS.get(compensation)

@@ -13,9 +13,8 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
-from ffsat_drake.config.controllers import IoDecoupling, JointPd
-from ffsat_drake.config.types import LowPass, Scenario
-from ffsat_drake.loop_analysis import sampled_loop_is_stable
+from ffsat_drake.config.fields import shown
+from ffsat_drake.config.types import Scenario
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
 from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, is_finite, is_integer
@@ -32,11 +31,6 @@ class ConfigError(ValueError):
         self.entry = entry
         self.key = key
         self.value = value
-
-
-def shown(value):
-    """A value as the user wrote it (arrays as lists), for messages."""
-    return value.tolist() if isinstance(value, np.ndarray) else value
 
 
 #: bound -> (test, what is allowed).
@@ -208,33 +202,6 @@ def _check_simulator_config(config, *, key: str, where: dict) -> None:
               value=config.start_time, where=where)  # fmt: skip
 
 
-def _check_sampled_loop(scenario: Scenario, where: dict) -> None:
-    """The paper's loop must be stable with the scenario's low-pass (if any) and integral gain
-    (``loop_analysis.sampled_loop_is_stable``, at the controller's period: the hold the loop
-    runs at): the cut-off is checked first, then Ki."""
-    controller, compensation = scenario.controller, scenario.compensation
-    gains = {"kp": controller.kp, "kd": controller.kd, "period": controller.period}
-    cutoff = compensation.cutoff if isinstance(compensation, LowPass) else None
-    named = f"kp = {shown(controller.kp)}, kd = {shown(controller.kd)}"
-    if cutoff is not None and not sampled_loop_is_stable(cutoff=cutoff, **gains):
-        _fail(
-            f"makes the sampled loop with {named} unstable; raise it (the loop needs a cut-off "
-            "well above Kp/Kd, see loop_analysis.lowpass_loop_analysis)",
-            key="compensation.cutoff",
-            value=cutoff,
-            where=where,
-        )
-    if controller.ki > 0 and not sampled_loop_is_stable(cutoff=cutoff, ki=controller.ki, **gains):
-        _fail(
-            f"makes the sampled loop with {named}"
-            + (f" and the {cutoff:g} rad/s low-pass" if cutoff is not None else "")
-            + " unstable; lower it (continuous and unfiltered the loop needs Ki < Kp Kd)",
-            key="controller.ki",
-            value=controller.ki,
-            where=where,
-        )
-
-
 def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     """Checks every field of ``scenario`` (the loaders, the CLI overrides and the workers all use
     this one function); returns it unchanged, or raises ConfigError naming the file (if given),
@@ -260,16 +227,9 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
             value=inertia,
             where=where,
         )
-    controller = scenario.controller
-    if isinstance(controller, IoDecoupling) and controller.ki > 0 and controller.mode != "sampled":
-        _fail(
-            "must be 0 with mode 'continuous' (the integral term is sampled)",
-            key="controller.ki",
-            value=controller.ki,
-            where=where,
-        )
-    if isinstance(controller, IoDecoupling):
-        _check_sampled_loop(scenario, where)
+    scenario.controller.check(
+        scenario, lambda message, key, value: _fail(message, key=key, value=value, where=where)
+    )
     _check_base_task(scenario, where)
     return scenario
 
@@ -281,13 +241,13 @@ def _check_simulatable(scenario: Scenario, where: dict) -> None:
     follow (|ω| >= π / period: beyond the Nyquist rate the sampled path aliases, and the
     integrator chases it with ever shorter steps)."""
     duration, controller = scenario.duration, scenario.controller
+    ticks = controller.tick_periods()  # the law's own, its period first
     periods = {
-        "controller.period": controller.period,
+        "controller.period": ticks.pop("controller.period"),
         "noise.period": scenario.noise.period,
         "simulator_config.max_step_size": scenario.simulator_config.max_step_size,
+        **ticks,
     }
-    if isinstance(controller, JointPd):
-        periods["controller.path_step"] = controller.path_step
     for key, period in periods.items():
         if duration / period > MAX_TICKS:
             _fail(
@@ -331,24 +291,16 @@ def _check_simulatable(scenario: Scenario, where: dict) -> None:
                 )
 
 
-#: Why each baseline law cannot take a base task (``Scenario.base_task``).
-_NO_BASE_TASK = {
-    "GjmRmrc": "its joint servo integrates J*⁺ ẏ_d, which the held attitude's rows would make "
-    "the wheels' rates, untested",
-    "GjmTranspose": "its torque J*ᵀ K e mixes metres and radians in one gain",
-    "JointPd": "it resolves a joint path from the end effectors' circles only",
-}
-
-
 def _check_base_task(scenario: Scenario, where: dict) -> None:
     """``base_task`` "pose" needs thrusters (not yet wired into scenarios); any base task needs
-    the paper's law (the baselines refuse it, :data:`_NO_BASE_TASK`)."""
+    a law that takes it (each baseline says why it cannot: ``base_task_refusal``)."""
     task = scenario.base_task
     if task == "pose":
         _fail("is not available yet: holding the base's position needs thrusters, which "
               "scenarios do not wire yet; use 'attitude' or 'none'", key="base_task",
               value=task, where=where)  # fmt: skip
-    law = type(scenario.controller).__name__
-    if task != "none" and law in _NO_BASE_TASK:
-        _fail(f"needs controller !IoDecoupling; !{law} cannot take it ({_NO_BASE_TASK[law]})",
+    reason = scenario.controller.base_task_refusal
+    if task != "none" and reason:
+        law = type(scenario.controller).__name__
+        _fail(f"needs controller !IoDecoupling; !{law} cannot take it ({reason})",
               key="base_task", value=task, where=where)  # fmt: skip

@@ -2,17 +2,49 @@
 alternatives of ``Scenario.controller`` (chosen in YAML by their tags), and their command-line
 names (:data:`LAWS`)."""
 
+import dataclasses
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
-from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
+from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, shown
 from ffsat_drake.control import MODES, NULL_SPACE_MODES
+from ffsat_drake.loop_analysis import sampled_loop_is_stable
+
+#: ``fail(message, key, value)``: how a law's own check reports (``config.checks`` gives it).
+Fail = Callable[[str, str, object], None]
+
+
+class _Law(_Normalised):
+    """What the rest of the configuration asks of a control law, answered by the law itself,
+    so that no module switches on its type: whether the paper law's command-line gains and
+    modes apply, why it cannot take a base task, its sampled periods and its own checks."""
+
+    #: The paper law's ``--kp``/``--kd`` grids and gain labels apply to it.
+    takes_paper_gains: ClassVar[bool] = False
+    #: It has modes (``--controller continuous|sampled``).
+    has_modes: ClassVar[bool] = False
+    #: Why it cannot take a base task ("": it can).
+    base_task_refusal: ClassVar[str] = ""
+
+    def with_paper_overrides(self, *, mode=None, kp=None, kd=None):
+        """The law with the command line's mode and gains: only the paper's law takes them (the
+        baselines' gains have other units): the others are returned as they are."""
+        return self
+
+    def tick_periods(self) -> dict[str, float]:
+        """Its sampled periods by field path (each bounds the number of ticks of a run)."""
+        return {"controller.period": self.period}
+
+    def check(self, scenario, fail: Fail) -> None:
+        """Its checks that need the rest of ``scenario`` (none by default)."""
 
 
 @dataclass
-class IoDecoupling(_Normalised):
+class IoDecoupling(_Law):
     """The paper's input-output decoupling law (eqs. 28-39), ``io_decoupling``.
 
     Fields:
@@ -51,9 +83,38 @@ class IoDecoupling(_Normalised):
     null_space: str = field(default="damp_joints", metadata={"choices": NULL_SPACE_MODES})
     null_space_gain: float = _number(1.0, bound=">= 0", unit="1/s")
 
+    takes_paper_gains: ClassVar[bool] = True
+    has_modes: ClassVar[bool] = True
+
+    def with_paper_overrides(self, *, mode=None, kp=None, kd=None) -> "IoDecoupling":
+        changes = {"mode": mode} if mode is not None else {}
+        changes.update({k: np.array(v, dtype=float) for k, v in (("kp", kp), ("kd", kd))
+                        if v is not None})  # fmt: skip
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def check(self, scenario, fail: Fail) -> None:
+        """The integral term is sampled; and the sampled loop must be stable with the
+        scenario's low-pass (if any) and Ki (``loop_analysis.sampled_loop_is_stable``, at the
+        controller's period: the hold the loop runs at): the cut-off first, then Ki."""
+        if self.ki > 0 and self.mode != "sampled":
+            fail("must be 0 with mode 'continuous' (the integral term is sampled)",
+                 "controller.ki", self.ki)  # fmt: skip
+        gains = {"kp": self.kp, "kd": self.kd, "period": self.period}
+        cutoff = scenario.compensation.loop_cutoff
+        named = f"kp = {shown(self.kp)}, kd = {shown(self.kd)}"
+        if cutoff is not None and not sampled_loop_is_stable(cutoff=cutoff, **gains):
+            fail(f"makes the sampled loop with {named} unstable; raise it (the loop needs a "
+                 "cut-off well above Kp/Kd, see loop_analysis.lowpass_loop_analysis)",
+                 "compensation.cutoff", cutoff)  # fmt: skip
+        if self.ki > 0 and not sampled_loop_is_stable(cutoff=cutoff, ki=self.ki, **gains):
+            fail(f"makes the sampled loop with {named}"
+                 + (f" and the {cutoff:g} rad/s low-pass" if cutoff is not None else "")
+                 + " unstable; lower it (continuous and unfiltered the loop needs Ki < Kp Kd)",
+                 "controller.ki", self.ki)  # fmt: skip
+
 
 @dataclass
-class GjmRmrc(_Normalised):
+class GjmRmrc(_Law):
     """Resolved-motion-rate control through the Generalized Jacobian
     (``baselines.GjmRmrcController``): q̇_d = J*⁺(ẏ_d - k e), u = kv (q̇_d - q̇_r). Sampled at
     ``period``. Defaults tuned once on the paper's robot, scenario 0 (README), and used for
@@ -71,9 +132,14 @@ class GjmRmrc(_Normalised):
     period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
 
+    base_task_refusal: ClassVar[str] = (
+        "its joint servo integrates J*⁺ ẏ_d, which the held attitude's rows would make the "
+        "wheels' rates, untested"
+    )
+
 
 @dataclass
-class GjmTranspose(_Normalised):
+class GjmTranspose(_Law):
     """The transposed generalized Jacobian PD (``baselines.GjmTransposeController``):
     u = -J*ᵀ(kp e + kd ė) - kv q̇_r, no model inversion. Sampled at ``period``; defaults as
     :class:`GjmRmrc`'s.
@@ -92,9 +158,11 @@ class GjmTranspose(_Normalised):
     period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
 
+    base_task_refusal: ClassVar[str] = "its torque J*ᵀ K e mixes metres and radians in one gain"
+
 
 @dataclass
-class JointPd(_Normalised):
+class JointPd(_Law):
     """Joint-space PD on the joint path resolved offline through J*
     (``baselines.JointPdController``, ``baselines.resolve_joint_path``):
     u = kp (q_d - q_r) + kd (q̇_d - q̇_r). Sampled at ``period``; defaults as :class:`GjmRmrc`'s.
@@ -114,6 +182,13 @@ class JointPd(_Normalised):
     path_step: float = _number(1e-2, bound="> 0", unit="s")
     period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     min_singular_value: float = _number(1e-3, bound=">= 0")
+
+    base_task_refusal: ClassVar[str] = (
+        "it resolves a joint path from the end effectors' circles only"
+    )
+
+    def tick_periods(self) -> dict[str, float]:
+        return {"controller.period": self.period, "controller.path_step": self.path_step}
 
 
 Controller = typing.Union[IoDecoupling, GjmRmrc, GjmTranspose, JointPd]  # noqa: UP007

@@ -74,6 +74,11 @@ def _normalise(obj) -> None:
                 pass
 
 
+def shown(value):
+    """A value as the user wrote it (arrays as lists), for messages."""
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
 class _Normalised:
     def __post_init__(self):
         _normalise(self)

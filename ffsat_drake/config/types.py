@@ -169,13 +169,22 @@ class ModelErrors(_Normalised):
     link_inertia: float = _number(0.0, bound="> -1")
 
 
+class _Compensation:
+    """What the loop's checks ask of a compensation (``IoDecoupling.check``), answered by it."""
+
+    @property
+    def loop_cutoff(self) -> float | None:
+        """The cut-off [rad/s] of the first-order low-pass the loop sees (None: none)."""
+        return None
+
+
 @dataclass
-class NoCompensation:
+class NoCompensation(_Compensation):
     """The paper's setting: the controller sees the noisy measurement as it is."""
 
 
 @dataclass
-class LowPass(_Normalised):
+class LowPass(_Compensation, _Normalised):
     """A first-order low-pass filter on the measured state (``estimators.StateLowPassFilter``).
 
     Fields:
@@ -185,9 +194,13 @@ class LowPass(_Normalised):
 
     cutoff: float = _number(DEFAULT_LOWPASS_CUTOFF, bound="> 0", unit="rad/s")
 
+    @property
+    def loop_cutoff(self) -> float:
+        return self.cutoff
+
 
 @dataclass
-class Kalman(_Normalised):
+class Kalman(_Compensation, _Normalised):
     """A Kalman filter of the joint states driven by the commanded torque through the dynamics
     (``estimators.JointKalmanFilter``).
 
