@@ -179,26 +179,47 @@ class WheelLimits(LeafSystem):
     wheel whose command a limit changed, 0.0 otherwise (for logging). Connect ``torque`` to
     ``plant.get_actuation_input_port(wheels_instance(plant))``.
 
-    The speed limit switches the torque at |v_w| = ``max_speed``: an error-controlled
-    integrator finds the switch (a step across it is rejected and shortened), so a wheel stops
-    at ``max_speed`` to the integrator's accuracy.
+    With ``period`` 0 (the default) the speed limit switches the torque at |v_w| =
+    ``max_speed``: an error-controlled integrator finds the switch (a step across it is
+    rejected and shortened), so a wheel stops at ``max_speed`` to the integrator's accuracy —
+    but a wheel held there makes the gate switch within every step, and the integrator crawls.
+    With ``period`` > 0 the gate reads the speeds sampled every ``period`` (at t = 0 too) and
+    held in between, as a wheel's drive electronics would: the torque changes only at the
+    ticks, and a wheel may pass ``max_speed`` by what one period of torque adds
+    (``max_torque`` · ``period`` / its inertia at most).
     """
 
-    def __init__(self, *, num_wheels: int, max_torque: float, max_speed: float):
+    def __init__(
+        self, *, num_wheels: int, max_torque: float, max_speed: float, period: float = 0.0
+    ):
         super().__init__()
         if not (is_integer(num_wheels) and num_wheels > 0):
             raise ValueError(f"num_wheels = {num_wheels!r}; expected an integer > 0")
         self._n = int(num_wheels)
         self._max_torque = _positive("max_torque", max_torque)
         self._max_speed = _positive("max_speed", max_speed)
+        if not (is_finite(period) and period >= 0):
+            raise ValueError(f"period = {period!r}; expected a finite number >= 0 [s]")
         self._command = self.DeclareVectorInputPort("torque_command", num_wheels)
         self._state = self.DeclareVectorInputPort("wheel_state", 2 * num_wheels)
+        self._held = None
+        if period > 0:  # the speeds, sampled at the ticks
+            self._held = self.DeclareDiscreteState(num_wheels)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
         self._torque = self.DeclareVectorOutputPort("torque", num_wheels, self._calc_torque)
         self._at_limit = self.DeclareVectorOutputPort("at_limit", num_wheels, self._calc_at_limit)
 
+    def _sample(self, context, state) -> None:
+        state.get_mutable_vector(self._held).SetFromVector(self._state.Eval(context)[self._n :])
+
     def _limited(self, context) -> tuple[np.ndarray, np.ndarray]:
         command = self._command.Eval(context)
-        speed = self._state.Eval(context)[self._n :]
+        speed = (
+            self._state.Eval(context)[self._n :]
+            if self._held is None
+            else context.get_discrete_state(self._held).get_value()
+        )
         upper = np.where(speed >= self._max_speed, 0.0, self._max_torque)
         lower = np.where(speed <= -self._max_speed, 0.0, -self._max_torque)
         return command, np.clip(command, lower, upper)

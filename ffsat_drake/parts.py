@@ -279,7 +279,12 @@ def add_wheel_limits(
     n = plant.num_actuators() - w
     limits = builder.AddNamedSystem(
         "wheel_limits",
-        WheelLimits(num_wheels=w, max_torque=wheels.max_torque, max_speed=wheels.max_speed),
+        WheelLimits(
+            num_wheels=w,
+            max_torque=wheels.max_torque,
+            max_speed=wheels.max_speed,
+            period=scenario.controller.period,  # the gate switches at the ticks only
+        ),
     )
     split = builder.AddNamedSystem("split_actuation", Demultiplexer([n, w]))
     join = builder.AddNamedSystem("join_actuation", Multiplexer([n, w]))

@@ -28,7 +28,7 @@ from ffsat_drake.config import (
 )
 from ffsat_drake.parts import PARTS, ScenarioDiagram, add_robot
 from ffsat_drake.plant import base_body_of
-from ffsat_drake.simulation import check_scenario, simulate
+from ffsat_drake.simulation import build_diagram, check_scenario, make_simulator, simulate
 
 KP, KD = 10.0, 50.0  # the paper's gains (IoDecoupling's defaults)
 AXES = np.eye(3).tolist()
@@ -205,6 +205,30 @@ def test_a_wheel_torque_limit_below_the_need_saturates_and_is_never_exceeded():
     assert np.abs(r["u"][:, 3:]).max() <= limit
     assert r["wheel_at_limit"][0].any()
     assert np.abs(r["e"][:, 3:]).max() > 1e-3
+
+
+def test_a_wheel_at_its_speed_limit_is_gated_at_the_ticks_without_a_crawl():
+    """The z wheel holding the base through the start reaches a 2 rad/s limit within 0.5 s
+    (sampled law, the scenario's own integrator). The gate reads the speeds sampled at the
+    1 ms ticks, so the torque changes only there: the integrator takes a step per tick (a gate
+    read continuously switched within every step: 238 s of wall time for these 0.5 s), and a
+    wheel passes the limit by at most what one tick of the 15 N m torque adds to it relative to
+    the base, τ h (1/I_w + 1/I_b) < τ h · 2/I_w (the base's axial inertia is far above the
+    wheel's)."""
+    wheels = ReactionWheels(axes=AXES, inertia=0.05, max_torque=15.0, max_speed=2.0)
+    scenario = validate(Scenario(duration=0.5, reaction_wheels=wheels, base_task="attitude"))
+    built = build_diagram(scenario)
+    simulator = make_simulator(built, scenario)
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.duration)
+    ticks = round(scenario.duration / scenario.controller.period)
+    assert simulator.get_num_steps_taken() <= ticks + 2
+    context = simulator.get_context()
+    speeds = built.loggers["wheel_state"].FindLog(context).data()[3:]
+    at_limit = built.loggers["wheel_at_limit"].FindLog(context).data()
+    assert np.abs(speeds).max() >= wheels.max_speed and at_limit.any()  # it got there
+    one_tick = wheels.max_torque * scenario.controller.period * 2 / wheels.inertia
+    assert np.abs(speeds).max() < wheels.max_speed + one_tick
 
 
 @pytest.mark.parametrize(
