@@ -35,7 +35,7 @@ from pydrake.systems.primitives import Saturation
 from scipy.optimize import lsq_linear, nnls
 
 from ffsat_drake.plant import BASE_BODY, check_plant
-from ffsat_drake.util import is_finite, is_integer
+from ffsat_drake.util import check_number, is_integer
 
 #: The model instance that holds the wheels (its own actuation input and state output ports).
 WHEELS_INSTANCE = "reaction_wheels"
@@ -76,12 +76,6 @@ def _is_numeric(value) -> bool:
     return True
 
 
-def _positive(name: str, value) -> float:
-    if not (is_finite(value) and value > 0):
-        raise ValueError(f"{name} = {value!r}; expected a finite number > 0")
-    return float(value)
-
-
 # --- Reaction wheels -----------------------------------------------------------------------
 
 
@@ -112,16 +106,19 @@ def add_reaction_wheels(
     if plant.is_finalized():
         raise ValueError("plant is finalised; add the reaction wheels before plant.Finalize()")
     axes = _unit_vectors("axes", axes)
-    I_axial = _positive("inertia", inertia)
-    I_transverse = _positive(
-        "transverse_inertia", I_axial / 2 if transverse_inertia is None else transverse_inertia
+    I_axial = check_number("inertia", inertia, minimum=0.0, inclusive=False)
+    I_transverse = check_number(
+        "transverse_inertia",
+        I_axial / 2 if transverse_inertia is None else transverse_inertia,
+        minimum=0.0,
+        inclusive=False,
     )
     if I_axial > 2 * I_transverse:  # the triangle inequality I_axial <= 2 I_transverse
         raise ValueError(
             f"transverse_inertia = {I_transverse!r}; expected >= inertia / 2 = {I_axial / 2!r} "
             "(no rigid body has an axial moment above twice its transverse one)"
         )
-    mass = _positive("mass", mass)
+    mass = check_number("mass", mass, minimum=0.0, inclusive=False)
     if not plant.HasBodyNamed(base_body):
         raise ValueError(f"base_body = {base_body!r}; the plant has no body of that name")
     base = plant.GetBodyByName(base_body)
@@ -196,10 +193,9 @@ class WheelLimits(LeafSystem):
         if not (is_integer(num_wheels) and num_wheels > 0):
             raise ValueError(f"num_wheels = {num_wheels!r}; expected an integer > 0")
         self._n = int(num_wheels)
-        self._max_torque = _positive("max_torque", max_torque)
-        self._max_speed = _positive("max_speed", max_speed)
-        if not (is_finite(period) and period >= 0):
-            raise ValueError(f"period = {period!r}; expected a finite number >= 0 [s]")
+        self._max_torque = check_number("max_torque", max_torque, minimum=0.0, inclusive=False)
+        self._max_speed = check_number("max_speed", max_speed, minimum=0.0, inclusive=False)
+        period = check_number("period", period, minimum=0.0, inclusive=True, unit=" s")
         self._command = self.DeclareVectorInputPort("torque_command", num_wheels)
         self._state = self.DeclareVectorInputPort("wheel_state", 2 * num_wheels)
         self._held = None
@@ -291,7 +287,7 @@ def allocate_thrust(
     w = np.asarray(wrench, dtype=float) if _is_numeric(wrench) else None
     if w is None or w.shape != (6,) or not np.all(np.isfinite(w)):
         raise ValueError(f"wrench = {wrench!r}; expected 6 finite numbers [torque; force]")
-    f_max = _positive("max_force", max_force)
+    f_max = check_number("max_force", max_force, minimum=0.0, inclusive=False)
     f = lsq_linear(A, w, bounds=(0.0, f_max), method="bvls", tol=1e-14).x
     f = np.clip(f, 0.0, f_max)  # exactly within the bounds
     return f, A @ f
@@ -332,7 +328,7 @@ class Thrusters(Diagram):
         super().__init__()
         check_plant(plant)
         A = thrust_matrix(positions=positions, directions=directions)
-        f_max = _positive("max_force", max_force)
+        f_max = check_number("max_force", max_force, minimum=0.0, inclusive=False)
         n = A.shape[1]
         if not plant.HasBodyNamed(base_body):
             raise ValueError(f"base_body = {base_body!r}; the plant has no body of that name")
@@ -369,7 +365,7 @@ def propellant_mass(
         raise ValueError(
             f"thrust has shape {F.shape}; expected {len(t)} rows (one per instant) of finite forces"
         )
-    isp = _positive("specific_impulse", specific_impulse)
+    isp = check_number("specific_impulse", specific_impulse, minimum=0.0, inclusive=False)
     return float(np.trapezoid(np.abs(F).sum(axis=1), t) / (isp * G0))
 
 

@@ -36,7 +36,7 @@ from pydrake.systems.framework import Context, DiagramBuilder, EventStatus
 
 from ffsat_drake.plant import END_EFFECTOR_FRAME, add_satellite
 from ffsat_drake.target import GRAPPLE_FRAME, TARGET_BODY, add_target
-from ffsat_drake.util import is_finite
+from ffsat_drake.util import check_number, is_finite
 
 #: The contact models of ``capture.contact``: Drake's point contact, or hydroelastic (with
 #: point contact where a pair has no hydroelastic declaration).
@@ -60,12 +60,6 @@ class CapturePlant:
     grasp: WeldGrasp
 
 
-def _check_positive(name: str, value) -> float:
-    if not (is_finite(value) and value > 0):
-        raise ValueError(f"{name} = {value!r}; expected a finite number > 0")
-    return float(value)
-
-
 def add_capture_plant(
     builder: DiagramBuilder,
     *,
@@ -87,11 +81,15 @@ def add_capture_plant(
     ``grasp.activate(plant_context, False)`` (after seeding, which resets parameters).
     ``contact`` is a key of :data:`CONTACT_MODELS`. ValueError for a bad setting, before
     anything is built."""
-    time_step = _check_positive("time_step", time_step)
+    time_step = check_number("time_step", time_step, minimum=0.0, inclusive=False)
     if contact not in CONTACT_MODELS:
         raise ValueError(f"contact = {contact!r}; expected one of {sorted(CONTACT_MODELS)}")
-    position_tolerance = _check_positive("position_tolerance", position_tolerance)
-    velocity_tolerance = _check_positive("velocity_tolerance", velocity_tolerance)
+    position_tolerance = check_number(
+        "position_tolerance", position_tolerance, minimum=0.0, inclusive=False
+    )
+    velocity_tolerance = check_number(
+        "velocity_tolerance", velocity_tolerance, minimum=0.0, inclusive=False
+    )
     added = {}
 
     def before_finalize(plant: MultibodyPlant) -> None:
