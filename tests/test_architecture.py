@@ -34,6 +34,7 @@ LAYERS = {
     "ffsat_drake.loop_analysis": 1,
     "ffsat_drake.config": 2,
     "ffsat_drake.config.paths": 2,
+    "ffsat_drake.config.schema": 2,
     "ffsat_drake.builders": 3,
     "ffsat_drake.parts": 3,
     "ffsat_drake.simulation": 3,

@@ -4,9 +4,7 @@ and the bounds declared with them, plus the few checks that relate several field
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import typing
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
 from ffsat_drake.config.fields import shown
+from ffsat_drake.config.schema import Field, field_map, fields, walk
 from ffsat_drake.config.types import Scenario
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
@@ -109,9 +108,10 @@ def _check_number(value, meta, *, key: str, where: dict) -> None:
         )
 
 
-def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int = 3) -> None:
-    """Checks one field's value against its type and metadata; ``m`` is the number of task
-    outputs (the size of a gain)."""
+def _check_field(f: Field, value, *, key: str, where: dict, m: int = 3) -> None:
+    """Checks one field's value against its type and metadata (a part: that it is one of its
+    alternatives; :func:`_check_tree` walks into it); ``m`` is the number of task outputs (the
+    size of a gain)."""
     meta = f.metadata
     if f.type is float:
         _check_number(value, meta, key=key, where=where)
@@ -153,17 +153,15 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
                   where=where)  # fmt: skip
         for name, number in value.items():
             _check_number(number, meta, key=f"{key}.{name}", where=where)
-    elif typing.get_origin(f.type) is list:
-        (item_type,) = typing.get_args(f.type)
+    elif f.item is not None:
         if not isinstance(value, list) or len(value) < meta.get("min_length", 0):
             _fail(f"must be a list of at least {meta.get('min_length', 0)} mapping(s) of "
-                  f"{', '.join(x.name for x in dataclasses.fields(item_type))}", key=key,
-                  value=value, where=where)  # fmt: skip
+                  f"{', '.join(x.name for x in fields(f.item))}", key=key, value=value,
+                  where=where)  # fmt: skip
         for i, item in enumerate(value):
-            if not isinstance(item, item_type):
-                _fail(f"must be a mapping of {item_type.__name__} fields", key=f"{key}[{i}]",
+            if not isinstance(item, f.item):
+                _fail(f"must be a mapping of {f.item.__name__} fields", key=f"{key}[{i}]",
                       value=item, where=where)  # fmt: skip
-            _check_dataclass(item, prefix=f"{key}[{i}].", where=where, m=m)
     elif meta.get("gain"):
         try:
             control.gain_matrix(value, name=key, size=m)
@@ -171,21 +169,19 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
             raise ConfigError(str(e), key=key, value=shown(value), **where) from None
     elif f.type is SimulatorConfig:
         _check_simulator_config(value, key=key, where=where)
-    else:
-        alternatives = typing.get_args(f.type) or (f.type,)
-        if not isinstance(value, alternatives):
-            names = " or ".join(f"!{t.__name__}" for t in alternatives)
-            _fail(f"must be {names}", key=key, value=value, where=where)
-        _check_dataclass(value, prefix=f"{key}.", where=where, m=m)
+    elif not isinstance(value, f.alternatives):
+        names = " or ".join(f"!{t.__name__}" for t in f.alternatives)
+        _fail(f"must be {names}", key=key, value=value, where=where)
 
 
 def _unit_rows(rows: list) -> bool:
     return bool(np.all(np.abs(np.linalg.norm(np.asarray(rows, dtype=float), axis=1) - 1) <= 1e-6))
 
 
-def _check_dataclass(obj, *, prefix: str, where: dict, m: int = 3) -> None:
-    for f in dataclasses.fields(obj):
-        _check_field(f, getattr(obj, f.name), key=prefix + f.name, where=where, m=m)
+def _check_tree(obj, *, prefix: str, where: dict, m: int = 3) -> None:
+    """Every field under ``obj`` (``schema.walk``: a part's own check before its fields)."""
+    for key, f, value in walk(obj, prefix, index="[{}]"):
+        _check_field(f, value, key=key, where=where, m=m)
 
 
 def _check_simulator_config(config, *, key: str, where: dict) -> None:
@@ -209,13 +205,13 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     if not isinstance(scenario, Scenario):
         raise ConfigError(f"expected a Scenario, got {brief(scenario)}", file=file, entry=entry)
     where = {"file": file, "entry": entry}
-    id_field = next(f for f in dataclasses.fields(Scenario) if f.name == "id")
-    _check_field(id_field, scenario.id, key="id", where=where)
+    table = field_map(Scenario)
+    _check_field(table["id"], scenario.id, key="id", where=where)
     where["entry"] = entry if entry is not None else f"scenario_{scenario.id}"
-    robot_field = next(f for f in dataclasses.fields(Scenario) if f.name == "robot")
-    _check_field(robot_field, scenario.robot, key="robot", where=where)
+    _check_field(table["robot"], scenario.robot, key="robot", where=where)
+    _check_tree(scenario.robot, prefix="robot.", where=where)  # the tasks: m, the gains' size
     m = num_outputs(scenario.tasks())
-    _check_dataclass(scenario, prefix="", where=where, m=m)
+    _check_tree(scenario, prefix="", where=where, m=m)
     _check_simulatable(scenario, where)
     # The checks that relate several fields.
     inertia = scenario.payload.inertia

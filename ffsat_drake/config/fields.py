@@ -11,6 +11,7 @@ from dataclasses import field
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
+from ffsat_drake.config.schema import fields
 from ffsat_drake.util import fits_float
 
 #: The shortest period of any sampled part (noise draws, controllers) [s]: a megahertz rate is
@@ -48,7 +49,7 @@ def _normalise(obj) -> None:
     """Coerces ints to floats in float fields, sequences of numbers to list[float] and gains to
     float ndarrays (so ``dataclasses.replace(s, duration=5)`` is typed like a loaded value).
     Values that do not convert are left for the validator to report."""
-    for f in dataclasses.fields(obj):
+    for f in fields(type(obj)):
         value = getattr(obj, f.name)
         if f.type is float and fits_float(value):
             setattr(obj, f.name, float(value))
@@ -97,11 +98,6 @@ def _form(kind) -> tuple:
     return ("float",) if kind is float else ("other",)
 
 
-@functools.cache
-def _field_types(cls) -> tuple[tuple[str, object], ...]:
-    return tuple((f.name, f.type) for f in dataclasses.fields(cls))
-
-
 def plain_data(value, kind):
     """``value`` of the declared type ``kind`` (a dataclass, a Union of them, a field's type) as
     plain data in pydrake's ``yaml_dump_typed`` form: every field, an alternative other than a
@@ -114,9 +110,9 @@ def plain_data(value, kind):
             data["_tag"] = f"!{type(value).__name__}"
         return data
     if dataclasses.is_dataclass(value):
-        return {name: plain_data(getattr(value, name), t) for name, t in _field_types(type(value))}
+        return {f.name: plain_data(getattr(value, f.name), f.type) for f in fields(type(value))}
     if isinstance(value, SimulatorConfig):
-        return {f.name: getattr(value, f.name) for f in SimulatorConfig.__fields__}
+        return {f.name: getattr(value, f.name) for f in fields(SimulatorConfig)}
     if isinstance(value, np.ndarray):
         return value.tolist()
     if form[0] == "list" and isinstance(value, list | tuple):

@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import typing
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
 
+from ffsat_drake.config import schema
 from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.reading import DEFAULTS_KEY, read_yaml
 from ffsat_drake.config.types import SEED_BASE, Scenario
@@ -84,21 +83,6 @@ _CHANGED_FORMS = {
 # The raw data against the types.
 
 
-def _fields(schema) -> dict[str, typing.Any]:
-    if schema is SimulatorConfig:
-        return {f.name: f.type for f in SimulatorConfig.__fields__}
-    return {f.name: f.type for f in dataclasses.fields(schema)}
-
-
-def _is_part(schema) -> bool:
-    """A nested part (a dataclass, a Union of them, or SimulatorConfig), read from a mapping."""
-    return (
-        schema is SimulatorConfig
-        or dataclasses.is_dataclass(schema)
-        or bool(typing.get_args(schema) and typing.get_origin(schema) is typing.Union)
-    )
-
-
 def _leaf_ok(schema, value) -> tuple[bool, str]:
     """Whether a raw YAML leaf fits ``schema``, and what the schema wants in words."""
     if schema is float:
@@ -128,23 +112,10 @@ def _leaf_ok(schema, value) -> tuple[bool, str]:
     return True, ""
 
 
-def _item_type(schema):
-    """The dataclass of a list-of-dataclasses field (``Robot.end_effectors``), else None."""
-    if typing.get_origin(schema) is list:
-        (item,) = typing.get_args(schema)
-        if dataclasses.is_dataclass(item):
-            return item
-    return None
-
-
-def _tags(alternatives) -> dict[str, type]:
-    return {f"!{t.__name__}": t for t in alternatives}
-
-
 def _part_hint(part, alternatives) -> str:
     """What a part's mapping may hold, in words (its keys; the other alternatives' tags)."""
-    keys = ", ".join(_fields(type(part))) or f"no keys ({type(part).__name__})"
-    others = [tag for tag, t in _tags(alternatives).items() if not isinstance(part, t)]
+    keys = ", ".join(schema.field_map(type(part))) or f"no keys ({type(part).__name__})"
+    others = [tag for tag, t in schema.tags(alternatives).items() if not isinstance(part, t)]
     return keys + (f"; or another alternative: {', '.join(others)}" if others else "")
 
 
@@ -154,7 +125,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
     the wrong type raise ConfigError. Returns it with its tags normalised: every part that has
     alternatives names the one it means (an untagged mapping: the present one), a part without
     alternatives has none (Drake takes no tag there)."""
-    fields = _fields(type(current))
+    fields = schema.field_map(type(current))
     result = {}
     for key, value in mapping.items():
         dotted = f"{prefix}{key}"
@@ -171,8 +142,8 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                 value=value,
                 **where,
             )
-        field_type = fields[key]
-        item_type = _item_type(field_type)
+        f = fields[key]
+        item_type = f.item
         if item_type is not None:
             if not isinstance(value, list):
                 raise ConfigError(
@@ -195,8 +166,8 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                 items.append(_check_raw(item, item_type(), prefix=f"{dotted}[{i}].", where=where))
             result[key] = items
             continue
-        if not _is_part(field_type):
-            ok, wanted = _leaf_ok(field_type, value)
+        if not f.is_part:
+            ok, wanted = _leaf_ok(f.type, value)
             if not ok:
                 changed = dotted in _CHANGED_FORMS and isinstance(value, list)
                 hint = _CHANGED_FORMS[dotted] if changed else f"must be {wanted}"
@@ -205,7 +176,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                 )
             result[key] = value
             continue
-        alternatives = typing.get_args(field_type) or (field_type,)
+        alternatives = f.alternatives
         part = getattr(current, key)
         if not isinstance(value, Mapping):
             if dotted in _MOVED_VALUES and isinstance(value, str):
@@ -217,7 +188,7 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
             )
         tag = value.get("_tag")
         if tag is not None:
-            names = _tags(alternatives)
+            names = schema.tags(alternatives)
             if not isinstance(tag, str) or tag not in names:
                 raise ConfigError(
                     f"{dotted}: unknown tag {clipped(str(tag))}; allowed: {', '.join(names)}",
@@ -230,7 +201,8 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
         try:
             checked = _check_raw(value, part, prefix=f"{dotted}.", where=where)
         except ConfigError as e:
-            others = [t for t, kind in _tags(alternatives).items() if not isinstance(part, kind)]
+            names = schema.tags(alternatives)
+            others = [t for t, kind in names.items() if not isinstance(part, kind)]
             nested = e.key and e.key.count(".") == dotted.count(".") + 1
             if tag is None and others and nested and "unknown key" in str(e):
                 raise ConfigError(
@@ -241,8 +213,8 @@ def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
                     **where,
                 ) from None
             raise
-        if len(alternatives) > 1:
-            checked["_tag"] = f"!{type(part).__name__}"
+        if f.tagged:
+            checked["_tag"] = schema.tag(type(part))
         result[key] = checked
     return result
 
@@ -254,36 +226,35 @@ def _current(base, checked: dict):
     if not dataclasses.is_dataclass(base):
         return base
     changes = {}
-    for f in dataclasses.fields(base):
+    for f in schema.fields(type(base)):
         raw = checked.get(f.name)
         if not isinstance(raw, dict):
             continue
         part = getattr(base, f.name)
         tag = raw.get("_tag")
-        if tag is not None and tag != f"!{type(part).__name__}":
-            part = _tags(typing.get_args(f.type))[tag]()
+        if tag is not None and tag != schema.tag(type(part)):
+            part = schema.tags(f.alternatives)[tag]()
         changes[f.name] = _current(part, raw)
     return dataclasses.replace(base, **changes) if changes else base
 
 
-def _merged(base: dict, over: dict, schema=Scenario) -> dict:
+def _merged(base: dict, over: dict, kind=Scenario) -> dict:
     """Normalised raw ``over`` applied to normalised raw ``base``, part by part (a part with
     another tag replaces the one before; a list or a mapping of joints is replaced whole)."""
     result = dict(base)
-    fields = _fields(schema) if schema is not None else {}
+    table = schema.field_map(kind)
     for key, value in over.items():
         old = result.get(key)
-        field_type = fields.get(key)
+        f = table.get(key)
         if (
             isinstance(old, dict)
             and isinstance(value, dict)
             and value.get("_tag") == old.get("_tag")
-            and field_type is not None
-            and _is_part(field_type)
+            and f is not None
+            and f.is_part
         ):
-            alternatives = typing.get_args(field_type) or (field_type,)
             tag = value.get("_tag")
-            part = _tags(alternatives)[tag] if tag else alternatives[0]
+            part = schema.tags(f.alternatives)[tag] if tag else f.alternatives[0]
             result[key] = _merged(old, value, part)
         else:
             result[key] = value

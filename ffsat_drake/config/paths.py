@@ -15,13 +15,13 @@ Leaves are int, float, bool and str fields, and the paper law's gains (a scalar 
 
 import copy
 import dataclasses
-import types
 import typing
 from collections.abc import Mapping
 
 import numpy as np
 
 from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.schema import Field, field_map, is_structure
 from ffsat_drake.config.types import Scenario
 from ffsat_drake.util import brief, clipped, is_integer, is_real
 
@@ -46,48 +46,41 @@ def split_path(path: str) -> tuple[str | int, ...]:
     return tuple(int(s) if s.isdigit() else s for s in path.split("."))
 
 
-def _fields(node) -> dict[str, object] | None:
-    """A structure's field names -> declared types (a dataclass, or a pydrake serializable
-    such as SimulatorConfig); None for anything else."""
-    if dataclasses.is_dataclass(node):
-        hints = typing.get_type_hints(type(node))
-        return {f.name: hints.get(f.name, f.type) for f in dataclasses.fields(node)}
-    if hasattr(node, "__fields__"):
-        return {f.name: f.type for f in node.__fields__}
-    return None
-
-
-def _is_union(kind) -> bool:
-    return typing.get_origin(kind) in (typing.Union, types.UnionType)
+def _fields(node) -> dict[str, Field] | None:
+    """A structure's fields by name (a dataclass, or a pydrake serializable such as
+    SimulatorConfig: ``schema.field_map``); None for anything else."""
+    return field_map(type(node)) if is_structure(type(node)) else None
 
 
 def _walk(scenario: Scenario, path: str) -> tuple[tuple[str | int, ...], object, object]:
     """(segments, value, declared type) of the field at ``path``; ConfigError naming the path
     and what is there instead."""
     segments = split_path(path)
-    node, kind, walked = scenario, Scenario, "the scenario"
+    node, kind, tagged, walked = scenario, Scenario, False, "the scenario"
     for depth, segment in enumerate(segments, start=1):
         fields = _fields(node)
         if fields is not None:
             if segment not in fields:
                 names = f"its fields: {', '.join(fields)}" if fields else "it has no fields"
-                if _is_union(kind):
+                if tagged:
                     where = f"scenario {scenario.id}'s {walked} is !{type(node).__name__}, which"
                 else:
                     where = f"{walked} ({type(node).__name__})"
                 raise ConfigError(f"{path}: {where} has no field {brief(segment)} ({names})")
-            node, kind = getattr(node, segment), fields[segment]
+            f = fields[segment]
+            node, kind, tagged = getattr(node, segment), f.type, f.tagged
         elif isinstance(node, list):
             if not isinstance(segment, int) or segment >= len(node):
                 raise ConfigError(
                     f"{path}: {walked} is a list of {len(node)}; index it with 0-{len(node) - 1}"
                 )
-            node, kind = node[segment], (typing.get_args(kind) or (object,))[0]
+            node, kind, tagged = node[segment], (typing.get_args(kind) or (object,))[0], False
         elif isinstance(node, dict):
             if str(segment) not in node:
                 raise ConfigError(f"{path}: {walked} has no key {brief(segment)}; its keys: "
                                   f"{clipped(', '.join(map(str, node)))}")  # fmt: skip
             node, kind = node[str(segment)], (typing.get_args(kind) or (str, object))[-1]
+            tagged = False
         else:
             raise ConfigError(
                 f"{path}: {walked} is a single value, it has no field {brief(segment)}"

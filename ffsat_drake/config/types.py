@@ -7,7 +7,6 @@ validator (``config.checks``) reads them, so a new field is checked by declaring
 """
 
 import copy
-import dataclasses
 import functools
 import math
 import typing
@@ -21,6 +20,7 @@ from ffsat_drake.config.controllers import (
 )
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, plain_data
 from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels
+from ffsat_drake.config.schema import walk_types
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
@@ -444,14 +444,10 @@ def neutral_fields() -> dict[str, object]:
     metadata ``"neutral"`` (``"default"``: its default value). Computed once: the caller must
     not change the mapping."""
     found = {}
-    for f in dataclasses.fields(Scenario):
+    for path, _, f in walk_types(Scenario):
         if "neutral" in f.metadata:
             value = f.metadata["neutral"]
-            found[f.name] = plain_data(f.default_factory(), f.type) if value == "default" else value
-        for kind in typing.get_args(f.type) or (f.type,):
-            for g in dataclasses.fields(kind) if dataclasses.is_dataclass(kind) else ():
-                if "neutral" in g.metadata:
-                    found[f"{f.name}.{g.name}"] = g.metadata["neutral"]
+            found[path] = plain_data(f.default(), f.type) if value == "default" else value
     return found
 
 

@@ -1,0 +1,140 @@
+"""The one walk over the Scenario type tree (``config.schema``): it visits every field once, and
+the readers written on it (the path parser, the validator, the loader) agree on the paths."""
+
+import dataclasses
+import math
+import re
+import typing
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import SimulatorConfig
+
+from ffsat_drake.config import (
+    ConfigError,
+    Encoder,
+    GjmRmrc,
+    Kalman,
+    Scenario,
+    get_path,
+    path_type,
+    scenario_from_dict,
+    scenario_to_dict,
+    set_path,
+    validate,
+    with_paths,
+)
+from ffsat_drake.config.paths import LEAF_TYPES
+from ffsat_drake.config.schema import walk, walk_types
+
+
+def _declared(kind, seen: list) -> None:
+    """Every (class, field name) of the tree under ``kind``, found by its own recursion over
+    ``dataclasses.fields`` and ``typing.get_args`` (not the walk's)."""
+    if kind is SimulatorConfig:
+        seen.extend((kind, f.name) for f in SimulatorConfig.__fields__)
+        return
+    for f in dataclasses.fields(kind):
+        seen.append((kind, f.name))
+        candidates = [f.type, *typing.get_args(f.type)]
+        for child in candidates:
+            if child is SimulatorConfig or dataclasses.is_dataclass(child):
+                _declared(child, seen)
+
+
+def test_the_type_walk_visits_every_field_of_the_tree_exactly_once():
+    expected: list = []
+    _declared(Scenario, expected)
+    visited = [(owner, f.name) for _, owner, f in walk_types(Scenario)]
+    assert len(visited) == len(set(visited))  # once each
+    assert set(visited) == set(expected) and len(visited) == len(expected)
+    paths = {path for path, _, _ in walk_types(Scenario)}
+    some = ("controller.ki", "joint_sensor.ticks_per_revolution", "simulator_config.accuracy",
+            "robot.end_effectors[].trajectory.radius")  # fmt: skip
+    assert set(some) <= paths
+
+
+def _leaves(scenario):
+    return [(p, f, v) for p, f, v in walk(scenario) if not f.is_part and f.item is None]
+
+
+SCENARIOS = {
+    "default": Scenario(),
+    "alternatives": Scenario(controller=GjmRmrc(), joint_sensor=Encoder(), compensation=Kalman()),
+}
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_path_of_the_value_walk_is_read_and_set_by_the_path_parser(name):
+    """The walk's paths are config.paths' paths: each leaf reads back its value, and each one a
+    value can be parsed to is set by ``set_path`` to that value (the same scenario again)."""
+    scenario = SCENARIOS[name]
+    leaves = _leaves(scenario)
+    assert len(leaves) > 40
+    for path, f, value in leaves:
+        got = get_path(scenario, path)
+        assert np.array_equal(got, value) if f.type is np.ndarray else got == value, path
+        if f.type in LEAF_TYPES:
+            assert path_type(scenario, path) is f.type
+            same = set_path(scenario, path, value.tolist() if f.type is np.ndarray else value)
+            assert same == scenario, path
+
+
+def _bad_value(f):
+    """A value each leaf's validator must refuse (None: a field no value of its type breaks)."""
+    if f.type is float:
+        return math.nan
+    if f.type is int:
+        return -1
+    if f.type is bool:
+        return "yes"
+    if f.type is str:
+        return 7
+    return None
+
+
+def _message_key(path: str) -> str:
+    return re.sub(r"\.(\d+)\.", r"[\1].", path)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_leaf_the_walk_yields_is_validated(name):
+    """Each leaf set (in Python, past the path parser's typing) to a value outside its type or
+    bound is a ConfigError naming that leaf, as the validator's messages name it."""
+    scenario = validate(SCENARIOS[name])
+    checked = 0
+    for path, f, _ in _leaves(scenario):
+        bad = _bad_value(f)
+        if bad is None or path in ("id", "seed", "description") or "simulator_config" in path:
+            continue  # id and seed: their own tests; simulator_config: pydrake types it
+        segments = path.split(".")
+        holder = scenario
+        for segment in segments[:-1]:
+            holder = holder[int(segment)] if segment.isdigit() else getattr(holder, segment)
+        changed = set_path(scenario, path, getattr(holder, segments[-1]))  # a copy of the tree
+        holder = changed
+        for segment in segments[:-1]:
+            holder = holder[int(segment)] if segment.isdigit() else getattr(holder, segment)
+        setattr(holder, segments[-1], bad)
+        with pytest.raises(ConfigError) as info:
+            validate(changed)
+        assert info.value.key == _message_key(path), path
+        checked += 1
+    assert checked > 25
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_the_loader_reads_every_path_the_walk_yields(name):
+    """The plain data (the walk over the values) is read back by the strict loader, every leaf
+    equal, and a leaf changed in the plain data arrives at the same path."""
+    scenario = SCENARIOS[name]
+    data = scenario_to_dict(scenario)
+    assert scenario_from_dict(data) == scenario
+    data["noise"]["delta_v"] = 2e-3
+    data["robot"]["end_effectors"][0]["trajectory"]["radius"] = 0.25
+    loaded = scenario_from_dict(data)
+    assert get_path(loaded, "noise.delta_v") == 2e-3
+    assert get_path(loaded, "robot.end_effectors.0.trajectory.radius") == 0.25
+    assert loaded == with_paths(
+        scenario, {"noise.delta_v": 2e-3, "robot.end_effectors.0.trajectory.radius": 0.25}
+    )
