@@ -136,6 +136,8 @@ def allowed(f: dataclasses.Field) -> str:
         parts.append("a list of unit 3-vectors (norm 1 within 1e-6)")
     elif typing.get_origin(f.type) is list:
         parts.append(f"a list of at least {meta.get('min_length', 0)}")
+    elif meta.get("gain") == "diagonal":
+        parts.append("a finite number >= 0 or m of them (the diagonal, one per task output)")
     elif meta.get("gain"):
         parts.append("a scalar > 0, m values > 0 (a diagonal) or an m × m SPD matrix")
     elif typing.get_args(f.type):

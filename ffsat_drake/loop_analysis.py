@@ -129,8 +129,10 @@ def sampled_loop_is_stable(*, kp, kd, period: float, ki=0.0, cutoff: float | Non
     A[n : 2 * n] += h * v_rows
     A[2 * n : 4 * n] = filt
     A[4 * n :] = np.block([[zero, zero, zero, zero, eye]]) + h * filt[:n]
-    if not Ki.any():  # no integral: z feeds nothing back (its eigenvalue 1 is not a mode)
-        A = A[: 4 * n, : 4 * n]
+    # An output without an integral gain (a zero column of Ki: ki = 0, or one of a vector's
+    # entries): its z feeds nothing back, so its eigenvalue 1 is not a mode of the loop.
+    keep = np.concatenate([np.arange(4 * n), 4 * n + np.flatnonzero(np.any(Ki != 0, axis=0))])
+    A = A[np.ix_(keep, keep)]
     return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
 
 

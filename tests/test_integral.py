@@ -6,6 +6,7 @@ numpy), the steady error Kp⁻¹ Ḡ d of a constant torque disturbance with Ḡ
 test's own plant, and the paper's law (ki = 0) given ÿ_d - Ki z."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -17,7 +18,14 @@ from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOut
 from robot_models import random_state
 from scipy.linalg import expm
 
-from ffsat_drake.config import ConfigError, IoDecoupling, Scenario, validate
+from ffsat_drake.config import (
+    ConfigError,
+    EndEffector,
+    IoDecoupling,
+    Robot,
+    Scenario,
+    validate,
+)
 from ffsat_drake.io_decoupling import MODES
 from ffsat_drake.plant import JOINT_NAMES, add_satellite, end_effector_frame, make_satellite_plant
 from ffsat_drake.tasks import Task
@@ -368,19 +376,128 @@ def test_continuous_mode_refuses_an_integral(ki, shown):
 
 
 def test_config_field():
-    """``IoDecoupling.ki``: 0 by default and neutral (a run without it is the same run), any
-    finite number >= 0 accepted, anything else refused by the validator in one line."""
-    assert IoDecoupling().ki == 0.0
+    """``IoDecoupling.ki``: 0 by default and neutral (a run without it is the same run), a
+    finite number >= 0 or a list of m of them accepted (a float ndarray, shape () or (m,)),
+    anything else refused by the validator in one line that names m."""
+    assert IoDecoupling().ki.shape == () and float(IoDecoupling().ki) == 0.0
     (ki,) = (f for f in dataclasses.fields(IoDecoupling) if f.name == "ki")
     assert [ki.metadata[key] for key in ("bound", "unit", "neutral")] == [">= 0", "1/s³", 0.0]
     scenario = validate(Scenario(controller=IoDecoupling(ki=2)))
-    assert scenario.controller.ki == 2.0 and isinstance(scenario.controller.ki, float)
-    for bad, shown in ((-1, "-1.0"), (float("nan"), "nan"), ([1.0, 2.0, 3.0], "[1.0, 2.0, 3.0]")):
+    assert scenario.controller.ki.shape == () and scenario.controller.ki.dtype == float
+    vector = validate(Scenario(controller=IoDecoupling(ki=[0, 1, 2.5]))).controller.ki
+    np.testing.assert_array_equal(vector, [0.0, 1.0, 2.5])
+    pose = [EndEffector(task="pose")]  # m = 6
+    validate(Scenario(controller=IoDecoupling(ki=[1.0] * 6), robot=Robot(end_effectors=pose)))
+    for bad, shown, m in (
+        (-1, "-1.0", 3),
+        (float("nan"), "nan", 3),
+        ([1.0, 2.0], "[1.0, 2.0]", 3),
+        ([1.0, -2.0, 3.0], "[1.0, -2.0, 3.0]", 3),
+        (np.eye(3), "[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]", 3),
+        ([1.0, 2.0, 3.0], "[1.0, 2.0, 3.0]", 6),
+        ("x", "'x'", 3),
+    ):
+        robot = Robot(end_effectors=pose) if m == 6 else Robot()
         with pytest.raises(ConfigError) as info:
-            validate(Scenario(controller=IoDecoupling(ki=bad)))
+            validate(Scenario(controller=IoDecoupling(ki=bad), robot=robot))
         message = str(info.value)
         assert "\n" not in message and info.value.key == "controller.ki"
-        assert message.endswith(f"controller.ki = {shown}: must be a finite number >= 0 [1/s³]")
+        assert message.endswith(
+            f"controller.ki = {shown}: must be a finite number >= 0 [1/s³] or a list of {m} of "
+            "them (one per task output)"
+        )
+
+
+def _run(ki, duration=2.0):
+    """The paper's noiseless scenario 0 with the integral gain ``ki``, simulated."""
+    from ffsat_drake.config import load_scenarios
+    from ffsat_drake.simulation import simulate
+
+    base = load_scenarios()[0]
+    controller = dataclasses.replace(base.controller, ki=ki)
+    return simulate(validate(dataclasses.replace(base, duration=duration, controller=controller)))
+
+
+def test_a_vector_ki_of_equal_entries_is_the_scalar_bit_for_bit():
+    scalar, vector = _run(20.0, duration=1.0), _run([20.0, 20.0, 20.0], duration=1.0)
+    assert set(scalar) == set(vector)
+    for key in set(scalar) - {"meta"}:
+        np.testing.assert_array_equal(vector[key], scalar[key], err_msg=key)
+
+
+def test_each_output_integrates_with_its_own_gain():
+    """ki = (2, 20, 100) through the scenario (file field -> builders -> the controller): the
+    end-effector error of each output follows the exact sampled-data recursion of the linear
+    loop with that output's own gain (:func:`_sampled`'s loop, started from the logged e(0),
+    ė(0)), whatever the moving desired path (its ÿ_d is fed forward). Measured max
+    |e - recursion| = 2.4e-7 m on errors up to 0.1 m (the within-tick change of F and Ḡ, and
+    the integrator's 1e-8 accuracy): tolerance 1e-6 m; the recursion with another output's
+    gain is 1e-2 m or more away."""
+    gains = np.array([2.0, 20.0, 100.0])
+    results = _run(gains)
+    e, e_dot, t = results["e"], results["e_dot"], results["t"]
+    every = round((t[1] - t[0]) / H)  # ticks per logged sample
+
+    def recursion(ki):
+        z, err, rate, out = np.zeros(3), e[0].copy(), e_dot[0].copy(), []
+        for k in range(every * (len(t) - 1) + 1):
+            if k % every == 0:
+                out.append(err.copy())
+            a = -ki * z - KP * err - KD * rate
+            z, err, rate = z + H * err, err + H * rate + 0.5 * H * H * a, rate + H * a
+        return np.array(out)
+
+    assert np.abs(e - recursion(gains)).max() < 1e-6
+    for other in (np.roll(gains, 1), np.roll(gains, 2)):  # each output with another's gain
+        assert np.all(np.abs(e - recursion(other)).max(axis=0) > 1e-2)
+
+
+def _axis_is_stable(kp, kd, ki, h=H) -> bool:
+    """One output's sampled loop, unfiltered, in numpy: s = [e, ė, z], the tick holds
+    v = -kp e - kd ė - ki z over h (a double integrator), z += h e."""
+    v = np.array([-kp, -kd, -ki])
+    A = np.array([[1.0, h, 0.0], [0.0, 1.0, 0.0], [h, 0.0, 1.0]])
+    A[0] += 0.5 * h * h * v
+    A[1] += h * v
+    if ki == 0:  # z feeds nothing back: not a mode
+        A = A[:2, :2]
+    return bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
+
+
+def test_the_loop_check_reads_every_outputs_ki():
+    """A vector ki is refused iff one output's own loop is unstable (each checked in numpy on
+    its own, :func:`_axis_is_stable`): the unstable gain may be any output's, and an output
+    without an integral (entry 0) has no integrator mode to be marginal."""
+    boundary = _ki_boundary(H)
+    assert _axis_is_stable(KP, KD, boundary - 0.1) and not _axis_is_stable(KP, KD, boundary + 0.1)
+    refused = 0
+    for i, value, others in itertools.product(range(3), (boundary - 0.1, boundary + 0.1), (0, 1)):
+        ki = [float(others)] * 3
+        ki[i] = value
+        scenario = Scenario(controller=IoDecoupling(ki=ki))
+        if all(_axis_is_stable(KP, KD, k) for k in ki):
+            validate(scenario)
+        else:
+            refused += 1
+            with pytest.raises(ConfigError, match=r"controller.ki = \[.*unstable; lower it"):
+                validate(scenario)
+    assert refused == 6
+
+
+def test_a_ki_of_the_wrong_length_in_a_file_is_one_line_and_exit_2(tmp_path):
+    import subprocess
+    import sys
+
+    config = tmp_path / "f.yaml"
+    config.write_text("scenario_9:\n  controller: !IoDecoupling {ki: [1.0, 2.0]}\n")
+    argv = ["-m", "ffsat_drake.run", "--config", str(config), "--out", str(tmp_path / "out")]
+    done = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr == (
+        f"python -m ffsat_drake.run: error: {config}, scenario_9: controller.ki = [1.0, 2.0]: "
+        "must be a finite number >= 0 [1/s³] or a list of 3 of them (one per task output)\n"
+    )
+    assert not (tmp_path / "out").exists()
 
 
 def _ki_boundary(period: float) -> float:

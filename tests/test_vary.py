@@ -33,6 +33,7 @@ from ffsat_drake.config import (
     Scenario,
     get_path,
     parse_value,
+    scenario_to_dict,
     set_path,
     split_path,
     with_paths,
@@ -225,10 +226,51 @@ def test_vary_in_a_campaign_file(tmp_path):
     again.write_text(P.campaign_yaml(Campaign(scenarios=[4], seeds=1, vary=parse_vary(
         ["measurement_delay=0,1,2", "noise.delta_v=1e-3"]))))  # fmt: skip
     assert [r.key for r in plan(load_campaign(again))] == [r.key for r in runs]
-    for text in ("vary: [1, 2]\n", "vary: {measurement_delay: [[1]]}\n", "vary: {}\n"):
+    refused = ("[1, 2]", "{measurement_delay: [[a]]}", "{}", "{measurement_delay: [{a: 1}]}",
+               "{measurement_delay: [[]]}")  # fmt: skip
+    for text in (f"vary: {value}\n" for value in refused):
         path.write_text("seeds: 1\n" + text)
         with pytest.raises(ConfigError, match="vary = "):
             load_campaign(path)
+    # A list of numbers is a value (a gain per task output); the field's type decides.
+    path.write_text("scenarios: [4]\nseeds: 1\nvary: {measurement_delay: [[1]]}\n")
+    with pytest.raises(ConfigError, match=r"measurement_delay = \[1\]: must be an integer"):
+        plan(load_campaign(path))
+
+
+def test_vary_a_gain_per_task_output():
+    """``controller.ki`` (and kp, kd) vary by a number or a list of m numbers, on the command
+    line (``[...]`` is one value) as in a file: a scalar is the scalar field of before (its run
+    key and its label unchanged), a list is Ki = diag(ki), labelled by its JSON text (then the
+    path's every label is text: one kind per column), and its length is checked against m."""
+    assert parse_vary(["controller.ki=0, [1, 2, 3],[2,2,2]"]) == {
+        "controller.ki": ["0", "[1, 2, 3]", "[2,2,2]"]
+    }
+    base = dict(scenarios=[4], seeds=1, duration=1.0)
+    runs = plan(Campaign(**base, vary=parse_vary(["controller.ki=0,[1, 2, 3],[2,2,2]"])))
+    assert [r.varied for r in runs] == [
+        (("controller.ki", label),) for label in ("0.0", "[1.0, 2.0, 3.0]", "[2.0, 2.0, 2.0]")
+    ]
+    np.testing.assert_array_equal(runs[1].scenario.controller.ki, [1.0, 2.0, 3.0])
+    scalar = plan(Campaign(**base, vary={"controller.ki": ["0", 2]}))
+    assert [r.varied for r in scalar] == [(("controller.ki", 0.0),), (("controller.ki", 2.0),)]
+    plain = scenario_to_dict(scalar[1].scenario)["controller"]["ki"]  # hashed by run_key
+    assert plain == 2.0 and type(plain) is float  # as the float field's was: the same key
+    assert runs[0].key == scalar[0].key  # ki = 0 is the neutral value, as text or a number
+    in_file = plan(Campaign(**base, vary={"controller.ki": [0, [1, 2, 3], [2.0, 2.0, 2.0]]}))
+    assert [r.key for r in in_file] == [r.key for r in runs]
+    for values, message in (
+        (["[1, 2]"], "vary: scenario_4: controller.ki = [1.0, 2.0]: must be a finite number >= 0"),
+        (
+            ["[1, 2, 3]", "[1.0, 2, 3]"],
+            "vary: controller.ki lists '[1.0, 2.0, 3.0]' more than once",
+        ),
+        (["[1, a]"], "vary: controller.ki = '[1, a]': must be a number or a list of numbers"),
+        (["[" * 5000], "vary: controller.ki = '[[[[["),
+    ):
+        with pytest.raises(ConfigError) as e:
+            plan(Campaign(**base, vary={"controller.ki": values}))
+        assert str(e.value).startswith(message) and "\n" not in str(e.value)
 
 
 def test_parse_vary():

@@ -212,15 +212,25 @@ def load_campaign(path: Path) -> Campaign:
             campaign.vary = {}
             for field_path, items in value.items():
                 items = items if isinstance(items, list) else [items]
-                scalars = all(isinstance(x, str | bool) or fits_float(x) for x in items)
+                scalars = all(_vary_item(x) for x in items)
                 if not isinstance(field_path, str) or not items or not scalars:
-                    raise bad("a mapping of field paths to lists of numbers, strings or booleans")
+                    raise bad(
+                        "a mapping of field paths to lists of numbers, strings, booleans or "
+                        "lists of numbers (a gain per task output)"
+                    )
                 campaign.vary[field_path] = list(items)
         elif key == "config":
             if not isinstance(value, str) or not value:
                 raise bad("the path of a scenarios YAML file")
             campaign.config = str((path.parent / Path(value).expanduser()).resolve())
     return campaign
+
+
+def _vary_item(value) -> bool:
+    """A value a ``vary`` grid may list: a number, a string, a bool, or a list of numbers."""
+    if isinstance(value, list):
+        return bool(value) and all(map(fits_float, value))
+    return isinstance(value, str | bool) or fits_float(value)
 
 
 def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
@@ -278,13 +288,25 @@ def _check_laws(laws: Sequence[str]) -> None:
         raise ConfigError(f"--laws lists {brief(repeated[0])} more than once")
 
 
+def _split_values(text: str) -> list[str]:
+    """``text`` split at its commas outside brackets: ``0,[1, 2, 3]`` is ``0`` and
+    ``[1, 2, 3]`` (a gain per task output is one value)."""
+    values, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            values.append(text[start:i])
+            start = i + 1
+    return [*values, text[start:]]
+
+
 def parse_vary(specs: Sequence[str]) -> dict[str, list[str]]:
     """The command line's ``--vary PATH=V1,V2,...`` options as a :attr:`Campaign.vary` mapping
     (the values still text: :func:`plan` parses them to each field's type)."""
     vary: dict[str, list[str]] = {}
     for spec in specs:
         path, sep, text = spec.partition("=")
-        path, values = path.strip(), [v.strip() for v in text.split(",")]
+        path, values = path.strip(), [v.strip() for v in _split_values(text)]
         if not sep or not path or not all(values):
             raise ConfigError(
                 f"--vary {brief(spec)}: expected PATH=V1,V2,... "
@@ -300,6 +322,23 @@ def _point_label(point: Sequence[tuple[str, object]]) -> str:
     return ", ".join(f"{path} = {brief(value)}" for path, value in point)
 
 
+def _label(value):
+    """A varied value as its label: a gain per task output (a tuple) as its JSON list, as the
+    ``kp`` and ``kd`` labels are; a scalar as it is."""
+    return json.dumps(list(value)) if isinstance(value, tuple) else value
+
+
+def _labels(values: tuple, grids: list) -> tuple:
+    """A grid point's (path, label) pairs: a path with a list among its values is labelled by
+    JSON text throughout (a column of one kind: the report sorts and draws it)."""
+    point = []
+    for (path, value), grid in zip(values, grids, strict=True):
+        text = any(isinstance(v, tuple) for _, v in grid)
+        point.append((path, json.dumps(value) if text and not isinstance(value, tuple)
+                      else _label(value)))  # fmt: skip
+    return tuple(point)
+
+
 def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Scenario, tuple]]:
     """(scenario, point) for each point of the ``vary`` grid over ``base`` (the paths' values
     multiplied, in order; ``point`` is its (path, value) pairs); without a grid, ``base`` as it
@@ -313,11 +352,12 @@ def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Sce
             parsed = [parse_value(base, path, value) for value in values]
             repeated = _repeated(parsed)
             if repeated:
-                raise ConfigError(f"{path} lists {brief(repeated[0])} more than once")
+                raise ConfigError(f"{path} lists {brief(_label(repeated[0]))} more than once")
             grids.append([(path, value) for value in parsed])
         points, seen = [], {}
-        for point in itertools.product(*grids):
-            scenario = with_paths(base, dict(point))
+        for values in itertools.product(*grids):
+            scenario = with_paths(base, dict(values))
+            point = _labels(values, grids)
             key = run_key(scenario)
             if key in seen:  # e.g. the description, which is not part of a run's identity
                 raise ConfigError(

@@ -162,6 +162,8 @@ def _check_field(f: Field, value, *, key: str, where: dict, m: int = 3) -> None:
             if not isinstance(item, f.item):
                 _fail(f"must be a mapping of {f.item.__name__} fields", key=f"{key}[{i}]",
                       value=item, where=where)  # fmt: skip
+    elif meta.get("gain") == "diagonal":
+        _check_diagonal_gain(value, meta, key=key, where=where, m=m)
     elif meta.get("gain"):
         try:
             control.gain_matrix(value, name=key, size=m)
@@ -172,6 +174,19 @@ def _check_field(f: Field, value, *, key: str, where: dict, m: int = 3) -> None:
     elif not isinstance(value, f.alternatives):
         names = " or ".join(f"!{t.__name__}" for t in f.alternatives)
         _fail(f"must be {names}", key=key, value=value, where=where)
+
+
+def _check_diagonal_gain(value, meta, *, key: str, where: dict, m: int) -> None:
+    """A per-output gain such as ``controller.ki``: a number within the field's bound, or a
+    list of ``m`` of them (one per task output; the diagonal of the gain matrix)."""
+    test, allowed = _BOUNDS[meta.get("bound", "")]
+    numeric = isinstance(value, np.ndarray) and value.dtype.kind == "f"
+    array = value if numeric else np.empty((0, 0))
+    ok = array.shape in ((), (m,)) and all(is_finite(float(x)) and test(x) for x in array.flat)
+    if not ok:
+        unit = f" [{meta['unit']}]" if meta.get("unit") else ""
+        _fail(f"must be {allowed}{unit} or a list of {m} of them (one per task output)",
+              key=key, value=value, where=where)  # fmt: skip
 
 
 def _unit_rows(rows: list) -> bool:

@@ -53,12 +53,12 @@ class IoDecoupling(_Law):
             list of m positive numbers (a diagonal), or an m x m list of lists (symmetric
             positive definite). Stored as a float ``numpy.ndarray`` of shape (), (m,) or
             (m, m). Paper: 10 and 50.
-        ki: the integral gain [1/s³], one number >= 0 for every task output (times the m x m
-            identity): v gains -Ki z, z = ∫e dt (the controller's ``ki``; a sampled z, so
-            ``mode`` must be "sampled" when it is not 0). 0 (default, the paper's): no integral
-            term, and the run is as without the field. A scalar here: a list per output would
-            need ``config.checks`` to accept a non-negative gain (it checks the ndarray gains
-            as positive, through ``gain_matrix``); the controller itself takes m numbers.
+        ki: the integral gain [1/s³] per task output: a number >= 0 (times the m x m
+            identity) or a list of m numbers >= 0 (Ki = diag(ki)), stored as a float
+            ``numpy.ndarray`` of shape () or (m,): v gains -Ki z, z = ∫e dt (the controller's
+            ``ki``; a sampled z, so ``mode`` must be "sampled" when it is not 0). 0 (default,
+            the paper's): no integral term, and the run is as without the field (a scalar
+            keeps the run key it had as a float field).
         mode: "sampled" (zero-order hold every ``period``) or "continuous" (the paper's ideal
             law, evaluated at every integrator stage).
         period: the sampled controller's period [s], at least 1 µs (``fields.MIN_PERIOD``; as
@@ -75,7 +75,10 @@ class IoDecoupling(_Law):
 
     kp: np.ndarray = field(default_factory=lambda: np.array(10.0), metadata={"gain": True})
     kd: np.ndarray = field(default_factory=lambda: np.array(50.0), metadata={"gain": True})
-    ki: float = _number(0.0, bound=">= 0", unit="1/s³", metadata_extra={"neutral": 0.0})
+    ki: np.ndarray = field(
+        default_factory=lambda: np.array(0.0),
+        metadata={"gain": "diagonal", "bound": ">= 0", "unit": "1/s³", "neutral": 0.0},
+    )
     mode: str = field(default="sampled", metadata={"choices": MODES})
     period: float = _number(1e-3, bound="> 0", unit="s", min=MIN_PERIOD)
     max_condition_number: float = _number(1e4, bound="> 1")
@@ -96,7 +99,8 @@ class IoDecoupling(_Law):
         """The integral term is sampled; and the sampled loop must be stable with the
         scenario's low-pass (if any) and Ki (``loop_analysis.sampled_loop_is_stable``, at the
         controller's period: the hold the loop runs at): the cut-off first, then Ki."""
-        if self.ki > 0 and self.mode != "sampled":
+        integral = bool(np.any(self.ki > 0))
+        if integral and self.mode != "sampled":
             fail("must be 0 with mode 'continuous' (the integral term is sampled)",
                  "controller.ki", self.ki)  # fmt: skip
         gains = {"kp": self.kp, "kd": self.kd, "period": self.period}
@@ -106,7 +110,8 @@ class IoDecoupling(_Law):
             fail(f"makes the sampled loop with {named} unstable; raise it (the loop needs a "
                  "cut-off well above Kp/Kd, see loop_analysis.lowpass_loop_analysis)",
                  "compensation.cutoff", cutoff)  # fmt: skip
-        if self.ki > 0 and not sampled_loop_is_stable(cutoff=cutoff, ki=self.ki, **gains):
+        # Ki = diag(ki): one loop of every output's gain (Kp, Kd may couple the outputs).
+        if integral and not sampled_loop_is_stable(cutoff=cutoff, ki=self.ki, **gains):
             fail(f"makes the sampled loop with {named}"
                  + (f" and the {cutoff:g} rad/s low-pass" if cutoff is not None else "")
                  + " unstable; lower it (continuous and unfiltered the loop needs Ki < Kp Kd)",

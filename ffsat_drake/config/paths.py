@@ -10,11 +10,13 @@ scenario has: ``controller.kp`` of a ``!GjmRmrc`` scenario is an error that says
 
 Everything is read from the dataclass tree itself (the field type hints, pydrake's ``__fields__``
 for ``SimulatorConfig``), so a field added to ``Scenario`` can be varied without a change here.
-Leaves are int, float, bool and str fields, and the paper law's gains (a scalar gain, float).
+Leaves are int, float, bool and str fields, and the paper law's gains (a number, or a list of one
+per task output).
 """
 
 import copy
 import dataclasses
+import json
 import typing
 from collections.abc import Mapping
 
@@ -112,9 +114,13 @@ def path_type(scenario: Scenario, path: str) -> type:
 def parse_value(scenario: Scenario, path: str, value):
     """``value`` as the type of the field at ``path``: text (from the command line, or a YAML
     string) is parsed, a YAML number or bool is checked. ConfigError (naming the path, the value
-    and the type) if it does not fit. A gain (``np.ndarray``) is a float here."""
+    and the type) if it does not fit. A gain (``np.ndarray``) is a number, a float, or a list
+    of numbers (text ``[1, 2, 3]``), a tuple of floats (hashable: a grid point's label); its
+    size is the validator's to check."""
     kind = path_type(scenario, path)
-    target = float if kind is np.ndarray else kind
+    if kind is np.ndarray:
+        return _gain(path, value)
+    target = kind
     if isinstance(value, str) and target is not str:
         text = value.strip()
         try:
@@ -135,6 +141,24 @@ def parse_value(scenario: Scenario, path: str, value):
         return value
     what = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}[target]
     raise ConfigError(f"{path} = {brief(value)}: must be {what} (the field's type)")
+
+
+def _gain(path: str, value) -> float | tuple[float, ...]:
+    """A gain's value from the command line or a YAML grid: a number, or a list of them."""
+    if isinstance(value, str):
+        text = value.strip()
+        try:
+            value = json.loads(text) if text.startswith("[") else float(text)
+        except (ValueError, RecursionError):  # RecursionError: "[[[[…" nested too deeply
+            pass
+    if is_real(value):
+        return float(value)
+    if isinstance(value, list | tuple) and value and all(map(is_real, value)):
+        return tuple(float(x) for x in value)
+    raise ConfigError(
+        f"{path} = {brief(value)}: must be a number or a list of numbers such as [1, 2, 3] (the "
+        "field's type: a gain)"
+    )
 
 
 def _replaced(node, segments: tuple, value):
