@@ -18,7 +18,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
-from ffsat_drake.config import Scenario, scenario_to_dict
+from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
 from ffsat_drake.noise import seed_context
@@ -158,9 +158,16 @@ def simulate(
     All three are a Simulator monitor: it changes no step. ``parts``: the diagram's parts
     (``build_diagram``).
 
+    Validation: a scenario made from a file, ``--vary`` paths or the command line was validated
+    there (``config.validate``, once); one built or changed in Python since is validated here
+    (``config.is_validated``: a Scenario is mutable, so what passed is compared with what it
+    holds), so a bad field is a ConfigError before anything is built.
+
     Raises SingularityError (from the controller) if the arm reaches a dynamic singularity.
     """
     start = time.perf_counter()
+    if not is_validated(scenario):
+        validate(scenario)
     built = build_diagram(scenario, parts=parts)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()

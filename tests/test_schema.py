@@ -138,3 +138,46 @@ def test_the_loader_reads_every_path_the_walk_yields(name):
     assert loaded == with_paths(
         scenario, {"noise.delta_v": 2e-3, "robot.end_effectors.0.trajectory.radius": 0.25}
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# Validated once, where a scenario is made.
+
+
+def test_a_scenario_is_validated_once_and_again_only_if_changed(monkeypatch):
+    """A loaded scenario is not validated again by simulate; one built or changed in Python
+    since is, and a bad field is a ConfigError before anything is built."""
+    from ffsat_drake import simulation
+    from ffsat_drake.config import is_validated, load_scenarios
+
+    calls = []
+    monkeypatch.setattr(simulation, "validate", lambda s: calls.append(s) or validate(s))
+    built = []
+    monkeypatch.setattr(simulation, "build_diagram", lambda *a, **k: built.append(a) or 1 / 0)
+    loaded = load_scenarios()[4]
+    assert is_validated(loaded)
+    with pytest.raises(ZeroDivisionError):  # reached the build, not validated again
+        simulation.simulate(loaded)
+    assert calls == [] and len(built) == 1
+    loaded.noise.delta_q = 4.0  # changed in place: no longer what passed
+    assert not is_validated(loaded)
+    with pytest.raises(ConfigError) as info:
+        simulation.simulate(loaded)
+    assert info.value.key == "noise.delta_q" and len(calls) == 1 and len(built) == 1
+    by_hand = dataclasses.replace(Scenario(), duration=0.5)  # a new scenario
+    assert not is_validated(by_hand)
+    with pytest.raises(ZeroDivisionError):
+        simulation.simulate(by_hand)
+    assert calls[-1] is by_hand and is_validated(by_hand)
+
+
+def test_the_plan_validates_each_run_once(monkeypatch):
+    from ffsat_drake.campaigns import plan as P
+
+    calls = []
+    monkeypatch.setattr(P, "validate", lambda s: calls.append(s) or validate(s))
+    campaign = P.Campaign(scenarios=[0, 4], seeds=2, scale_noise=[1.0, 2.0],
+                          vary={"measurement_delay": [0, 1]})  # fmt: skip
+    runs = P.plan(campaign)
+    assert len(runs) == 2 * 2 * 2 * 2 and len(calls) == len(runs)
+    assert [id(s) for s in calls] == [id(r.scenario) for r in runs]

@@ -24,6 +24,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -42,9 +43,10 @@ from ffsat_drake.config import (
     read_yaml,
     scenario_to_dict,
     select,
+    set_path,
     validate,
+    validated_data,
     with_changes,
-    with_paths,
     without_neutral,
 )
 from ffsat_drake.model_files import model_digest
@@ -246,9 +248,14 @@ def run_key(scenario: Scenario) -> str:
     it does not. A field added to ``Scenario`` later is left out while it holds its neutral
     value (``config.without_neutral``: its feature is off), so a campaign begun before it
     still resumes."""
-    data = without_neutral(scenario_to_dict(scenario), copy_data=False)
+    return _key(scenario_to_dict(scenario), scenario.robot.model_file)
+
+
+def _key(data: dict, model_file: str) -> str:
+    """:func:`run_key` of a scenario's plain data ``data`` (left as it is)."""
+    data = without_neutral(data)
     data.pop("description", None)
-    data["robot"]["model_file"] = f"sha256:{model_digest(scenario.robot.model_file)}"
+    data["robot"] = {**data["robot"], "model_file": f"sha256:{model_digest(model_file)}"}
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -342,8 +349,8 @@ def _labels(values: tuple, grids: list) -> tuple:
 def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Scenario, tuple]]:
     """(scenario, point) for each point of the ``vary`` grid over ``base`` (the paths' values
     multiplied, in order; ``point`` is its (path, value) pairs); without a grid, ``base`` as it
-    is. Each value is parsed to its field's type and each varied scenario validated: a bad path
-    or value is a one-line ConfigError here, before anything runs."""
+    is. Each value is parsed to its field's type here (a bad path or type is a one-line
+    ConfigError); each run is validated once, by :func:`plan`."""
     if not vary:
         return [(base, ())]
     try:
@@ -354,21 +361,35 @@ def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Sce
             if repeated:
                 raise ConfigError(f"{path} lists {brief(_label(repeated[0]))} more than once")
             grids.append([(path, value) for value in parsed])
-        points, seen = [], {}
+        points = []
         for values in itertools.product(*grids):
-            scenario = with_paths(base, dict(values))
-            point = _labels(values, grids)
-            key = run_key(scenario)
-            if key in seen:  # e.g. the description, which is not part of a run's identity
-                raise ConfigError(
-                    f"{_point_label(seen[key])} and {_point_label(point)} are the same run of "
-                    f"scenario {base.id}: the field does not change it"
-                )
-            seen[key] = point
-            points.append((scenario, point))
+            scenario = base
+            for path, value in values:  # validated once, as a run (plan)
+                scenario = set_path(scenario, path, value)
+            points.append((scenario, _labels(values, grids)))
     except ConfigError as e:
         raise ConfigError(f"vary: {e}") from None
     return points
+
+
+def _validated(scenario: Scenario, varied: tuple) -> Scenario:
+    """``scenario`` (a run) validated, the one time; an error in a varied field says so."""
+    try:
+        return validate(scenario)
+    except ConfigError as e:
+        paths = {re.sub(r"\.(\d+)(?=\.|$)", r"[\1]", path) for path, _ in varied}
+        raise ConfigError(f"vary: {e}" if e.key in paths else str(e)) from None
+
+
+def _check_distinct(seen: dict, key: str, point: tuple, rest: tuple) -> None:
+    """ConfigError if two points of the vary grid make the same run (with the same scale and
+    gains): e.g. the description, which is not part of a run's identity."""
+    before = seen.setdefault(key, (point, rest))
+    if before[0] != point and before[1] == rest:
+        raise ConfigError(
+            f"vary: {_point_label(before[0])} and {_point_label(point)} are the same run of "
+            f"scenario {rest[0]}: the field does not change it"
+        )
 
 
 def _check_run_count(campaign: Campaign, bases: Sequence[Scenario]) -> None:
@@ -419,7 +440,7 @@ def plan(campaign: Campaign) -> list[Run]:
     ]
     _check_run_count(campaign, bases)
     points = [point for base in bases for point in _vary_points(base, campaign.vary)]
-    runs = []
+    runs, seen = [], {}
     for k in range(campaign.seeds):
         for base, varied in points:
             gains = base.controller.takes_paper_gains  # the grids are the paper law's
@@ -433,10 +454,13 @@ def plan(campaign: Campaign) -> list[Run]:
                             kp=kp,
                             kd=kd,
                         )
-                        scenario = validate(scenario)
+                        scenario = _validated(scenario, varied)
+                        key = _key(validated_data(scenario), scenario.robot.model_file)
+                        if k == 0 and varied:
+                            _check_distinct(seen, key, varied, (base.id, scale, kp, kd))
                         runs.append(
                             Run(
-                                key=run_key(scenario),
+                                key=key,
                                 scenario=scenario,
                                 seed_index=k,
                                 scale=float(scale),

@@ -13,7 +13,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from ffsat_drake import control
 from ffsat_drake.config.fields import shown
 from ffsat_drake.config.schema import Field, field_map, fields, walk
-from ffsat_drake.config.types import Scenario
+from ffsat_drake.config.types import Scenario, scenario_to_dict
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
 from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, is_finite, is_integer
@@ -214,9 +214,14 @@ def _check_simulator_config(config, *, key: str, where: dict) -> None:
 
 
 def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
-    """Checks every field of ``scenario`` (the loaders, the CLI overrides and the workers all use
-    this one function); returns it unchanged, or raises ConfigError naming the file (if given),
-    the entry, the key, the value and what is allowed."""
+    """Checks every field of ``scenario``; returns it unchanged, or raises ConfigError naming
+    the file (if given), the entry, the key, the value and what is allowed.
+
+    Called once, where a scenario is made: from a file (``config.files``), from ``--vary``
+    paths (``config.paths.with_paths``), from the command line's changes (``run``, and
+    ``campaigns.plan.plan`` for every run it plans). It records what it passed
+    (:func:`is_validated`), so that ``simulation.simulate`` validates only a scenario that was
+    not (built in Python, or changed since)."""
     if not isinstance(scenario, Scenario):
         raise ConfigError(f"expected a Scenario, got {brief(scenario)}", file=file, entry=entry)
     where = {"file": file, "entry": entry}
@@ -226,7 +231,12 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
     _check_field(table["robot"], scenario.robot, key="robot", where=where)
     _check_tree(scenario.robot, prefix="robot.", where=where)  # the tasks: m, the gains' size
     m = num_outputs(scenario.tasks())
-    _check_tree(scenario, prefix="", where=where, m=m)
+    for f in fields(Scenario):  # the rest, in order
+        value = getattr(scenario, f.name)
+        if f.name not in ("id", "robot"):
+            _check_field(f, value, key=f.name, where=where, m=m)
+            if f.is_part and isinstance(value, f.alternatives):
+                _check_tree(value, prefix=f"{f.name}.", where=where, m=m)
     _check_simulatable(scenario, where)
     # The checks that relate several fields.
     inertia = scenario.payload.inertia
@@ -242,7 +252,26 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
         scenario, lambda message, key, value: _fail(message, key=key, value=value, where=where)
     )
     _check_base_task(scenario, where)
+    scenario._validated = scenario_to_dict(scenario)  # what passed (a Scenario is mutable)
     return scenario
+
+
+def is_validated(scenario: Scenario) -> bool:
+    """Whether :func:`validate` passed ``scenario`` as it is now: a scenario made by
+    ``dataclasses.replace`` is a new one, not validated; one changed in place since is not
+    either (its plain data differs from what passed)."""
+    data = getattr(scenario, "_validated", None)
+    return data is not None and data == scenario_to_dict(scenario)
+
+
+def validated_data(scenario: Scenario) -> dict:
+    """The plain data (``scenario_to_dict``) :func:`validate` passed last, for a caller that
+    validated ``scenario`` itself just now (the campaign plan keys each run by it, without a
+    second walk); the caller must not change it. ConfigError if it was never validated."""
+    data = getattr(scenario, "_validated", None)
+    if data is None:
+        raise ConfigError(f"scenario {scenario.id} was not validated")
+    return data
 
 
 def _check_simulatable(scenario: Scenario, where: dict) -> None:

@@ -6,7 +6,6 @@ Each numeric field carries its bound and unit as field metadata (:func:`_number`
 validator (``config.checks``) reads them, so a new field is checked by declaring it here.
 """
 
-import copy
 import functools
 import math
 import typing
@@ -451,20 +450,25 @@ def neutral_fields() -> dict[str, object]:
     return found
 
 
-def without_neutral(data: dict, *, copy_data: bool = True) -> dict:
+def without_neutral(data: dict) -> dict:
     """A scenario's plain data without the fields that hold their neutral value
     (:func:`neutral_fields`): ``campaigns.plan.run_key`` hashes this, so a campaign begun before
-    a field existed still resumes. ``copy_data=False`` removes them from ``data`` itself (a
-    caller's own fresh copy)."""
-    data = copy.deepcopy(data) if copy_data else data
+    a field existed still resumes. ``data`` is left as it is: the result is a new top-level
+    mapping whose parts are shared with ``data`` but for those a neutral field is removed
+    from (copied)."""
+    result = dict(data)
     for path, value in neutral_fields().items():
         *parents, name = path.split(".")
-        holder = data
+        holder = result
         for parent in parents:
             holder = holder.get(parent) if isinstance(holder, dict) else None
         if isinstance(holder, dict) and name in holder and holder[name] == value:
+            holder = result
+            for parent in parents:  # copy the parts on the way: data keeps its own
+                holder[parent] = dict(holder[parent])
+                holder = holder[parent]
             del holder[name]
-    return data
+    return result
 
 
 def scenario_to_dict(scenario: Scenario) -> dict:
