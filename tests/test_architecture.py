@@ -35,6 +35,8 @@ LAYERS = {
     "ffsat_drake.config": 2,
     "ffsat_drake.config.paths": 2,
     "ffsat_drake.config.schema": 2,
+    "ffsat_drake.config.raw": 2,
+    "ffsat_drake.config.campaign": 2,
     "ffsat_drake.builders": 3,
     "ffsat_drake.parts": 3,
     "ffsat_drake.simulation": 3,

@@ -181,3 +181,77 @@ def test_the_plan_validates_each_run_once(monkeypatch):
     runs = P.plan(campaign)
     assert len(runs) == 2 * 2 * 2 * 2 and len(calls) == len(runs)
     assert [id(s) for s in calls] == [id(r.scenario) for r in runs]
+
+
+# ---------------------------------------------------------------------------------------------
+# The campaign file: the same strict check and one yaml_load_typed, bounds from metadata.
+
+
+def _campaign(tmp_path, text: str):
+    from ffsat_drake.config.campaign import load_campaign
+
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    return load_campaign(path)
+
+
+def test_a_campaign_file_reads_every_field_and_writes_back(tmp_path):
+    from ffsat_drake.config.campaign import CAMPAIGN_KEYS, Campaign, campaign_yaml
+
+    assert list(CAMPAIGN_KEYS) == [f.name for f in dataclasses.fields(Campaign)]
+    assert _campaign(tmp_path, "") == Campaign()
+    (tmp_path / "mine.yaml").write_text("")
+    full = Campaign(scenarios=[4, 0], seeds=3, seed=7, scale_noise=[0.5, 2.0], kp=[20.0],
+                    kd=[40.0, 60.0], duration=1.5, compensation="lowpass",
+                    config=str(tmp_path / "mine.yaml"), robot="dual_arm",
+                    laws=["io_decoupling", "joint_pd"],
+                    vary={"measurement_delay": [0, 2], "controller.ki": [0.5, [1.0, 2.0, 3.0]],
+                          "compensation.cutoff": ["300"], "simulator_config.use_error_control":
+                          [True]})  # fmt: skip
+    assert _campaign(tmp_path, campaign_yaml(full)) == full
+    one = _campaign(tmp_path, "scenarios: 4\nkp: 20\nlaws: joint_pd\nvary: {torque_limit: 2}\n")
+    assert one == Campaign(scenarios=[4], kp=[20.0], laws=["joint_pd"],
+                           vary={"torque_limit": [2]})  # fmt: skip
+    assert type(one.kp[0]) is float and type(one.vary["torque_limit"][0]) is int
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("colour: red", "unknown key 'colour' (value 'red'); allowed keys: scenarios, seeds, seed, "
+         "scale_noise, kp, kd, duration, compensation, config, robot, laws, vary"),
+        ("delta_q: 1", "unknown key 'delta_q' (value 1); allowed keys: scenarios"),  # no hint
+        ("seeds: two", "seeds = 'two': must be the number of seeds per scenario (an integer >= 1)"),
+        ("seeds: 2.0", "seeds = 2.0: must be the number of seeds per scenario"),
+        ("seed: true", "seed = True: must be the base seed (an integer >= 0)"),
+        ("scenarios: []", "scenarios = []: must be a list of scenario ids"),
+        ("scenarios: [1.5]", "scenarios = [1.5]: must be a list of scenario ids"),
+        ("kp: [10, x]", "kp = [10, 'x']: must be a number or a list of numbers > 0 (the Kp grid)"),
+        ("duration: fast", "duration = 'fast': must be the simulated time of every run [s]"),
+        ("compensation: foo", "compensation = 'foo': must be the noise compensation of every run"),
+        ("robot: [paper]", "robot = ['paper']: must be a shipped robot, one of paper, "),
+        ("laws: [pid]", "laws = ['pid']: must be a list of control laws, each one of "),
+        ("laws: pid", "laws = 'pid': must be a list of control laws"),
+        ("config: ''", "config = '': must be a scenarios YAML file"),
+        ("vary: {a: []}", "vary = {'a': []}: must be a mapping of Scenario field paths"),
+        ("vary: {a: [[]]}", "vary = {'a': [[]]}: must be a mapping of Scenario field paths"),
+        ("vary: {1: [2]}", "vary = {1: [2]}: must be a mapping of Scenario field paths"),
+    ],
+)  # fmt: skip
+def test_a_campaign_file_mistake_is_one_line_naming_its_key(tmp_path, text, message):
+    with pytest.raises(ConfigError) as info:
+        _campaign(tmp_path, text + "\n")
+    assert str(info.value).startswith(f"{tmp_path / 'c.yaml'}: {message}")
+    assert "\n" not in str(info.value) and info.value.key == text.split(":")[0]
+
+
+def test_the_plan_takes_the_grids_bounds_from_the_campaign_fields():
+    from ffsat_drake.campaigns.plan import Campaign, plan
+
+    bounds = {f.name: f.metadata["bound"] for f in dataclasses.fields(Campaign)
+              if "bound" in f.metadata}  # fmt: skip
+    assert bounds == {"seeds": ">= 1", "seed": ">= 0", "scale_noise": ">= 0", "kp": "> 0",
+                      "kd": "> 0"}  # fmt: skip
+    plan(Campaign(scenarios=[0], seeds=1, scale_noise=[0.0]))  # >= 0
+    with pytest.raises(ConfigError, match=r"^--kp 0.0: the values must be finite numbers > 0$"):
+        plan(Campaign(scenarios=[0], seeds=1, kp=[0.0]))

@@ -234,7 +234,7 @@ def test_vary_in_a_campaign_file(tmp_path):
             load_campaign(path)
     # A list of numbers is a value (a gain per task output); the field's type decides.
     path.write_text("scenarios: [4]\nseeds: 1\nvary: {measurement_delay: [[1]]}\n")
-    with pytest.raises(ConfigError, match=r"measurement_delay = \[1\]: must be an integer"):
+    with pytest.raises(ConfigError, match=r"measurement_delay = \[1.0\]: must be an integer"):
         plan(load_campaign(path))
 
 

@@ -1,5 +1,6 @@
-"""What a campaign runs: its definition (:class:`Campaign`, a ``--campaign`` YAML file), and the
-plan — every :class:`Run` with its seed, noise scale, gains and varied fields applied.
+"""What a campaign runs: its definition (:class:`Campaign`, a ``--campaign`` YAML file; read and
+written by ``config.campaign``, re-exported here), and the plan — every :class:`Run` with its
+seed, noise scale, gains and varied fields applied.
 
 The overrides compose in one order: the campaign's law, compensation and duration first, then
 the ``vary`` grid (any Scenario field by its dotted path, ``config.paths``; so ``vary:
@@ -26,31 +27,28 @@ import json
 import math
 import re
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ffsat_drake.config import (
-    COMPENSATIONS,
     LAWS,
-    ROBOTS,
     ConfigError,
     Scenario,
     law_name,
     load_scenarios,
     parse_value,
-    read_yaml,
     scenario_to_dict,
     select,
     set_path,
     validate,
-    validated_data,
     with_changes,
     without_neutral,
 )
+from ffsat_drake.config.campaign import Campaign, campaign_yaml, load_campaign
+from ffsat_drake.config.checks import validated_data
+from ffsat_drake.config.schema import fields
 from ffsat_drake.model_files import model_digest
-from ffsat_drake.util import brief, fits_float, is_finite, is_integer
+from ffsat_drake.util import brief, is_finite, is_integer
 
 SEED_STRIDE = 1000
 """Seed k of a scenario is base + SEED_STRIDE·k (see the module docstring)."""
@@ -64,60 +62,6 @@ _NOT_VARIABLE = {
     "seed": "the seeds are --seeds N (and --seed BASE): seed k = BASE + 1000·k",
     "id": "id is not variable: it names the scenario (choose them with --scenarios)",
 }
-
-#: The key of campaign YAML files, and what each holds.
-CAMPAIGN_KEYS = {
-    "scenarios": "a list of scenario ids",
-    "seeds": "the number of seeds per scenario (an integer >= 1)",
-    "seed": "the base seed (an integer >= 0)",
-    "scale_noise": "a number or a list of numbers >= 0 (multiplies delta_q, delta_v, delta_u)",
-    "kp": "a number or a list of numbers > 0 (the Kp grid)",
-    "kd": "a number or a list of numbers > 0 (the Kd grid)",
-    "duration": "the simulated time of every run [s] (a number > 0)",
-    "compensation": "the noise compensation of every run (none, lowpass or kalman)",
-    "laws": f"a list of control laws, each one of {', '.join(LAWS)}",
-    "config": "a scenarios YAML file, relative to the campaign file (as --config)",
-    "robot": f"a shipped robot, one of {', '.join(ROBOTS)} (as --robot)",
-    "vary": "a mapping of Scenario field paths (e.g. measurement_delay, noise.delta_v, "
-    "joint_sensor.ticks_per_revolution) to lists of values: a grid over them (as --vary)",
-}
-
-
-@dataclasses.dataclass
-class Campaign:
-    """What a campaign runs (the fields of a ``--campaign`` YAML file, all optional there).
-
-    Fields:
-        scenarios: scenario ids (None: every scenario, the paper's 0-8 and any from ``config``).
-        seeds: the number of seeds per scenario and grid point (>= 1).
-        seed: the base seed (None: each scenario's own seed).
-        scale_noise: the noise scales: each multiplies delta_q, delta_v and delta_u.
-        kp, kd: the gain grids (None: each scenario's own gains).
-        duration: simulated time of every run [s] (None: each scenario's own).
-        compensation: the noise compensation of every run (``Scenario.compensation``; None:
-            each scenario's own).
-        config: a scenarios YAML file (``run.py``'s ``--config``).
-        robot: the shipped robot the scenarios run on (``--robot``; None: the paper's).
-        laws: the control laws (``config.LAWS`` names), each run on every scenario (None: each
-            scenario's own, the paper's io_decoupling by default). The gain grids apply to
-            io_decoupling only.
-        vary: dotted Scenario field path (``config.paths``) -> its values, as text or YAML
-            scalars, parsed to the field's type per scenario; several paths multiply as a grid
-            (None: no grid). A grid point's values are part of its runs' group and columns.
-    """
-
-    scenarios: list[int] | None = None
-    seeds: int | None = None
-    seed: int | None = None
-    scale_noise: list[float] = dataclasses.field(default_factory=lambda: [1.0])
-    kp: list[float] | None = None
-    kd: list[float] | None = None
-    duration: float | None = None
-    compensation: str | None = None
-    config: str | None = None
-    robot: str | None = None
-    laws: list[str] | None = None
-    vary: dict[str, list] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,85 +98,6 @@ class Run:
 def varied_paths(runs: Sequence[Run]) -> list[str]:
     """The paths a campaign varies (every run of a plan has the same), in its order."""
     return [path for path, _ in runs[0].varied] if runs else []
-
-
-def load_campaign(path: Path) -> Campaign:
-    """A :class:`Campaign` from a YAML file; ConfigError (naming the file, key and value) on a
-    mistake."""
-    path = Path(path).expanduser().absolute()
-    document = read_yaml(path, kind="campaign", keys=f"the keys {', '.join(CAMPAIGN_KEYS)}")
-    campaign = Campaign()
-    for key, value in document.items():
-        if key not in CAMPAIGN_KEYS:
-            raise ConfigError(
-                f"unknown key {brief(key)} (value {brief(value)}); allowed keys: "
-                f"{', '.join(CAMPAIGN_KEYS)}",
-                file=path,
-                key=key,
-                value=value,
-            )
-
-        def bad(what, key=key, value=value):
-            return ConfigError(
-                f"{key} = {brief(value)}: must be {what}", file=path, key=key, value=value
-            )
-
-        if key == "scenarios":
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(is_integer(i) for i in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.scenarios = [int(i) for i in items]
-        elif key in ("seeds", "seed"):
-            if not is_integer(value):
-                raise bad(CAMPAIGN_KEYS[key])
-            setattr(campaign, key, int(value))
-        elif key in ("scale_noise", "kp", "kd"):
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(fits_float(x) for x in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            setattr(campaign, key, [float(x) for x in items])
-        elif key == "duration":
-            if not fits_float(value):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.duration = float(value)
-        elif key == "compensation":
-            if not isinstance(value, str) or value not in COMPENSATIONS:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.compensation = value
-        elif key == "laws":
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(isinstance(i, str) and i in LAWS for i in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.laws = list(items)
-        elif key == "robot":
-            if not isinstance(value, str) or value not in ROBOTS:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.robot = value
-        elif key == "vary":
-            if not isinstance(value, dict) or not value:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.vary = {}
-            for field_path, items in value.items():
-                items = items if isinstance(items, list) else [items]
-                scalars = all(_vary_item(x) for x in items)
-                if not isinstance(field_path, str) or not items or not scalars:
-                    raise bad(
-                        "a mapping of field paths to lists of numbers, strings, booleans or "
-                        "lists of numbers (a gain per task output)"
-                    )
-                campaign.vary[field_path] = list(items)
-        elif key == "config":
-            if not isinstance(value, str) or not value:
-                raise bad("the path of a scenarios YAML file")
-            campaign.config = str((path.parent / Path(value).expanduser()).resolve())
-    return campaign
-
-
-def _vary_item(value) -> bool:
-    """A value a ``vary`` grid may list: a number, a string, a bool, or a list of numbers."""
-    if isinstance(value, list):
-        return bool(value) and all(map(fits_float, value))
-    return isinstance(value, str | bool) or fits_float(value)
 
 
 def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
@@ -422,10 +287,11 @@ def plan(campaign: Campaign) -> list[Run]:
     for path in campaign.vary or {}:
         if path in _NOT_VARIABLE:
             raise ConfigError(f"vary {path}: {_NOT_VARIABLE[path]}")
-    _check_grid("--scale-noise", campaign.scale_noise, positive=False)
-    for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
+    bounds = {f.name: f.metadata.get("bound") for f in fields(Campaign)}  # ">= 0" or "> 0"
+    for name, values in (("scale_noise", campaign.scale_noise), ("kp", campaign.kp),
+                         ("kd", campaign.kd)):  # fmt: skip
         if values is not None:
-            _check_grid(name, values, positive=True)
+            _check_grid(f"--{name.replace('_', '-')}", values, positive=bounds[name] == "> 0")
     scenarios = load_scenarios(campaign.config, robot=campaign.robot or "paper")
     chosen = select(scenarios, campaign.scenarios) if campaign.scenarios else select(scenarios)
     if campaign.laws is not None:
@@ -470,14 +336,6 @@ def plan(campaign: Campaign) -> list[Run]:
                             )
                         )
     return runs
-
-
-def campaign_yaml(campaign: Campaign) -> str:
-    """The campaign as the YAML text :func:`load_campaign` reads."""
-    data = {k: v for k, v in dataclasses.asdict(campaign).items() if v is not None}
-    return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
-        yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
-    )
 
 
 def single_runs(scenarios: Sequence[Scenario]) -> list[Run]:

@@ -3,7 +3,7 @@ validator, and their YAML files. Imports only the systems layer (for its constan
 checks the systems define)."""
 
 from ffsat_drake.config.changes import with_changes, with_trajectory
-from ffsat_drake.config.checks import ConfigError, is_validated, validate, validated_data
+from ffsat_drake.config.checks import ConfigError, is_validated, validate
 from ffsat_drake.config.controllers import (
     LAWS,
     GjmRmrc,
@@ -102,7 +102,6 @@ __all__ = [
     "set_path",
     "split_path",
     "validate",
-    "validated_data",
     "is_validated",
     "with_changes",
     "with_paths",

@@ -17,7 +17,7 @@ from pydrake.common.yaml import yaml_dump, yaml_load_typed
 from ffsat_drake.config.checks import ConfigError
 from ffsat_drake.config.controllers import LAWS
 from ffsat_drake.config.files import ROBOTS
-from ffsat_drake.config.raw import check_raw
+from ffsat_drake.config.raw import check_raw, fits
 from ffsat_drake.config.reading import read_yaml
 from ffsat_drake.config.schema import fields
 from ffsat_drake.config.types import COMPENSATIONS
@@ -125,32 +125,38 @@ CAMPAIGN_KEYS = {f.name: f.metadata["allowed"] for f in fields(Campaign)}
 
 def _one_or_list(document: dict) -> dict:
     """A file's values with a list of one given as its one value made that list (``kp: 20``,
-    and each ``vary`` path's values)."""
+    and each ``vary`` path's values); a value that is no item either is left for the check to
+    report as the user wrote it."""
     result = dict(document)
     for f in fields(Campaign):
         value = result.get(f.name)
         if f.metadata.get("one_or_list") and f.name in result and not isinstance(value, list):
-            result[f.name] = [value]
+            if fits(typing.get_args(f.type)[0], value):
+                result[f.name] = [value]
     vary = result.get("vary")
     if isinstance(vary, dict):
         result["vary"] = {k: v if isinstance(v, list) else [v] for k, v in vary.items()}
     return result
 
 
-def _check_values(document: dict, *, where: dict) -> None:
-    """The values' ``choices`` and ``min_length`` (the types are ``check_raw``'s)."""
+def _check_values(checked: dict, document: dict, *, where: dict) -> None:
+    """The values' ``choices`` and ``min_length`` (their types are ``check_raw``'s), and a
+    vary value's list not empty; a message shows the value as the file gives it."""
     for f in fields(Campaign):
-        if f.name not in document:
+        if f.name not in checked:
             continue
-        value, meta = document[f.name], f.metadata
+        value, meta = checked[f.name], f.metadata
+        choices = meta.get("choices")
         items = value if isinstance(value, list) else [value]
-        choices, short = meta.get("choices"), len(value) < meta.get("min_length", 0)
-        wrong = choices is not None and not all(item in choices for item in items)
+        wrong = ("min_length" in meta and len(value) < meta["min_length"]) or (
+            choices is not None and any(item not in choices for item in items)
+        )
         if f.name == "vary":
-            wrong = any(not items for items in value.values())
-        if short or wrong:
-            raise ConfigError(f"{f.name} = {brief(value)}: must be {meta['allowed']}",
-                              key=f.name, value=value, **where)  # fmt: skip
+            wrong = wrong or any(v == [] or [] in v for v in value.values())
+        if wrong:
+            shown = document[f.name]
+            raise ConfigError(f"{f.name} = {brief(shown)}: must be {meta['allowed']}",
+                              key=f.name, value=shown, **where)  # fmt: skip
 
 
 def load_campaign(path: Path) -> Campaign:
@@ -160,7 +166,7 @@ def load_campaign(path: Path) -> Campaign:
     document = read_yaml(path, kind="campaign", keys=f"the keys {', '.join(CAMPAIGN_KEYS)}")
     where = {"file": path}
     checked = check_raw(_one_or_list(document), Campaign(), prefix="", where=where)
-    _check_values(checked, where=where)
+    _check_values(checked, document, where=where)
     campaign = yaml_load_typed(
         schema=Campaign, data=yaml_dump(checked), defaults=Campaign(), retain_map_defaults=False
     )

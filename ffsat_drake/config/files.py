@@ -28,15 +28,15 @@ import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
 
 from ffsat_drake.config import schema
 from ffsat_drake.config.checks import ConfigError, validate
+from ffsat_drake.config.raw import Hints, check_raw
 from ffsat_drake.config.reading import DEFAULTS_KEY, read_yaml
 from ffsat_drake.config.types import SEED_BASE, Scenario
 from ffsat_drake.plant import models_dir
-from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, clipped, fits_float, is_integer
+from ffsat_drake.util import MESSAGE_VALUE_CHARS, brief, clipped, is_integer
 
 PAPER_SCENARIOS_FILE_NAME = "paper_scenarios.yaml"
 #: The shipped robots (``--robot NAME``): name -> the scenarios file in ``models/`` that moves
@@ -79,144 +79,12 @@ _CHANGED_FORMS = {
 }
 
 
+#: What the strict check says of a key or value of the old forms.
+_HINTS = Hints(moved_keys=MOVED_KEYS, moved_values=_MOVED_VALUES, changed_forms=_CHANGED_FORMS)
+
+
 # ---------------------------------------------------------------------------------------------
 # The raw data against the types.
-
-
-def _leaf_ok(schema, value) -> tuple[bool, str]:
-    """Whether a raw YAML leaf fits ``schema``, and what the schema wants in words."""
-    if schema is float:
-        return fits_float(value), "a number (an integer too large for a float is not)"
-    if schema is int:
-        return is_integer(value), "an integer"
-    if schema is bool:
-        return isinstance(value, bool), "true or false"
-    if schema is str:
-        return isinstance(value, str), "a string"
-    if schema == list[float]:
-        return isinstance(value, list) and all(map(fits_float, value)), "a list of numbers"
-    if schema == dict[str, float]:
-        ok = isinstance(value, dict) and all(
-            isinstance(k, str) and fits_float(v) for k, v in value.items()
-        )
-        return ok, "a mapping of joint names to numbers"
-    if schema is np.ndarray:
-        try:
-            ok = not isinstance(value, (str, bool)) and np.array(value, dtype=float).ndim <= 2
-        except (TypeError, ValueError, OverflowError):
-            ok = False
-        return ok, (
-            "a gain (a number, a list of m numbers, or an m x m list of lists of numbers; m "
-            "task outputs)"
-        )
-    return True, ""
-
-
-def _part_hint(part, alternatives) -> str:
-    """What a part's mapping may hold, in words (its keys; the other alternatives' tags)."""
-    keys = ", ".join(schema.field_map(type(part))) or f"no keys ({type(part).__name__})"
-    others = [tag for tag, t in schema.tags(alternatives).items() if not isinstance(part, t)]
-    return keys + (f"; or another alternative: {', '.join(others)}" if others else "")
-
-
-def _check_raw(mapping, current, *, prefix: str, where: dict) -> dict:
-    """``mapping`` (raw YAML of the part whose present value is ``current``) checked key by key
-    against the types: unknown keys (with where an old key moved), unknown tags and leaves of
-    the wrong type raise ConfigError. Returns it with its tags normalised: every part that has
-    alternatives names the one it means (an untagged mapping: the present one), a part without
-    alternatives has none (Drake takes no tag there)."""
-    fields = schema.field_map(type(current))
-    result = {}
-    for key, value in mapping.items():
-        dotted = f"{prefix}{key}"
-        if key == "_tag":
-            continue
-        if key not in fields:
-            moved = MOVED_KEYS.get(dotted)
-            hint = (
-                f"it moved: write {moved}" if moved else f"allowed keys: {_part_hint(current, ())}"
-            )
-            raise ConfigError(
-                f"unknown key {brief(dotted)} (value {brief(value)}); {hint}",
-                key=dotted,
-                value=value,
-                **where,
-            )
-        f = fields[key]
-        item_type = f.item
-        if item_type is not None:
-            if not isinstance(value, list):
-                raise ConfigError(
-                    f"{dotted} = {brief(value)}: must be a list of mappings of "
-                    f"{_part_hint(item_type(), ())}",
-                    key=dotted,
-                    value=value,
-                    **where,
-                )
-            items = []
-            for i, item in enumerate(value):
-                if not isinstance(item, Mapping) or "_tag" in item:
-                    raise ConfigError(
-                        f"{dotted}[{i}] = {brief(item)}: must be a mapping of "
-                        f"{_part_hint(item_type(), ())}",
-                        key=f"{dotted}[{i}]",
-                        value=item,
-                        **where,
-                    )
-                items.append(_check_raw(item, item_type(), prefix=f"{dotted}[{i}].", where=where))
-            result[key] = items
-            continue
-        if not f.is_part:
-            ok, wanted = _leaf_ok(f.type, value)
-            if not ok:
-                changed = dotted in _CHANGED_FORMS and isinstance(value, list)
-                hint = _CHANGED_FORMS[dotted] if changed else f"must be {wanted}"
-                raise ConfigError(
-                    f"{dotted} = {brief(value)}: {hint}", key=dotted, value=value, **where
-                )
-            result[key] = value
-            continue
-        alternatives = f.alternatives
-        part = getattr(current, key)
-        if not isinstance(value, Mapping):
-            if dotted in _MOVED_VALUES and isinstance(value, str):
-                hint = _MOVED_VALUES[dotted].replace("%s", clipped(value))
-            else:
-                hint = f"must be a mapping of {_part_hint(part, alternatives)}"
-            raise ConfigError(
-                f"{dotted} = {brief(value)}: {hint}", key=dotted, value=value, **where
-            )
-        tag = value.get("_tag")
-        if tag is not None:
-            names = schema.tags(alternatives)
-            if not isinstance(tag, str) or tag not in names:
-                raise ConfigError(
-                    f"{dotted}: unknown tag {clipped(str(tag))}; allowed: {', '.join(names)}",
-                    key=dotted,
-                    value=tag,
-                    **where,
-                )
-            if not isinstance(part, names[tag]):
-                part = names[tag]()
-        try:
-            checked = _check_raw(value, part, prefix=f"{dotted}.", where=where)
-        except ConfigError as e:
-            names = schema.tags(alternatives)
-            others = [t for t, kind in names.items() if not isinstance(part, kind)]
-            nested = e.key and e.key.count(".") == dotted.count(".") + 1
-            if tag is None and others and nested and "unknown key" in str(e):
-                raise ConfigError(
-                    f"{e.args[0].split(': ', 1)[-1]}; a key of another alternative needs its "
-                    f"tag ({', '.join(others)})",
-                    key=e.key,
-                    value=e.value,
-                    **where,
-                ) from None
-            raise
-        if f.tagged:
-            checked["_tag"] = schema.tag(type(part))
-        result[key] = checked
-    return result
 
 
 def _current(base, checked: dict):
@@ -279,7 +147,9 @@ def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> 
         raise ConfigError(
             f"{brief(mapping)} is not a mapping of scenario fields", value=mapping, **where
         )
-    checked = _check_raw(_resolve_paths(dict(mapping), base_dir), base, prefix="", where=where)
+    checked = check_raw(
+        _resolve_paths(dict(mapping), base_dir), base, prefix="", where=where, hints=_HINTS
+    )
     robot = checked.get("robot")
     if (
         isinstance(robot, dict)
