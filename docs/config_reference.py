@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
-from ffsat_drake.config import Scenario, checks
+from ffsat_drake.config import Scenario, checks, schema
 
 #: Drake's SimulatorConfig is a C++ type without docstrings per field: its lines here.
 _SIMULATOR_FIELDS = {
@@ -181,30 +181,28 @@ def _rows(cls, prefix: str, sections: list[tuple[str, str, list[Row]]]) -> list[
     """The rows of one dataclass (its scalar fields), appending a section per nested part and
     per tagged alternative to ``sections``."""
     lines, rows = _docstring_fields(cls), []
-    for f in dataclasses.fields(cls):
+    for f in schema.fields(cls):
         path = prefix + f.name
         row = Row(
             path,
             _type_name(f.type),
-            _default(f),
-            _markdown(allowed(f)),
+            _default(f.declared),
+            _markdown(allowed(f.declared)),
             f.metadata.get("unit", ""),
             _markdown(lines.get(f.name, "")),
         )
         rows.append(row)
         if f.type is SimulatorConfig:
             sections.append((path, "Drake's `SimulatorConfig`", _simulator_rows(path + ".")))
-        elif dataclasses.is_dataclass(f.type):
-            _section(f.type, path, path + ".", sections)
-        elif typing.get_origin(f.type) is list and dataclasses.is_dataclass(
-            item := typing.get_args(f.type)[0]
-        ):
-            _section(item, f"{path}.0", f"{path}.0.", sections)
-        elif typing.get_origin(f.type) is typing.Union:
-            default = type(f.default_factory())
-            for kind in typing.get_args(f.type):
+        elif f.item is not None:
+            _section(f.item, f"{path}.0", f"{path}.0.", sections)
+        elif f.tagged:
+            default = type(f.default())
+            for kind in f.alternatives:
                 tag = f"!{kind.__name__}" + (" (default)" if kind is default else "")
                 _section(kind, f"{path}: {tag}", path + ".", sections)
+        elif f.is_part:
+            _section(f.type, path, path + ".", sections)
     return rows
 
 

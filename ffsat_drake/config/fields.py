@@ -11,7 +11,7 @@ from dataclasses import field
 import numpy as np
 from pydrake.systems.analysis import SimulatorConfig
 
-from ffsat_drake.config.schema import fields
+from ffsat_drake.config.schema import fields, is_union
 from ffsat_drake.util import fits_float
 
 #: The shortest period of any sampled part (noise draws, controllers) [s]: a megahertz rate is
@@ -89,7 +89,7 @@ class _Normalised:
 def _form(kind) -> tuple:
     """What :func:`plain_data` needs of a declared type, worked out once per type."""
     origin, args = typing.get_origin(kind), typing.get_args(kind)
-    if origin is typing.Union:
+    if is_union(kind):
         return ("union", args[0])
     if origin is list:
         return ("list", args[0])
@@ -98,18 +98,23 @@ def _form(kind) -> tuple:
     return ("float",) if kind is float else ("other",)
 
 
+_is_dataclass_type = functools.cache(dataclasses.is_dataclass)
+
+
 def plain_data(value, kind):
     """``value`` of the declared type ``kind`` (a dataclass, a Union of them, a field's type) as
     plain data in pydrake's ``yaml_dump_typed`` form: every field, an alternative other than a
     Union's first tagged under ``_tag`` (``tests/test_config.py`` checks the two agree on every
     shipped scenario)."""
+    if type(value) in (float, str):  # the most leaves: as they are
+        return value
     form = _form(kind)
     if form[0] == "union":
         data = plain_data(value, type(value))
         if type(value) is not form[1] and isinstance(data, dict):
             data["_tag"] = f"!{type(value).__name__}"
         return data
-    if dataclasses.is_dataclass(value):
+    if _is_dataclass_type(type(value)):
         return {f.name: plain_data(getattr(value, f.name), f.type) for f in fields(type(value))}
     if isinstance(value, SimulatorConfig):
         return {f.name: getattr(value, f.name) for f in fields(SimulatorConfig)}

@@ -45,7 +45,7 @@ def fits(kind, value) -> bool:
         return isinstance(value, dict) and all(
             fits(args[0], k) and fits(args[1], v) for k, v in value.items()
         )
-    if origin is typing.Union:
+    if schema.is_union(kind):
         return any(fits(a, value) for a in args)
     return True
 

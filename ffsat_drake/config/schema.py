@@ -66,16 +66,17 @@ def is_structure(kind) -> bool:
     return kind is SimulatorConfig or (isinstance(kind, type) and dataclasses.is_dataclass(kind))
 
 
-def _is_union(kind) -> bool:
+def is_union(kind) -> bool:
+    """A ``typing.Union`` (or ``X | Y``)."""
     return typing.get_origin(kind) in (typing.Union, types.UnionType)
 
 
 def _field(name: str, kind, metadata, declared) -> Field:
     optional = False
-    if _is_union(kind) and type(None) in typing.get_args(kind):
+    if is_union(kind) and type(None) in typing.get_args(kind):
         rest = tuple(a for a in typing.get_args(kind) if a is not type(None))
         kind, optional = (rest[0] if len(rest) == 1 else typing.Union[rest]), True  # noqa: UP007
-    if _is_union(kind) and all(map(is_structure, typing.get_args(kind))):
+    if is_union(kind) and all(map(is_structure, typing.get_args(kind))):
         alternatives = typing.get_args(kind)
     else:
         alternatives = (kind,) if is_structure(kind) else ()
