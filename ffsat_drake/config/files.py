@@ -140,7 +140,7 @@ def _resolve_paths(mapping: dict, base_dir: Path | None) -> dict:
 
 
 def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> dict:
-    """Raw YAML ``mapping`` over ``base``, checked and normalised (:func:`_check_raw`)."""
+    """Raw YAML ``mapping`` over ``base``, checked and normalised (``config.raw.check_raw``)."""
     if mapping is None:
         return {}
     if not isinstance(mapping, Mapping) or "_tag" in mapping:
