@@ -1,5 +1,6 @@
-"""What a campaign runs: its definition (:class:`Campaign`, a ``--campaign`` YAML file), and the
-plan — every :class:`Run` with its seed, noise scale, gains and varied fields applied.
+"""What a campaign runs: its definition (:class:`Campaign`, a ``--campaign`` YAML file; read and
+written by ``config.campaign``, re-exported here), and the plan — every :class:`Run` with its
+seed, noise scale, gains and varied fields applied.
 
 The overrides compose in one order: the campaign's law, compensation and duration first, then
 the ``vary`` grid (any Scenario field by its dotted path, ``config.paths``; so ``vary:
@@ -24,31 +25,30 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ffsat_drake.config import (
-    COMPENSATIONS,
     LAWS,
-    ROBOTS,
     ConfigError,
     Scenario,
     law_name,
     load_scenarios,
     parse_value,
-    read_yaml,
     scenario_to_dict,
     select,
+    set_path,
     validate,
     with_changes,
-    with_paths,
     without_neutral,
 )
+from ffsat_drake.config.campaign import Campaign, campaign_yaml, load_campaign
+from ffsat_drake.config.checks import validated_data
+from ffsat_drake.config.schema import fields
 from ffsat_drake.model_files import model_digest
-from ffsat_drake.util import brief, fits_float, is_finite, is_integer
+from ffsat_drake.util import brief, is_finite, is_integer
 
 SEED_STRIDE = 1000
 """Seed k of a scenario is base + SEED_STRIDE·k (see the module docstring)."""
@@ -62,60 +62,6 @@ _NOT_VARIABLE = {
     "seed": "the seeds are --seeds N (and --seed BASE): seed k = BASE + 1000·k",
     "id": "id is not variable: it names the scenario (choose them with --scenarios)",
 }
-
-#: The key of campaign YAML files, and what each holds.
-CAMPAIGN_KEYS = {
-    "scenarios": "a list of scenario ids",
-    "seeds": "the number of seeds per scenario (an integer >= 1)",
-    "seed": "the base seed (an integer >= 0)",
-    "scale_noise": "a number or a list of numbers >= 0 (multiplies delta_q, delta_v, delta_u)",
-    "kp": "a number or a list of numbers > 0 (the Kp grid)",
-    "kd": "a number or a list of numbers > 0 (the Kd grid)",
-    "duration": "the simulated time of every run [s] (a number > 0)",
-    "compensation": "the noise compensation of every run (none, lowpass or kalman)",
-    "laws": f"a list of control laws, each one of {', '.join(LAWS)}",
-    "config": "a scenarios YAML file, relative to the campaign file (as --config)",
-    "robot": f"a shipped robot, one of {', '.join(ROBOTS)} (as --robot)",
-    "vary": "a mapping of Scenario field paths (e.g. measurement_delay, noise.delta_v, "
-    "joint_sensor.ticks_per_revolution) to lists of values: a grid over them (as --vary)",
-}
-
-
-@dataclasses.dataclass
-class Campaign:
-    """What a campaign runs (the fields of a ``--campaign`` YAML file, all optional there).
-
-    Fields:
-        scenarios: scenario ids (None: every scenario, the paper's 0-8 and any from ``config``).
-        seeds: the number of seeds per scenario and grid point (>= 1).
-        seed: the base seed (None: each scenario's own seed).
-        scale_noise: the noise scales: each multiplies delta_q, delta_v and delta_u.
-        kp, kd: the gain grids (None: each scenario's own gains).
-        duration: simulated time of every run [s] (None: each scenario's own).
-        compensation: the noise compensation of every run (``Scenario.compensation``; None:
-            each scenario's own).
-        config: a scenarios YAML file (``run.py``'s ``--config``).
-        robot: the shipped robot the scenarios run on (``--robot``; None: the paper's).
-        laws: the control laws (``config.LAWS`` names), each run on every scenario (None: each
-            scenario's own, the paper's io_decoupling by default). The gain grids apply to
-            io_decoupling only.
-        vary: dotted Scenario field path (``config.paths``) -> its values, as text or YAML
-            scalars, parsed to the field's type per scenario; several paths multiply as a grid
-            (None: no grid). A grid point's values are part of its runs' group and columns.
-    """
-
-    scenarios: list[int] | None = None
-    seeds: int | None = None
-    seed: int | None = None
-    scale_noise: list[float] = dataclasses.field(default_factory=lambda: [1.0])
-    kp: list[float] | None = None
-    kd: list[float] | None = None
-    duration: float | None = None
-    compensation: str | None = None
-    config: str | None = None
-    robot: str | None = None
-    laws: list[str] | None = None
-    vary: dict[str, list] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,75 +100,6 @@ def varied_paths(runs: Sequence[Run]) -> list[str]:
     return [path for path, _ in runs[0].varied] if runs else []
 
 
-def load_campaign(path: Path) -> Campaign:
-    """A :class:`Campaign` from a YAML file; ConfigError (naming the file, key and value) on a
-    mistake."""
-    path = Path(path).expanduser().absolute()
-    document = read_yaml(path, kind="campaign", keys=f"the keys {', '.join(CAMPAIGN_KEYS)}")
-    campaign = Campaign()
-    for key, value in document.items():
-        if key not in CAMPAIGN_KEYS:
-            raise ConfigError(
-                f"unknown key {brief(key)} (value {brief(value)}); allowed keys: "
-                f"{', '.join(CAMPAIGN_KEYS)}",
-                file=path,
-                key=key,
-                value=value,
-            )
-
-        def bad(what, key=key, value=value):
-            return ConfigError(
-                f"{key} = {brief(value)}: must be {what}", file=path, key=key, value=value
-            )
-
-        if key == "scenarios":
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(is_integer(i) for i in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.scenarios = [int(i) for i in items]
-        elif key in ("seeds", "seed"):
-            if not is_integer(value):
-                raise bad(CAMPAIGN_KEYS[key])
-            setattr(campaign, key, int(value))
-        elif key in ("scale_noise", "kp", "kd"):
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(fits_float(x) for x in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            setattr(campaign, key, [float(x) for x in items])
-        elif key == "duration":
-            if not fits_float(value):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.duration = float(value)
-        elif key == "compensation":
-            if not isinstance(value, str) or value not in COMPENSATIONS:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.compensation = value
-        elif key == "laws":
-            items = value if isinstance(value, list) else [value]
-            if not items or not all(isinstance(i, str) and i in LAWS for i in items):
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.laws = list(items)
-        elif key == "robot":
-            if not isinstance(value, str) or value not in ROBOTS:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.robot = value
-        elif key == "vary":
-            if not isinstance(value, dict) or not value:
-                raise bad(CAMPAIGN_KEYS[key])
-            campaign.vary = {}
-            for field_path, items in value.items():
-                items = items if isinstance(items, list) else [items]
-                scalars = all(isinstance(x, str | bool) or fits_float(x) for x in items)
-                if not isinstance(field_path, str) or not items or not scalars:
-                    raise bad("a mapping of field paths to lists of numbers, strings or booleans")
-                campaign.vary[field_path] = list(items)
-        elif key == "config":
-            if not isinstance(value, str) or not value:
-                raise bad("the path of a scenarios YAML file")
-            campaign.config = str((path.parent / Path(value).expanduser()).resolve())
-    return campaign
-
-
 def seed_of(scenario: Scenario, k: int, base: int | None = None) -> int:
     """The k-th seed of ``scenario``: (``base`` or the scenario's own seed) + SEED_STRIDE·k."""
     return (scenario.seed if base is None else base) + SEED_STRIDE * k
@@ -236,9 +113,14 @@ def run_key(scenario: Scenario) -> str:
     it does not. A field added to ``Scenario`` later is left out while it holds its neutral
     value (``config.without_neutral``: its feature is off), so a campaign begun before it
     still resumes."""
-    data = without_neutral(scenario_to_dict(scenario), copy_data=False)
+    return _key(scenario_to_dict(scenario), scenario.robot.model_file)
+
+
+def _key(data: dict, model_file: str) -> str:
+    """:func:`run_key` of a scenario's plain data ``data`` (left as it is)."""
+    data = without_neutral(data)
     data.pop("description", None)
-    data["robot"]["model_file"] = f"sha256:{model_digest(scenario.robot.model_file)}"
+    data["robot"] = {**data["robot"], "model_file": f"sha256:{model_digest(model_file)}"}
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -278,13 +160,25 @@ def _check_laws(laws: Sequence[str]) -> None:
         raise ConfigError(f"--laws lists {brief(repeated[0])} more than once")
 
 
+def _split_values(text: str) -> list[str]:
+    """``text`` split at its commas outside brackets: ``0,[1, 2, 3]`` is ``0`` and
+    ``[1, 2, 3]`` (a gain per task output is one value)."""
+    values, depth, start = [], 0, 0
+    for i, char in enumerate(text):
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            values.append(text[start:i])
+            start = i + 1
+    return [*values, text[start:]]
+
+
 def parse_vary(specs: Sequence[str]) -> dict[str, list[str]]:
     """The command line's ``--vary PATH=V1,V2,...`` options as a :attr:`Campaign.vary` mapping
     (the values still text: :func:`plan` parses them to each field's type)."""
     vary: dict[str, list[str]] = {}
     for spec in specs:
         path, sep, text = spec.partition("=")
-        path, values = path.strip(), [v.strip() for v in text.split(",")]
+        path, values = path.strip(), [v.strip() for v in _split_values(text)]
         if not sep or not path or not all(values):
             raise ConfigError(
                 f"--vary {brief(spec)}: expected PATH=V1,V2,... "
@@ -300,11 +194,28 @@ def _point_label(point: Sequence[tuple[str, object]]) -> str:
     return ", ".join(f"{path} = {brief(value)}" for path, value in point)
 
 
+def _label(value):
+    """A varied value as its label: a gain per task output (a tuple) as its JSON list, as the
+    ``kp`` and ``kd`` labels are; a scalar as it is."""
+    return json.dumps(list(value)) if isinstance(value, tuple) else value
+
+
+def _labels(values: tuple, grids: list) -> tuple:
+    """A grid point's (path, label) pairs: a path with a list among its values is labelled by
+    JSON text throughout (a column of one kind: the report sorts and draws it)."""
+    point = []
+    for (path, value), grid in zip(values, grids, strict=True):
+        text = any(isinstance(v, tuple) for _, v in grid)
+        point.append((path, json.dumps(value) if text and not isinstance(value, tuple)
+                      else _label(value)))  # fmt: skip
+    return tuple(point)
+
+
 def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Scenario, tuple]]:
     """(scenario, point) for each point of the ``vary`` grid over ``base`` (the paths' values
     multiplied, in order; ``point`` is its (path, value) pairs); without a grid, ``base`` as it
-    is. Each value is parsed to its field's type and each varied scenario validated: a bad path
-    or value is a one-line ConfigError here, before anything runs."""
+    is. Each value is parsed to its field's type here (a bad path or type is a one-line
+    ConfigError); each run is validated once, by :func:`plan`."""
     if not vary:
         return [(base, ())]
     try:
@@ -313,22 +224,37 @@ def _vary_points(base: Scenario, vary: dict[str, list] | None) -> list[tuple[Sce
             parsed = [parse_value(base, path, value) for value in values]
             repeated = _repeated(parsed)
             if repeated:
-                raise ConfigError(f"{path} lists {brief(repeated[0])} more than once")
+                raise ConfigError(f"{path} lists {brief(_label(repeated[0]))} more than once")
             grids.append([(path, value) for value in parsed])
-        points, seen = [], {}
-        for point in itertools.product(*grids):
-            scenario = with_paths(base, dict(point))
-            key = run_key(scenario)
-            if key in seen:  # e.g. the description, which is not part of a run's identity
-                raise ConfigError(
-                    f"{_point_label(seen[key])} and {_point_label(point)} are the same run of "
-                    f"scenario {base.id}: the field does not change it"
-                )
-            seen[key] = point
-            points.append((scenario, point))
+        points = []
+        for values in itertools.product(*grids):
+            scenario = base
+            for path, value in values:  # validated once, as a run (plan)
+                scenario = set_path(scenario, path, value)
+            points.append((scenario, _labels(values, grids)))
     except ConfigError as e:
         raise ConfigError(f"vary: {e}") from None
     return points
+
+
+def _validated(scenario: Scenario, varied: tuple) -> Scenario:
+    """``scenario`` (a run) validated, the one time; an error in a varied field says so."""
+    try:
+        return validate(scenario)
+    except ConfigError as e:
+        paths = {re.sub(r"\.(\d+)(?=\.|$)", r"[\1]", path) for path, _ in varied}
+        raise ConfigError(f"vary: {e}" if e.key in paths else str(e)) from None
+
+
+def _check_distinct(seen: dict, key: str, point: tuple, rest: tuple) -> None:
+    """ConfigError if two points of the vary grid make the same run (with the same scale and
+    gains): e.g. the description, which is not part of a run's identity."""
+    before = seen.setdefault(key, (point, rest))
+    if before[0] != point and before[1] == rest:
+        raise ConfigError(
+            f"vary: {_point_label(before[0])} and {_point_label(point)} are the same run of "
+            f"scenario {rest[0]}: the field does not change it"
+        )
 
 
 def _check_run_count(campaign: Campaign, bases: Sequence[Scenario]) -> None:
@@ -361,10 +287,11 @@ def plan(campaign: Campaign) -> list[Run]:
     for path in campaign.vary or {}:
         if path in _NOT_VARIABLE:
             raise ConfigError(f"vary {path}: {_NOT_VARIABLE[path]}")
-    _check_grid("--scale-noise", campaign.scale_noise, positive=False)
-    for name, values in (("--kp", campaign.kp), ("--kd", campaign.kd)):
+    bounds = {f.name: f.metadata.get("bound") for f in fields(Campaign)}  # ">= 0" or "> 0"
+    for name, values in (("scale_noise", campaign.scale_noise), ("kp", campaign.kp),
+                         ("kd", campaign.kd)):  # fmt: skip
         if values is not None:
-            _check_grid(name, values, positive=True)
+            _check_grid(f"--{name.replace('_', '-')}", values, positive=bounds[name] == "> 0")
     scenarios = load_scenarios(campaign.config, robot=campaign.robot or "paper")
     chosen = select(scenarios, campaign.scenarios) if campaign.scenarios else select(scenarios)
     if campaign.laws is not None:
@@ -379,7 +306,7 @@ def plan(campaign: Campaign) -> list[Run]:
     ]
     _check_run_count(campaign, bases)
     points = [point for base in bases for point in _vary_points(base, campaign.vary)]
-    runs = []
+    runs, seen = [], {}
     for k in range(campaign.seeds):
         for base, varied in points:
             gains = base.controller.takes_paper_gains  # the grids are the paper law's
@@ -393,10 +320,13 @@ def plan(campaign: Campaign) -> list[Run]:
                             kp=kp,
                             kd=kd,
                         )
-                        scenario = validate(scenario)
+                        scenario = _validated(scenario, varied)
+                        key = _key(validated_data(scenario), scenario.robot.model_file)
+                        if k == 0 and varied:
+                            _check_distinct(seen, key, varied, (base.id, scale, kp, kd))
                         runs.append(
                             Run(
-                                key=run_key(scenario),
+                                key=key,
                                 scenario=scenario,
                                 seed_index=k,
                                 scale=float(scale),
@@ -406,14 +336,6 @@ def plan(campaign: Campaign) -> list[Run]:
                             )
                         )
     return runs
-
-
-def campaign_yaml(campaign: Campaign) -> str:
-    """The campaign as the YAML text :func:`load_campaign` reads."""
-    data = {k: v for k, v in dataclasses.asdict(campaign).items() if v is not None}
-    return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
-        yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
-    )
 
 
 def single_runs(scenarios: Sequence[Scenario]) -> list[Run]:

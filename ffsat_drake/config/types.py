@@ -6,8 +6,6 @@ Each numeric field carries its bound and unit as field metadata (:func:`_number`
 validator (``config.checks``) reads them, so a new field is checked by declaring it here.
 """
 
-import copy
-import dataclasses
 import functools
 import math
 import typing
@@ -21,6 +19,7 @@ from ffsat_drake.config.controllers import (
 )
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, plain_data
 from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels
+from ffsat_drake.config.schema import walk_types
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
@@ -444,31 +443,32 @@ def neutral_fields() -> dict[str, object]:
     metadata ``"neutral"`` (``"default"``: its default value). Computed once: the caller must
     not change the mapping."""
     found = {}
-    for f in dataclasses.fields(Scenario):
+    for path, _, f in walk_types(Scenario):
         if "neutral" in f.metadata:
             value = f.metadata["neutral"]
-            found[f.name] = plain_data(f.default_factory(), f.type) if value == "default" else value
-        for kind in typing.get_args(f.type) or (f.type,):
-            for g in dataclasses.fields(kind) if dataclasses.is_dataclass(kind) else ():
-                if "neutral" in g.metadata:
-                    found[f"{f.name}.{g.name}"] = g.metadata["neutral"]
+            found[path] = plain_data(f.default(), f.type) if value == "default" else value
     return found
 
 
-def without_neutral(data: dict, *, copy_data: bool = True) -> dict:
+def without_neutral(data: dict) -> dict:
     """A scenario's plain data without the fields that hold their neutral value
     (:func:`neutral_fields`): ``campaigns.plan.run_key`` hashes this, so a campaign begun before
-    a field existed still resumes. ``copy_data=False`` removes them from ``data`` itself (a
-    caller's own fresh copy)."""
-    data = copy.deepcopy(data) if copy_data else data
+    a field existed still resumes. ``data`` is left as it is: the result is a new top-level
+    mapping whose parts are shared with ``data`` but for those a neutral field is removed
+    from (copied)."""
+    result = dict(data)
     for path, value in neutral_fields().items():
         *parents, name = path.split(".")
-        holder = data
+        holder = result
         for parent in parents:
             holder = holder.get(parent) if isinstance(holder, dict) else None
         if isinstance(holder, dict) and name in holder and holder[name] == value:
+            holder = result
+            for parent in parents:  # copy the parts on the way: data keeps its own
+                holder[parent] = dict(holder[parent])
+                holder = holder[parent]
             del holder[name]
-    return data
+    return result
 
 
 def scenario_to_dict(scenario: Scenario) -> dict:
