@@ -50,6 +50,9 @@ G0 = 9.80665
 HYDRAZINE_ISP = 220.0
 """Specific impulse [s] of a hydrazine monopropellant thruster (typical 220-230 s)."""
 _UNIT_TOLERANCE = 1e-6
+ALLOCATION_DAMPING = 1e-14
+"""ε of the allocation's least squares |A f - w|² + ε |f|² [m² or 1]: A's singular values
+are about 0.1-1 (lever arms of tenths of a metre), so the wrench moves by ~1e-13 of itself."""
 
 
 def _unit_vectors(name: str, vectors) -> np.ndarray:
@@ -247,13 +250,28 @@ def thrust_matrix(
     return np.vstack([np.cross(p, d).T, d.T])
 
 
-def wrench_deficiency(A: np.ndarray) -> str | None:
+def wrench_deficiency(A: np.ndarray, rows: Sequence[int] | None = None) -> str | None:
     """None if the thrusters of ``A`` (:func:`thrust_matrix`) can produce every wrench with
     non-negative forces (their columns positively span R⁶), else one line saying why not.
+    With ``rows`` (indices into [torque; force]): every wrench whose other rows are zero
+    (the subspace a controller commands), instead of all of R⁶.
 
     The columns positively span R⁶ if and only if they have rank 6 and each column's negative
     is a non-negative combination of the columns (then the cone holds a whole basis and its
-    negatives)."""
+    negatives). A subspace: if and only if the cone holds +e_j and -e_j for each of its rows j
+    (a convex cone that holds a basis and its negatives holds their span)."""
+    if rows is not None:
+        for j in rows:
+            for sign in (1.0, -1.0):
+                target = np.zeros(6)
+                target[j] = sign
+                if nnls(A, target)[1] > 1e-9:
+                    kind, preposition = ("torque", "about") if j < 3 else ("force", "along")
+                    return (
+                        f"no non-negative forces make a pure {kind} {preposition} "
+                        f"{'+' if sign > 0 else '-'}{'xyz'[j % 3]} (forces act one way only)"
+                    )
+        return None
     rank = np.linalg.matrix_rank(A)
     if rank < 6:
         return f"the thrusters span only {rank} of the 6 wrench directions (rank {rank} < 6)"
@@ -279,18 +297,35 @@ def allocate_thrust(
     ``wrench`` (6: [torque; force] about the base origin, in the base frame) in least squares,
     and the wrench A f they achieve (equal to ``wrench`` when it is reachable).
 
-    Bounded least squares (SciPy's ``lsq_linear``, BVLS): with only f ≥ 0 (``nnls``) a force
-    could exceed ``max_force``, which :class:`Thrusters` would clip, and the wrench returned
-    would not be the one applied. Among many exact solutions (redundant thrusters) it returns
-    one, not the fuel-optimal one."""
+    Among many exact solutions (redundant thrusters) it returns the one of least Σf², not the
+    fuel-optimal one: the least squares carry a tiny Tikhonov term (:data:`ALLOCATION_DAMPING`
+    times |f|², which moves the wrench by about that times |w| relative), which makes the
+    solution unique, so the forces change continuously with the wrench (an integrator that
+    follows a thrust command does not meet jumps). Solved by SciPy's ``nnls`` (f ≥ 0); if a
+    force then exceeds ``max_force`` (which :class:`Thrusters` would clip, so the wrench
+    returned would not be the one applied), by the bounded ``lsq_linear`` (BVLS) instead."""
     A = thrust_matrix(positions=positions, directions=directions)
     w = np.asarray(wrench, dtype=float) if _is_numeric(wrench) else None
     if w is None or w.shape != (6,) or not np.all(np.isfinite(w)):
         raise ValueError(f"wrench = {wrench!r}; expected 6 finite numbers [torque; force]")
     f_max = check_number("max_force", max_force, minimum=0.0, inclusive=False)
-    f = lsq_linear(A, w, bounds=(0.0, f_max), method="bvls", tol=1e-14).x
-    f = np.clip(f, 0.0, f_max)  # exactly within the bounds
+    f = allocation_forces(damped_thrust_matrix(A), w, f_max)
     return f, A @ f
+
+
+def damped_thrust_matrix(A: np.ndarray) -> np.ndarray:
+    """[A; √ε I], the least squares of :func:`allocate_thrust` (ε: :data:`ALLOCATION_DAMPING`)."""
+    return np.vstack([A, np.sqrt(ALLOCATION_DAMPING) * np.eye(A.shape[1])])
+
+
+def allocation_forces(damped: np.ndarray, wrench: np.ndarray, max_force: float) -> np.ndarray:
+    """:func:`allocate_thrust`'s forces from its :func:`damped_thrust_matrix` and checked
+    arguments (a system that allocates at every tick builds the matrix once)."""
+    target = np.r_[wrench, np.zeros(damped.shape[1])]
+    f = nnls(damped, target)[0]
+    if f.max(initial=0.0) > max_force:
+        f = lsq_linear(damped, target, bounds=(0.0, max_force), method="bvls", tol=1e-14).x
+    return np.clip(f, 0.0, max_force)  # exactly within the bounds
 
 
 class Thrusters(Diagram):
@@ -404,5 +439,7 @@ __all__ = [
     "thrust_matrix",
     "wrench_deficiency",
     "allocate_thrust",
+    "damped_thrust_matrix",
+    "allocation_forces",
     "propellant_mass",
 ]

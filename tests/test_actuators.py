@@ -456,3 +456,44 @@ def test_propellant_is_the_total_impulse_over_isp_g0():
         A.propellant_mass(t, thrust[:5])
     with pytest.raises(ValueError, match="specific_impulse = 0; expected a finite number > 0"):
         A.propellant_mass(t, thrust, specific_impulse=0)
+
+
+def test_the_allocation_is_the_least_squares_forces_among_exact_ones():
+    """12 thrusters for 6 wrench rows leave many exact solutions: the allocation returns the
+    one of least Σf² (checked against SciPy's SLSQP on min |f|² subject to A f = w and the
+    bounds, an independent solver), so nearby wrenches get nearby forces (no jumps)."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        wrench = rng.uniform(-0.5, 0.5, 6)
+        f, achieved = A.allocate_thrust(wrench, **SHIPPED)
+        np.testing.assert_allclose(achieved, wrench, rtol=0, atol=1e-10)
+        reference = minimize(
+            lambda x: x @ x,
+            np.ones(12),
+            jac=lambda x: 2 * x,
+            bounds=[(0.0, 2.0)] * 12,
+            constraints={"type": "eq", "fun": lambda x, w=wrench: SHIPPED_A @ x - w},
+            method="SLSQP",
+            options={"ftol": 1e-14, "maxiter": 500},
+        ).x
+        np.testing.assert_allclose(f, reference, rtol=0, atol=1e-6)
+        nearby, _ = A.allocate_thrust(wrench + 1e-6 * rng.normal(size=6), **SHIPPED)
+        assert np.abs(nearby - f).max() < 1e-4
+
+
+def test_a_subspace_of_wrenches_is_checked_row_by_row():
+    """Six thrusters through the base's origin make every pure force and no torque; without
+    the -z one, no force along -z either."""
+    through = A.thrust_matrix(
+        positions=np.zeros((6, 3)), directions=np.vstack([np.eye(3), -np.eye(3)])
+    )
+    assert A.wrench_deficiency(through, rows=[3, 4, 5]) is None
+    assert A.wrench_deficiency(through, rows=[2]) == (
+        "no non-negative forces make a pure torque about +z (forces act one way only)"
+    )
+    assert A.wrench_deficiency(through[:, :5], rows=[3, 4, 5]) == (
+        "no non-negative forces make a pure force along -z (forces act one way only)"
+    )
+    assert A.wrench_deficiency(SHIPPED_A, rows=range(6)) is None
