@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, System
 
@@ -32,6 +33,7 @@ from ffsat_drake.config import (
     ModelErrors,
     NoCompensation,
     Scenario,
+    thrust_rows,
 )
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
 from ffsat_drake.gjm import GeneralizedJacobian
@@ -39,11 +41,13 @@ from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise
 from ffsat_drake.plant import (
     attach_payload,
+    base_velocity_indices,
     make_satellite_plant,
     scale_mass_properties,
     set_default_joint_positions,
 )
 from ffsat_drake.sensors import BaseSensor, JointEncoders
+from ffsat_drake.thrust_allocation import ThrustAllocation
 from ffsat_drake.trajectory import (
     CircleTrajectorySource,
     DesiredTrajectorySource,
@@ -83,7 +87,45 @@ def make_controller(scenario: Scenario) -> System:
     plant = make_satellite_plant(**robot_args(scenario))
     model = {"plant": plant, "tasks": scenario.tasks()}
     model["plant_context"] = model_context(scenario, plant)
+    if thrust_rows(scenario):  # a base task takes the paper's law (config.checks)
+        model["base_actuation"] = base_actuation(scenario, plant)
     return CONTROLLERS[type(c)](c, scenario, **model)
+
+
+def base_actuation(scenario: Scenario, plant: MultibodyPlant) -> np.ndarray:
+    """The law's columns of the base wrench the thrusters make (``config.thrust_rows``) as
+    generalized forces of ``plant`` (nv x k): the floating base's generalized force is the
+    wrench [torque about its origin Bo; force] in world (its velocities are ω_WB and v_WBo, in
+    world), so each column is a unit vector at one of the base's velocity indices."""
+    columns = np.zeros((plant.num_velocities(), len(thrust_rows(scenario))))
+    for column, row in enumerate(thrust_rows(scenario)):
+        columns[base_velocity_indices(plant)[row], column] = 1.0
+    return columns
+
+
+def make_thrust_allocation(scenario: Scenario, plant: MultibodyPlant) -> ThrustAllocation:
+    """The allocation of the base wrench to the scenario's thrusters (``Scenario.thrusters``)
+    on ``plant``, at the control ticks (continuously under the paper's continuous law), with
+    the wheels' unloading if it is on."""
+    thrusters, wheels = scenario.thrusters, scenario.reaction_wheels
+    unloading = {}
+    if thrusters.unload_above > 0:
+        unloading = {
+            "wheel_axes": wheels.axes,
+            "wheel_inertia": wheels.inertia,
+            "max_speed": wheels.max_speed,
+            "unload_above": thrusters.unload_above,
+            "unload_rate": thrusters.unload_rate,
+        }
+    return ThrustAllocation(
+        positions=thrusters.positions,
+        directions=thrusters.directions,
+        max_force=thrusters.max_force,
+        period=scenario.controller.period if holds_torque(scenario.controller) else 0.0,
+        base_body_index=plant.GetBodyByName(scenario.robot.base_body).index(),
+        rows=thrust_rows(scenario),
+        **unloading,
+    )
 
 
 def io_decoupling_arguments(c: IoDecoupling) -> dict:
@@ -284,7 +326,8 @@ def circle_source(trajectory) -> CircleTrajectorySource:
 def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
     """The scenario's desired trajectory, every end effector's and the base's, as one system;
     a pose task's orientation starts from the frame's orientation at the initial joint
-    positions, and the base's attitude (``Scenario.base_task``) is held at its start."""
+    positions, and the base's attitude (``Scenario.base_task``; its position too for "pose")
+    is held at its start."""
     end_effectors = scenario.robot.end_effectors
     plant = context = None
 
@@ -304,9 +347,15 @@ def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
         else None
         for e in end_effectors
     ]
-    if scenario.base_task == "attitude":
+    if scenario.base_task != "none":  # held at its start: a circle of radius 0 for "pose"
         R_WB0 = initial_orientation(scenario.robot.base_body)
-        circles.append(None)
+        held = None
+        if scenario.base_task == "pose":
+            X_WB0 = plant.GetFrameByName(scenario.robot.base_body).CalcPoseInWorld(context)
+            held = CircleTrajectorySource(
+                radius=0.0, omega=0.0, center=X_WB0.translation(), normal=[0, 0, 1]
+            )
+        circles.append(held)
         orientations.append(OrientationTrajectorySource(R_WE0=R_WB0, rate=0.0, axis=[0, 0, 1]))
     return DesiredTrajectorySource(
         tasks=scenario.tasks(), circles=circles, orientations=orientations

@@ -78,6 +78,24 @@ def singularity_error(
     )
 
 
+def check_base_actuation(plant, base_actuation, *, null_space: str) -> int:
+    """The number k of a law's base actuation columns (0 for None); ValueError unless they are
+    nv x k generalized forces and the null space does not assume a zero momentum."""
+    if base_actuation is None:
+        return 0
+    if base_actuation.ndim != 2 or base_actuation.shape[0] != plant.num_velocities():
+        raise ValueError(
+            f"base_actuation has shape {base_actuation.shape}; expected "
+            f"({plant.num_velocities()}, k), generalized forces"
+        )
+    if null_space == "base_rate":
+        raise ValueError(
+            "null_space = 'base_rate' assumes a zero momentum; expected 'damp_joints' with "
+            "base_actuation (thrusters change the momentum)"
+        )
+    return base_actuation.shape[1]
+
+
 def check_task_count(num_outputs: int, num_actuators: int) -> None:
     """ModelError (a ValueError) when the robot has fewer actuated joints than the task has
     outputs."""

@@ -35,6 +35,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, Value
 from ffsat_drake.control import (
     MODES,
     NULL_SPACE_MODES,
+    check_base_actuation,
     check_task_count,
     gain_matrix,
     singularity_error,
@@ -70,7 +71,8 @@ class InputOutputDecouplingController(LeafSystem):
     ``estimated_state`` is the plant state x = [q; v] the controller believes (size
     ``plant.num_multibody_states()``); ``desired_trajectory`` is each task's block in turn
     (``tasks.DESIRED_SIZES``; the paper's one position task: [y_d; ẏ_d; ÿ_d], 9, world frame).
-    ``actuation`` is u (``plant.num_actuators()``); ``tracking_error`` is [e; ė] (2m) as seen
+    ``actuation`` is u (``plant.num_actuators()``, then the ``base_actuation`` wrench's
+    rows, if any); ``tracking_error`` is [e; ė] (2m) as seen
     from ``estimated_state``; ``condition_number`` is cond₂(Ḡ) = σ_max/σ_min and
     ``min_singular_value`` σ_min(Ḡ) (1 each).
 
@@ -114,6 +116,7 @@ class InputOutputDecouplingController(LeafSystem):
         null_space: str,
         null_space_gain: float,
         plant_context: Context | None = None,
+        base_actuation: npt.ArrayLike | None = None,
     ):
         """The settings have no defaults here: ``config.IoDecoupling`` holds them (once), and
         ``builders.io_decoupling_arguments`` gives them from it.
@@ -136,11 +139,17 @@ class InputOutputDecouplingController(LeafSystem):
         plant_context: the model's mass properties, a context of ``plant`` (e.g. with a
             payload or model errors, ``plant.attach_payload``; as Drake's
             InverseDynamicsController takes one); None: ``plant``'s own.
+        base_actuation: more columns of the actuation matrix B beside the plant's actuators
+            (nv x k generalized forces: the base wrench rows a thruster allocation makes,
+            ``thrust_allocation``); ``actuation`` is then [u; w] (n + k), and the law's rules
+            (square, redundant, under-actuated) count n + k inputs. None: the plant's alone.
         """
         super().__init__()
+        extra = None if base_actuation is None else np.asarray(base_actuation, dtype=float)
         tasks = _check_arguments(
             plant,
             tasks,
+            base_actuation=extra,
             mode=mode,
             null_space=null_space,
             control_period=control_period,
@@ -149,6 +158,8 @@ class InputOutputDecouplingController(LeafSystem):
             null_space_gain=null_space_gain,
         )
         m = num_outputs(tasks)
+        self._B = plant.MakeActuationMatrix()  # [B, the base's columns]
+        self._B = self._B if extra is None else np.hstack([self._B, extra])
         self._plant_context = plant_context
         self._plant = plant
         self._tasks = tasks
@@ -175,8 +186,7 @@ class InputOutputDecouplingController(LeafSystem):
         """What the law reads of the model and never changes: B, the task frames, the index
         sets, the stacked tasks, and the sizes of the result's parts [u, e ė, cond, σ_min]."""
         plant, tasks = self._plant, self._tasks
-        m, nu = num_outputs(tasks), plant.num_actuators()
-        self._B = plant.MakeActuationMatrix()
+        m, nu = num_outputs(tasks), self._B.shape[1]
         self._frames = [plant.GetFrameByName(task.frame) for task in tasks]
         self._frame_W = plant.world_frame()
         self._p_EoE = np.zeros((3, 1))
@@ -448,6 +458,7 @@ def _check_arguments(
     plant: MultibodyPlant,
     tasks: Sequence[Task],
     *,
+    base_actuation: np.ndarray | None,
     mode: str,
     null_space: str,
     control_period: float,
@@ -466,7 +477,8 @@ def _check_arguments(
     tasks = tuple(tasks)
     if not tasks or not all(isinstance(task, Task) for task in tasks):
         raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
-    check_task_count(num_outputs(tasks), plant.num_actuators())
+    extra = check_base_actuation(plant, base_actuation, null_space=null_space)
+    check_task_count(num_outputs(tasks), plant.num_actuators() + extra)
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
     if null_space not in NULL_SPACE_MODES:

@@ -14,6 +14,8 @@ extend, with the systems' names::
       │                                                  trajectory ─► controller ◄────┘
       │                                                                    │ u_cmd (also read
       └─ plant ◄─ [wheel_limits] ◄─ [torque_limit] ◄─ torque_noise ◄───────┘ by a Kalman filter)
+          ▲                                                                │ base wrench rows
+          └── spatial forces ◄─ [thrusters] ◄─ [thrust_allocation] ◄───────┘ (split_command)
 
 ``[...]``: only when the scenario asks for it. Order matters: Drake seeds the random sources in
 the order they were added (``noise.seed_context``), so the joint sensor's noise, the torque noise
@@ -33,19 +35,22 @@ from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPo
 from pydrake.systems.primitives import (
     Demultiplexer,
     DiscreteTimeDelay,
+    Integrator,
     LogVectorOutput,
+    MatrixGain,
     Multiplexer,
     Saturation,
     VectorLogSink,
 )
 
-from ffsat_drake.actuators import WheelLimits, wheels_instance
+from ffsat_drake.actuators import G0, Thrusters, WheelLimits, wheels_instance
 from ffsat_drake.builders import (
     apply_payload,
     make_base_sensor,
     make_compensation,
     make_controller,
     make_joint_sensor,
+    make_thrust_allocation,
     robot_args,
     trajectory_source,
 )
@@ -57,6 +62,7 @@ from ffsat_drake.config import (
     IoDecoupling,
     JointPd,
     Scenario,
+    thrust_rows,
 )
 from ffsat_drake.gjm import GeneralizedJacobian
 from ffsat_drake.loop_analysis import (
@@ -188,6 +194,63 @@ def decoupled_loop(controller) -> dict | None:
     if not isinstance(controller, IoDecoupling):
         return None
     return {"kp": controller.kp, "kd": controller.kd, "period": controller.period}
+
+
+def add_thrusters(scenario: Scenario, *, builder: DiagramBuilder, wiring: ScenarioDiagram) -> None:
+    """The base's thrusters (``Scenario.thrusters``; ``actuators.Thrusters``, Drake's
+    ``Propeller``, named "thrusters") on the plant's applied spatial force input, behind the
+    allocation of the wrench asked of them (``thrust_allocation.ThrustAllocation``,
+    "thrust_allocation"). The law's actuation is split ("split_command"): its base wrench
+    rows (``config.thrust_rows``) go to the allocation, the joints' share on along the
+    actuation chain (and is ``u_cmd``). Logs the forces applied (``thrust``, K x T), the base
+    wrench asked, world (``base_wrench``, K x 6: the law's rows and the unloading torque) and
+    the propellant burnt so far (``propellant``, K, kg). Nothing without thrusters."""
+    thrusters, plant = scenario.thrusters, wiring.plant
+    if not thrusters.positions:
+        return
+    allocation = builder.AddNamedSystem(
+        "thrust_allocation", make_thrust_allocation(scenario, plant)
+    )
+    rows = thrust_rows(scenario)
+    if rows:
+        split = builder.AddNamedSystem(
+            "split_command", Demultiplexer([plant.num_actuators(), len(rows)])
+        )
+        builder.Connect(wiring.actuation, split.get_input_port())
+        builder.Connect(split.get_output_port(1), allocation.GetInputPort("wrench_command"))
+        wiring.actuation = split.get_output_port(0)
+        wiring.log("u_cmd", wiring.actuation, _as("u_cmd"))
+    if allocation.HasInputPort("wheel_state"):
+        wheel_state = plant.get_state_output_port(wheels_instance(plant))
+        builder.Connect(wheel_state, allocation.GetInputPort("wheel_state"))
+    propellers = builder.AddSystem(
+        Thrusters(
+            plant,
+            positions=thrusters.positions,
+            directions=thrusters.directions,
+            max_force=thrusters.max_force,
+            base_body=scenario.robot.base_body,
+        )
+    )
+    poses = plant.get_body_poses_output_port()
+    builder.Connect(poses, allocation.GetInputPort("body_poses"))
+    builder.Connect(poses, propellers.GetInputPort("body_poses"))
+    builder.Connect(
+        allocation.GetOutputPort("thrust_command"), propellers.GetInputPort("thrust_command")
+    )
+    builder.Connect(
+        propellers.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+    )
+    wiring.log("thrust", propellers.GetOutputPort("thrust"), _as("thrust"))
+    wiring.log("base_wrench", allocation.GetOutputPort("base_wrench"), _as("base_wrench"))
+    # The propellant burnt so far, ∫ΣF dt / (Isp g0) of the applied forces (an Integrator: exact
+    # to the integrator's accuracy, the held forces switching at the ticks the steps end on).
+    n, isp = len(thrusters.positions), thrusters.specific_impulse
+    burn = builder.AddNamedSystem("propellant_rate", MatrixGain(np.ones((1, n)) / (isp * G0)))
+    propellant = builder.AddNamedSystem("propellant", Integrator(1))
+    builder.Connect(propellers.GetOutputPort("thrust"), burn.get_input_port())
+    builder.Connect(burn.get_output_port(), propellant.get_input_port())
+    wiring.log("propellant", propellant.get_output_port(), _scalar("propellant"))
 
 
 def add_joint_sensor(
@@ -392,6 +455,7 @@ Part = Callable[..., None]
 PARTS: tuple[Part, ...] = (
     add_robot,
     add_controller,
+    add_thrusters,
     add_joint_sensor,
     add_actuation,
     add_wheel_limits,
@@ -424,6 +488,7 @@ __all__ = [
     "ScenarioDiagram",
     "add_robot",
     "add_controller",
+    "add_thrusters",
     "add_joint_sensor",
     "add_actuation",
     "add_wheel_limits",

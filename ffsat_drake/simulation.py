@@ -18,7 +18,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
-from ffsat_drake.config import Scenario, scenario_to_dict
+from ffsat_drake.config import Scenario, scenario_to_dict, thrust_rows
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
 from ffsat_drake.noise import seed_context
@@ -94,11 +94,13 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
 
 def check_scenario(scenario: Scenario) -> None:
     """The checks done before any simulation: the model loads and is a free-floating robot with
-    the named joints and frames, it has as many actuated joints as the tasks have outputs, and
-    every end effector's path is reachable from the initial pose. Raises ModelError,
-    ValueError or UnreachableTrajectoryError."""
+    the named joints and frames, it has as many actuated joints (and base wrench rows the
+    thrusters make, ``config.thrust_rows``) as the tasks have outputs, and every end effector's
+    path is reachable from the initial pose. Raises ModelError, ValueError or
+    UnreachableTrajectoryError."""
     plant = make_robot_plant(scenario)
-    check_task_count(num_outputs(scenario.tasks()), plant.num_actuators())
+    inputs = plant.num_actuators() + len(thrust_rows(scenario))
+    check_task_count(num_outputs(scenario.tasks()), inputs)
     if not plant.HasFrameNamed(payload_frame(scenario)):
         raise ModelError(f"payload.frame = {scenario.payload.frame!r}: the model has no such frame")
     context = plant.CreateDefaultContext()

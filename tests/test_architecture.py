@@ -18,6 +18,7 @@ LAYERS = {
     "ffsat_drake.plant": 1,
     "ffsat_drake.model_files": 1,
     "ffsat_drake.actuators": 1,
+    "ffsat_drake.thrust_allocation": 1,
     "ffsat_drake.target": 1,
     "ffsat_drake.capture": 1,
     "ffsat_drake.tasks": 1,

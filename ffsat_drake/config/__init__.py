@@ -21,6 +21,7 @@ from ffsat_drake.config.files import (
     scenario_from_dict,
     select,
 )
+from ffsat_drake.config.free_flying import thrust_rows
 from ffsat_drake.config.paths import (
     get_path,
     parse_value,
@@ -48,6 +49,7 @@ from ffsat_drake.config.types import (
     ReactionWheels,
     Robot,
     Scenario,
+    ThrusterSet,
     TrueBaseState,
     UniformNoise,
     compensation_name,
@@ -77,6 +79,8 @@ __all__ = [
     "LowPass",
     "ModelErrors",
     "ReactionWheels",
+    "ThrusterSet",
+    "thrust_rows",
     "NoCompensation",
     "OrientationTrajectory",
     "Payload",

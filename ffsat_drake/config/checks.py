@@ -14,6 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
 from ffsat_drake.config.fields import shown
+from ffsat_drake.config.free_flying import thrust_rows
 from ffsat_drake.config.types import Scenario
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
@@ -292,15 +293,56 @@ def _check_simulatable(scenario: Scenario, where: dict) -> None:
 
 
 def _check_base_task(scenario: Scenario, where: dict) -> None:
-    """``base_task`` "pose" needs thrusters (not yet wired into scenarios); any base task needs
-    a law that takes it (each baseline says why it cannot: ``base_task_refusal``)."""
+    """``base_task`` "pose" needs thrusters; any base task needs a law that takes it (each
+    baseline says why it cannot: ``base_task_refusal``). Then the thrusters' own checks."""
     task = scenario.base_task
-    if task == "pose":
-        _fail("is not available yet: holding the base's position needs thrusters, which "
-              "scenarios do not wire yet; use 'attitude' or 'none'", key="base_task",
-              value=task, where=where)  # fmt: skip
+    if task == "pose" and not scenario.thrusters.positions:
+        _fail("needs thrusters (thrusters.positions, directions): holding the base's position "
+              "takes a force on it", key="base_task", value=task, where=where)  # fmt: skip
     reason = scenario.controller.base_task_refusal
     if task != "none" and reason:
         law = type(scenario.controller).__name__
         _fail(f"needs controller !IoDecoupling; !{law} cannot take it ({reason})",
               key="base_task", value=task, where=where)  # fmt: skip
+    _check_thrusters(scenario, where)
+
+
+def _check_thrusters(scenario: Scenario, where: dict) -> None:
+    """A thruster set is one position per direction; it has something to do (a base task or
+    the wheels' unloading); it makes, with forces >= 0, every base wrench it is asked for (the
+    law's rows, ``thrust_rows``, and the unloading's torque: ``actuators.wrench_deficiency``);
+    the unloading needs wheels; the compensation and the law's null space take thrusters."""
+    thrusters, wheels = scenario.thrusters, scenario.reaction_wheels
+    if not (thrusters.positions or thrusters.directions):
+        if thrusters.unload_above > 0:
+            _fail("needs thrusters (thrusters.positions, directions) to unload the wheels",
+                  key="thrusters.unload_above", value=thrusters.unload_above,
+                  where=where)  # fmt: skip
+        return
+    if len(thrusters.positions) != len(thrusters.directions):
+        _fail(f"must have one position per direction ({len(thrusters.directions)})",
+              key="thrusters.positions", value=thrusters.positions, where=where)  # fmt: skip
+    if thrusters.unload_above > 0 and not wheels.axes:
+        _fail("needs reaction wheels to unload (reaction_wheels.axes)",
+              key="thrusters.unload_above", value=thrusters.unload_above,
+              where=where)  # fmt: skip
+    rows = thrust_rows(scenario)
+    needed = sorted(set(rows) | ({0, 1, 2} if thrusters.unload_above > 0 else set()))
+    if not needed:
+        _fail("leaves the thrusters nothing to do: use 'attitude' or 'pose', or "
+              "thrusters.unload_above > 0", key="base_task", value=scenario.base_task,
+              where=where)  # fmt: skip
+    from ffsat_drake.actuators import thrust_matrix, wrench_deficiency  # scipy: only here
+
+    A = thrust_matrix(positions=thrusters.positions, directions=thrusters.directions)
+    missing = wrench_deficiency(A, rows=needed)
+    if missing:
+        _fail(f"cannot make the base wrench asked of them: {missing}", key="thrusters.directions",
+              value=thrusters.directions, where=where)  # fmt: skip
+    reason = scenario.compensation.thrust_refusal
+    if reason:
+        _fail(f"cannot run with thrusters ({reason})", key="compensation",
+              value=f"!{type(scenario.compensation).__name__}", where=where)  # fmt: skip
+    if rows and getattr(scenario.controller, "null_space", None) == "base_rate":
+        _fail("assumes a zero momentum, which the thrusters change; use 'damp_joints'",
+              key="controller.null_space", value="base_rate", where=where)  # fmt: skip

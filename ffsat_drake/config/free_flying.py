@@ -32,3 +32,54 @@ class ReactionWheels(_Normalised):
 #: ``Scenario.base_task``: what of the base the controller holds at its start, beside the end
 #: effectors' tasks ("none": the paper's free floating).
 BASE_TASKS = ("none", "attitude", "pose")
+
+#: The specific impulse of hydrazine monopropellant [s] (typical 220-230 s), the thrusters'
+#: default (``actuators.HYDRAZINE_ISP``: the same number; here as a literal, so that reading a
+#: configuration does not load the simulation's modules).
+HYDRAZINE_ISP = 220.0
+
+
+@dataclass
+class ThrusterSet(_Normalised):
+    """Thrusters fixed to the base (``actuators.Thrusters``, Drake's ``Propeller``), each
+    pushing one way only, with the allocation of the base wrench they are asked for to
+    non-negative bounded forces at the control ticks (``thrust_allocation``). No positions: no
+    thrusters (the paper's free floating).
+
+    The law commands the base wrench the wheels cannot make (``builders.base_wrench_rows``):
+    the torque when the robot has no wheels, the force when ``base_task`` is "pose"; with
+    ``unload_above`` > 0 the thrusters also unload the wheels (momentum management).
+
+    Fields:
+        positions: where each thruster acts on the base, in the base frame [m] ([]: none).
+        directions: the unit direction of each thruster's force on the base (base frame).
+        max_force: each thruster's largest force [N] (the smallest is 0).
+        specific_impulse: Isp [s] of the propellant, for the logged ``propellant``
+            (∫Σ F dt / (Isp g0)); default hydrazine's, 220 s.
+        unload_above: momentum management: when a wheel's speed passes this fraction of
+            ``reaction_wheels.max_speed``, the thrusters torque the base against the wheels'
+            momentum (the wheels, holding the attitude, spin down) until every wheel is below
+            half of it; 0: never (default).
+        unload_rate: the rate [1/s] at which an unloading brings the wheels' momentum down
+            (torque -unload_rate h_w, within what the thrusters can make).
+    """
+
+    positions: list[list[float]] = field(default_factory=list)
+    directions: list[list[float]] = field(default_factory=list, metadata={"unit_vectors": True})
+    max_force: float = _number(2.0, bound="> 0", unit="N")
+    specific_impulse: float = _number(HYDRAZINE_ISP, bound="> 0", unit="s")
+    unload_above: float = _number(0.0, bound="[0, 1)")
+    unload_rate: float = _number(0.5, bound="> 0", unit="1/s")
+
+
+def thrust_rows(scenario) -> list[int]:
+    """The rows of the base wrench [torque; force] (about the base's origin, in world) that the
+    law of ``scenario`` (a ``Scenario``) commands of its thrusters: what the wheels cannot make
+    of what the base task needs — the torque (0, 1, 2) for a base task on a robot without
+    wheels, the force (3, 4, 5) for ``base_task`` "pose". Where there are wheels they hold the
+    attitude without propellant, and the thrusters torque the base only to unload them. Empty
+    without thrusters or without a base task."""
+    if not scenario.thrusters.positions or scenario.base_task == "none":
+        return []
+    torque = [] if scenario.reaction_wheels.axes else [0, 1, 2]
+    return torque + ([3, 4, 5] if scenario.base_task == "pose" else [])

@@ -20,7 +20,7 @@ from ffsat_drake.config.controllers import (
     IoDecoupling,
 )
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, plain_data
-from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels
+from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels, ThrusterSet
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
@@ -172,6 +172,9 @@ class ModelErrors(_Normalised):
 class _Compensation:
     """What the loop's checks ask of a compensation (``IoDecoupling.check``), answered by it."""
 
+    #: Why it cannot run with thrusters ("": it can).
+    thrust_refusal: typing.ClassVar[str] = ""
+
     @property
     def loop_cutoff(self) -> float | None:
         """The cut-off [rad/s] of the first-order low-pass the loop sees (None: none)."""
@@ -210,6 +213,10 @@ class Kalman(_Compensation, _Normalised):
     """
 
     accel_std: float = _number(DEFAULT_KALMAN_ACCEL_STD, bound="> 0", unit="rad/s²")
+
+    thrust_refusal: typing.ClassVar[str] = (
+        "its model predicts the joints from their torques alone, without the thrusters' forces"
+    )
 
 
 Compensation = typing.Union[NoCompensation, LowPass, Kalman]  # noqa: UP007 (yaml_load_typed)
@@ -377,7 +384,9 @@ class Scenario(_Normalised):
         model_error: the controller's model's relative mass and inertia errors
             (:class:`ModelErrors`; zeros: exact, the paper's).
         reaction_wheels: wheels in the base (:class:`ReactionWheels`; no axes: none).
-        base_task: "none" (the paper's), "attitude" (hold the base's start orientation), "pose".
+        thrusters: thrusters on the base (:class:`ThrusterSet`; no positions: none).
+        base_task: "none" (the paper's), "attitude" (hold the base's start orientation),
+            "pose" (its start position and orientation; needs thrusters).
         log_period: period of the logged samples [s] (10 ms); at most 1e6 samples in a run
             (``config.checks.MAX_LOG_SAMPLES``).
         steady_fraction: the steady window is t >= steady_fraction * duration.
@@ -405,13 +414,15 @@ class Scenario(_Normalised):
         default_factory=ReactionWheels, metadata={"neutral": "default"}
     )
     base_task: str = field(default="none", metadata={"choices": BASE_TASKS, "neutral": "none"})
+    thrusters: ThrusterSet = field(default_factory=ThrusterSet, metadata={"neutral": "default"})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
 
     def tasks(self) -> tuple[Task, ...]:
         """What the controller tracks: the end effectors' tasks, then the base's (if any)."""
-        base = (Task(self.robot.base_body, "orientation"),) if self.base_task == "attitude" else ()
+        kind = {"attitude": "orientation", "pose": "pose"}.get(self.base_task)
+        base = (Task(self.robot.base_body, kind),) if kind else ()
         return self.robot.tasks() + base
 
     # Equal iff the plain data is equal (ndarray and SimulatorConfig have no usable ==).
