@@ -352,3 +352,30 @@ def test_unloading_keeps_the_wheels_below_their_limit_under_a_constant_torque():
     momentum = _momentum_about_origin(scenario, r)
     impulse = r["wrench_integral"][:, :6] + np.outer(r["t"], np.r_[DISTURBANCE, np.zeros(3)])
     np.testing.assert_allclose(momentum - momentum[0], impulse, rtol=0, atol=1e-8)
+
+
+# --- the shipped robot ---------------------------------------------------------------------
+
+
+def test_the_shipped_flying_robot_holds_its_base_pose():
+    """``--robot paper_flying``: the paper's nine, their noise and seeds, on the satellite with
+    three wheels and the shipped twelve thrusters at 5 N, base_task pose. Scenario 0 for 1 s
+    (the sampled law): the base moves by less than 1e-6 m and turns by less than 1e-6 rad
+    (the free-floating base moves by millimetres and turns by degrees), the thrust never
+    exceeds 5 N and no wheel limit is met."""
+    from ffsat_drake.config import load_scenarios
+
+    paper, flying = load_scenarios(), load_scenarios(robot="paper_flying")
+    assert sorted(flying) == sorted(paper) == list(range(9))
+    for i, scenario in flying.items():
+        assert scenario.noise == paper[i].noise and scenario.seed == paper[i].seed
+        assert scenario.thrusters.positions == SHIPPED["positions"]
+        assert scenario.base_task == "pose" and scenario.reaction_wheels.axes == AXES
+    r = simulate(dataclasses.replace(flying[0], duration=1.0))
+    free = simulate(dataclasses.replace(paper[0], duration=1.0))
+    moved = np.abs(r["q"][:, 4:7] - r["q"][0, 4:7]).max()  # the base's origin [m]
+    assert moved < 1e-6 < 1e-3 < np.abs(free["q"][:, 4:7] - free["q"][0, 4:7]).max()
+    turned = np.abs(r["euler_xyz"] - r["euler_xyz"][0]).max()
+    assert turned < 1e-6 < 1e-2 < np.abs(free["euler_xyz"] - free["euler_xyz"][0]).max()
+    assert 0.0 <= r["thrust"].min() and r["thrust"].max() <= 5.0
+    assert not r["wheel_at_limit"].any() and r["propellant"][-1] > 0

@@ -47,6 +47,7 @@ ROBOTS = {
     "dual_arm": "dual_arm_scenarios.yaml",
     "redundant_7dof": "redundant_7dof_scenarios.yaml",
     "paper_wheels": "paper_wheels_scenarios.yaml",
+    "paper_flying": "paper_flying_scenarios.yaml",
 }
 #: At most 12 digits (the largest id has 10): a longer one is refused before it becomes an int.
 _KEY_PATTERN = re.compile(r"^scenario_([0-9]{1,12})$")
