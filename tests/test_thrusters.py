@@ -105,6 +105,14 @@ FORWARD_ONLY = {  # six thrusters along +x, +y, +z only: no force along -x
             "needs reaction wheels to unload",
         ),  # fmt: skip
         ({"thrusters": ThrusterSet(unload_above=0.5), "base_task": "attitude"}, "needs thrusters"),
+        (
+            {"thrusters": dataclasses.replace(STRONG_THRUSTERS, unload_above=0.5)},
+            "thrusters.unload_above = 0.5: needs a sampled law",
+        ),
+        (
+            {"thrusters": ThrusterSet(positions=[[0, 0, 2e3]], directions=[[0, 0, 1]])},
+            "must lie within 1000 m of the base's origin",
+        ),
         ({"compensation": Kalman()}, "compensation = '!Kalman': cannot run with thrusters"),
         ({"controller": IoDecoupling(null_space="base_rate")}, "controller.null_space"),
         ({"controller": GjmRmrc()}, "needs controller !IoDecoupling"),

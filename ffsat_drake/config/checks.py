@@ -307,6 +307,11 @@ def _check_base_task(scenario: Scenario, where: dict) -> None:
     _check_thrusters(scenario, where)
 
 
+#: The farthest a thruster may sit from the base's origin, per coordinate [m]: far beyond any
+#: spacecraft's body (and its booms), short of overflowing the wrench's lever arms.
+MAX_THRUSTER_REACH = 1e3
+
+
 def _check_thrusters(scenario: Scenario, where: dict) -> None:
     """A thruster set is one position per direction; it has something to do (a base task or
     the wheels' unloading); it makes, with forces >= 0, every base wrench it is asked for (the
@@ -322,10 +327,21 @@ def _check_thrusters(scenario: Scenario, where: dict) -> None:
     if len(thrusters.positions) != len(thrusters.directions):
         _fail(f"must have one position per direction ({len(thrusters.directions)})",
               key="thrusters.positions", value=thrusters.positions, where=where)  # fmt: skip
-    if thrusters.unload_above > 0 and not wheels.axes:
-        _fail("needs reaction wheels to unload (reaction_wheels.axes)",
-              key="thrusters.unload_above", value=thrusters.unload_above,
-              where=where)  # fmt: skip
+    reach = max((abs(x) for p in thrusters.positions for x in p), default=0.0)
+    if reach > MAX_THRUSTER_REACH:
+        _fail(f"must lie within {MAX_THRUSTER_REACH:g} m of the base's origin (each coordinate)",
+              key="thrusters.positions", value=thrusters.positions, where=where)  # fmt: skip
+    if thrusters.unload_above > 0:
+        why = (
+            "needs reaction wheels to unload (reaction_wheels.axes)" if not wheels.axes
+            else "needs the wheels to hold the attitude (base_task 'attitude' or 'pose')"
+            if scenario.base_task == "none"
+            else "needs a sampled law (its switch reads the wheels at the ticks)"
+            if getattr(scenario.controller, "mode", "sampled") == "continuous"
+            else ""
+        )  # fmt: skip
+        if why:
+            _fail(why, key="thrusters.unload_above", value=thrusters.unload_above, where=where)
     rows = thrust_rows(scenario)
     needed = sorted(set(rows) | ({0, 1, 2} if thrusters.unload_above > 0 else set()))
     if not needed:

@@ -1,6 +1,7 @@
-"""The free-flying base's settings: its reaction wheels (``Scenario.reaction_wheels``) and
-what of the base the controller holds (``Scenario.base_task``). Neutral defaults: no wheels and
-no base task, the paper's free floating."""
+"""The free-flying base's settings: its reaction wheels (``Scenario.reaction_wheels``), its
+thrusters (``Scenario.thrusters``) and what of the base the controller holds
+(``Scenario.base_task``). Neutral defaults: no wheels, no thrusters and no base task, the
+paper's free floating."""
 
 from dataclasses import dataclass, field
 
