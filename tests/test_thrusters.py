@@ -387,3 +387,88 @@ def test_the_shipped_flying_robot_holds_its_base_pose():
     assert turned < 1e-6 < 1e-2 < np.abs(free["euler_xyz"] - free["euler_xyz"][0]).max()
     assert 0.0 <= r["thrust"].min() and r["thrust"].max() <= 5.0
     assert not r["wheel_at_limit"].any() and r["propellant"][-1] > 0
+
+
+# --- the allocation system -----------------------------------------------------------------
+
+
+def test_pure_torque_limits_are_the_lever_arms_closed_form():
+    """The shipped set's largest pure torque per axis: one pair fired crosswise, 2 thrusters
+    x 2 N x 0.2 m = 0.8 N m (the linear program finds no more)."""
+    from ffsat_drake.thrust_allocation import pure_torque_limits
+
+    A = actuators.thrust_matrix(positions=SHIPPED["positions"], directions=SHIPPED["directions"])
+    np.testing.assert_allclose(pure_torque_limits(A, 2.0), [0.8, 0.8, 0.8], rtol=1e-9)
+
+
+def _allocation_context(system, *, R_WB, speeds=None, command=None):
+    from pydrake.math import RotationMatrix
+
+    context = system.CreateDefaultContext()
+    poses = [RigidTransform(), RigidTransform(RotationMatrix(R_WB), [1.0, 2.0, 3.0])]
+    system.GetInputPort("body_poses").FixValue(context, poses)
+    if command is not None:
+        system.GetInputPort("wrench_command").FixValue(context, command)
+    if speeds is not None:
+        system.GetInputPort("wheel_state").FixValue(context, np.r_[np.zeros(3), speeds])
+    return context
+
+
+def _ticked(system, context):
+    """The context after one periodic update (the tick), as the simulator would apply it."""
+    updated = system.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(updated.get_vector(0).CopyToVector())
+    return context
+
+
+def test_the_allocation_turns_the_world_wrench_into_the_base_frame_at_the_ticks():
+    """The law's force rows in world, the base turned by R_WB (sampled at the tick): the forces'
+    wrench in the base frame is [0; R_WBᵀ f_W] (numpy), within [0, max_force]."""
+    from scipy.spatial.transform import Rotation
+
+    from ffsat_drake.thrust_allocation import ThrustAllocation
+
+    R_WB = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
+    f_W = np.array([0.7, -1.1, 0.4])
+    system = ThrustAllocation(**SHIPPED, period=1e-3, base_body_index=1, rows=[3, 4, 5])
+    context = _ticked(system, _allocation_context(system, R_WB=R_WB, command=f_W))
+    forces = system.GetOutputPort("thrust_command").Eval(context)
+    A = actuators.thrust_matrix(positions=SHIPPED["positions"], directions=SHIPPED["directions"])
+    np.testing.assert_allclose(A @ forces, np.r_[np.zeros(3), R_WB.T @ f_W], atol=1e-10)
+    assert forces.min() >= 0.0 and forces.max() <= 2.0
+    np.testing.assert_array_equal(system.GetOutputPort("base_wrench").Eval(context)[3:], f_W)
+
+
+def test_the_unloading_switches_on_above_its_fraction_and_off_below_half_of_it():
+    """Wheels limited to 100 rad/s, unload_above 0.6: on past 60 rad/s, still on at 40, off
+    below 30; while on, the torque is -rate h_w (world, h_w = I_w Σ ω_i a_i) when within the
+    0.8 N m pure-torque reach, and scaled into it when not."""
+    from ffsat_drake.thrust_allocation import ThrustAllocation
+
+    system = ThrustAllocation(
+        **SHIPPED,
+        period=1e-3,
+        base_body_index=1,
+        wheel_axes=AXES,
+        wheel_inertia=0.05,
+        max_speed=100.0,
+        unload_above=0.6,
+        unload_rate=0.1,
+    )
+    R_WB = np.eye(3)
+    context = _allocation_context(system, R_WB=R_WB, speeds=[0.0, 0.0, 59.0])
+    torque = lambda c: system.GetOutputPort("base_wrench").Eval(c)[:3]  # noqa: E731
+    assert not torque(_ticked(system, context)).any()  # below the threshold: off
+    steps = [([0.0, 0.0, 61.0], True), ([0.0, 0.0, 40.0], True), ([0.0, 0.0, 29.0], False)]
+    for speeds, on in steps:
+        system.GetInputPort("wheel_state").FixValue(context, np.r_[np.zeros(3), speeds])
+        h_W = 0.05 * np.asarray(speeds)
+        expected = -0.1 * h_W if on else np.zeros(3)
+        np.testing.assert_allclose(torque(_ticked(system, context)), expected, atol=1e-15)
+    speeds = [90.0, -90.0, 90.0]  # asks 0.45 N m an axis: 1.7 x the reach, scaled down
+    system.GetInputPort("wheel_state").FixValue(context, np.r_[np.zeros(3), speeds])
+    tau = torque(_ticked(system, context))
+    np.testing.assert_allclose(tau, -0.1 * 0.05 * np.array(speeds) / (3 * 0.45 / 0.8), rtol=1e-9)
+    forces = system.GetOutputPort("thrust_command").Eval(context)
+    A = actuators.thrust_matrix(positions=SHIPPED["positions"], directions=SHIPPED["directions"])
+    np.testing.assert_allclose(A @ forces, np.r_[tau, np.zeros(3)], atol=1e-9)  # reached
