@@ -92,12 +92,18 @@ class ThrustAllocation(LeafSystem):
         period: float,
         base_body_index: BodyIndex,
         rows: Sequence[int] = (),
-        wheel_axes: Sequence[Sequence[float]] = (),
-        wheel_inertia: float = 0.0,
-        max_speed: float = 0.0,
         unload_above: float = 0.0,
-        unload_rate: float = 0.0,
+        wheel_axes: Sequence[Sequence[float]] = (),
+        wheel_inertia: float | None = None,
+        max_speed: float | None = None,
+        unload_rate: float | None = None,
     ):
+        """Thruster i sits at ``positions[i]`` and pushes along ``directions[i]`` (base frame)
+        up to ``max_force`` [N]; ``base_body_index`` is the base's body in ``body_poses``;
+        ``rows`` the wrench rows of ``wrench_command``. With ``unload_above`` > 0 (a fraction of
+        ``max_speed`` [rad/s]): the wheels' unit ``wheel_axes`` (base frame, in
+        ``wheel_state``'s order), their axial ``wheel_inertia`` [kg m²] and the
+        ``unload_rate`` [1/s], all required then."""
         super().__init__()
         self._A = thrust_matrix(positions=positions, directions=directions)
         self._damped = damped_thrust_matrix(self._A)
@@ -128,8 +134,14 @@ class ThrustAllocation(LeafSystem):
                 "unload_rate", unload_rate, minimum=0.0, inclusive=False
             )
             self._torque_limits = pure_torque_limits(self._A, self._max_force)
+            if self._torque_limits.min() <= 0:
+                axis = "xyz"[int(np.argmin(self._torque_limits))]
+                raise ValueError(
+                    f"the thrusters make no pure torque about the base's {axis} axis; "
+                    "unloading needs all three"
+                )
             self._wheels = self.DeclareVectorInputPort("wheel_state", 2 * len(self._axes))
-        if self._period > 0:  # [R_WB (9), h_w in B (3), unloading (1)], sampled; propellant
+        if self._period > 0:  # [R_WB (9), h_w in B (3), unloading (1)], sampled
             self._held = self.DeclareDiscreteState(np.r_[np.eye(3).ravel(), np.zeros(4)])
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._tick)
