@@ -163,6 +163,36 @@ def test_without_wheels_the_pose_takes_the_whole_wrench():
     check_scenario(attitude)
 
 
+def test_a_redundant_arm_takes_the_wrench_rows_and_an_under_actuated_task_is_refused():
+    """redundant_7dof (a 7-joint arm, its tool's pose) with base_task pose and the shipped set:
+    n = 7 + 6 = 13 inputs against m = 12 outputs, the redundant law; continuous and noiseless
+    the base holds (≤ 1e-9) and the tool's position error follows the closed form (≤ 1e-6 m).
+    σ_min(Ḡ) = 0.0057 there (its force columns are accelerations per newton of a heavy base,
+    in other units than the joints'), under the default 0.01 limit: 0 here. The paper's arm
+    with a pose task: 12 outputs against 3 + 6 inputs, refused before simulating."""
+    from ffsat_drake.config import load_scenarios
+
+    seven = load_scenarios(robot="redundant_7dof")[0]
+    law = dataclasses.replace(seven.controller, mode="continuous", min_singular_value=0.0)
+    scenario = dataclasses.replace(
+        seven, duration=0.3, thrusters=STRONG_THRUSTERS, base_task="pose", controller=law
+    )
+    scenario.simulator_config.accuracy = 1e-6
+    check_scenario(validate(scenario))
+    r = simulate(scenario)
+    t, e, e_dot = r["t"], r["e"], r["e_dot"]
+    assert r["u_cmd"].shape[1] == 7 and len(r["task_names"]) == 12
+    assert np.abs(e[:, 6:]).max() <= 1e-9
+    assert np.abs(e[0, :3]).max() > 1e-2  # a real transient
+    assert np.abs(e[:, :3] - _closed_form(e[0, :3], e_dot[0, :3], t)).max() <= 1e-6
+    paper = Scenario()
+    pose = dataclasses.replace(paper.robot.end_effectors[0], task="pose")
+    robot = dataclasses.replace(paper.robot, end_effectors=[pose])
+    arm = validate(dataclasses.replace(_flying(wheels=ReactionWheels()), robot=robot))
+    with pytest.raises(ValueError, match="needs 12 outputs, the robot has 9 actuated"):
+        check_scenario(arm)
+
+
 # --- the base's pose held: the closed form ---------------------------------------------------
 
 OMEGA0 = np.array([0.2, -0.1, 0.15])  # [rad/s] the base's initial spin (world)
