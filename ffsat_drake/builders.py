@@ -47,7 +47,7 @@ from ffsat_drake.plant import (
     set_default_joint_positions,
 )
 from ffsat_drake.sensors import BaseSensor, JointEncoders
-from ffsat_drake.thrust_allocation import ThrustAllocation
+from ffsat_drake.thrust_allocation import ThrustAllocation, WheelUnloading
 from ffsat_drake.trajectory import (
     CircleTrajectorySource,
     DesiredTrajectorySource,
@@ -108,15 +108,15 @@ def make_thrust_allocation(scenario: Scenario, plant: MultibodyPlant) -> ThrustA
     on ``plant``, at the control ticks (continuously under the paper's continuous law), with
     the wheels' unloading if it is on."""
     thrusters, wheels = scenario.thrusters, scenario.reaction_wheels
-    unloading = {}
+    unloading = None
     if thrusters.unload_above > 0:
-        unloading = {
-            "wheel_axes": wheels.axes,
-            "wheel_inertia": wheels.inertia,
-            "max_speed": wheels.max_speed,
-            "unload_above": thrusters.unload_above,
-            "unload_rate": thrusters.unload_rate,
-        }
+        unloading = WheelUnloading(
+            axes=wheels.axes,
+            inertia=wheels.inertia,
+            max_speed=wheels.max_speed,
+            above=thrusters.unload_above,
+            rate=thrusters.unload_rate,
+        )
     return ThrustAllocation(
         positions=thrusters.positions,
         directions=thrusters.directions,
@@ -124,7 +124,7 @@ def make_thrust_allocation(scenario: Scenario, plant: MultibodyPlant) -> ThrustA
         period=scenario.controller.period if holds_torque(scenario.controller) else 0.0,
         base_body_index=plant.GetBodyByName(scenario.robot.base_body).index(),
         rows=thrust_rows(scenario),
-        **unloading,
+        unloading=unloading,
     )
 
 

@@ -2,17 +2,19 @@
 non-negative bounded forces (``actuators.allocate_thrust``) at the control ticks, and the
 wheels' momentum management (unloading).
 
-Momentum management, the classic desaturation: when a wheel's speed passes ``unload_above`` of
-its speed limit, the thrusters torque the base against the wheels' momentum h_w,
-τ = -``unload_rate`` h_w (world), until every wheel is below half of that fraction. The wheels,
-which hold the base's attitude, take the torque up and spin down: the momentum leaves the
-system through the thrusters. The torque is scaled into what the thrusters can make as a pure
-torque (:func:`pure_torque_limits`), so that unloading never pushes the base.
+Momentum management, the classic desaturation (:class:`WheelUnloading`): when a wheel's speed
+passes the fraction ``above`` of its speed limit, the thrusters torque the base against the
+wheels' momentum h_w, τ = -``rate`` h_w (world), until every wheel is below half of that
+fraction. The wheels, which hold the base's attitude, take the torque up and spin down: the
+momentum leaves the system through the thrusters. The torque is scaled into what the
+thrusters can make as a pure torque (:func:`pure_torque_limits`), so that unloading never
+pushes the base.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -52,6 +54,19 @@ def pure_torque_limits(A: np.ndarray, max_force: float) -> np.ndarray:
     return limits
 
 
+@dataclass(frozen=True)
+class WheelUnloading:
+    """The wheels :class:`ThrustAllocation` unloads and its policy: unit ``axes`` (base frame,
+    in ``wheel_state``'s order), axial ``inertia`` [kg m²], speed limit ``max_speed``
+    [rad/s]; on above ``above`` x ``max_speed``, off below half of it, at the ``rate`` [1/s]."""
+
+    axes: Sequence[Sequence[float]]
+    inertia: float
+    max_speed: float
+    above: float
+    rate: float
+
+
 class ThrustAllocation(LeafSystem):
     """The thrusters' forces for the base wrench asked of them, held between control ticks.
 
@@ -70,7 +85,7 @@ class ThrustAllocation(LeafSystem):
     [torque; force] (about the base's origin Bo, in world; the rows ``rows`` of it, the others
     zero) a controller commands; absent when ``rows`` is empty. ``body_poses`` is
     ``plant.get_body_poses_output_port()``. ``wheel_state`` (2w, as
-    ``actuators.WheelLimits`` reads it) only with unloading (``unload_above`` > 0).
+    ``actuators.WheelLimits`` reads it) only with ``unloading``.
     ``thrust_command`` (n) is the forces [N] in [0, ``max_force``] whose wrench is closest to
     the wrench asked (``actuators.allocate_thrust``, the wrench turned into the base frame B),
     to connect to ``actuators.Thrusters``; ``base_wrench`` (6) the wrench asked, world, the
@@ -92,18 +107,12 @@ class ThrustAllocation(LeafSystem):
         period: float,
         base_body_index: BodyIndex,
         rows: Sequence[int] = (),
-        unload_above: float = 0.0,
-        wheel_axes: Sequence[Sequence[float]] = (),
-        wheel_inertia: float | None = None,
-        max_speed: float | None = None,
-        unload_rate: float | None = None,
+        unloading: WheelUnloading | None = None,
     ):
         """Thruster i sits at ``positions[i]`` and pushes along ``directions[i]`` (base frame)
         up to ``max_force`` [N]; ``base_body_index`` is the base's body in ``body_poses``;
-        ``rows`` the wrench rows of ``wrench_command``. With ``unload_above`` > 0 (a fraction of
-        ``max_speed`` [rad/s]): the wheels' unit ``wheel_axes`` (base frame, in
-        ``wheel_state``'s order), their axial ``wheel_inertia`` [kg m²] and the
-        ``unload_rate`` [1/s], all required then."""
+        ``rows`` the wrench rows of ``wrench_command``; ``unloading`` the wheels and the policy
+        (None: no unloading, no ``wheel_state`` input)."""
         super().__init__()
         self._A = thrust_matrix(positions=positions, directions=directions)
         self._damped = damped_thrust_matrix(self._A)
@@ -113,7 +122,7 @@ class ThrustAllocation(LeafSystem):
         if not set(self._rows) <= set(range(6)) or len(set(self._rows)) != len(self._rows):
             raise ValueError(f"rows = {list(rows)!r}; expected distinct indices in 0..5")
         self._base = base_body_index
-        self._unload = unload_above > 0
+        self._unload = unloading is not None
         n = self._A.shape[1]
         if self._rows:
             self._command = self.DeclareVectorInputPort("wrench_command", len(self._rows))
@@ -122,17 +131,16 @@ class ThrustAllocation(LeafSystem):
         )
         if self._unload:
             if self._period == 0:
-                raise ValueError("unload_above > 0 needs period > 0 (the switch is sampled)")
-            self._axes = np.asarray(wheel_axes, dtype=float).reshape(-1, 3)
+                raise ValueError("unloading needs period > 0 (its switch is sampled)")
+            self._axes = np.asarray(unloading.axes, dtype=float).reshape(-1, 3)
             self._wheel_inertia = check_number(
-                "wheel_inertia", wheel_inertia, minimum=0.0, inclusive=False
+                "inertia", unloading.inertia, minimum=0.0, inclusive=False
             )
-            max_speed = check_number("max_speed", max_speed, minimum=0.0, inclusive=False)
-            self._on_above = unload_above * max_speed  # [rad/s]
+            above = check_number("above", unloading.above, minimum=0.0, inclusive=False)
+            max_speed = check_number("max_speed", unloading.max_speed, minimum=0, inclusive=False)
+            self._on_above = above * max_speed  # [rad/s]
             self._off_below = self._on_above / 2
-            self._unload_rate = check_number(
-                "unload_rate", unload_rate, minimum=0.0, inclusive=False
-            )
+            self._unload_rate = check_number("rate", unloading.rate, minimum=0.0, inclusive=False)
             self._torque_limits = pure_torque_limits(self._A, self._max_force)
             if self._torque_limits.min() <= 0:
                 axis = "xyz"[int(np.argmin(self._torque_limits))]
@@ -209,4 +217,4 @@ class ThrustAllocation(LeafSystem):
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
-__all__ = ["ThrustAllocation", "pure_torque_limits"]
+__all__ = ["ThrustAllocation", "WheelUnloading", "pure_torque_limits"]

@@ -28,7 +28,9 @@ from ffsat_drake.config import (
     Kalman,
     LowPass,
     OrientationTrajectory,
+    ReactionWheels,
     Scenario,
+    ThrusterSet,
     UniformNoise,
 )
 from ffsat_drake.control import gain_matrix
@@ -36,6 +38,7 @@ from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise, make_torque_noise
 from ffsat_drake.sensors import BaseSensor, JointEncoders
+from ffsat_drake.thrust_allocation import ThrustAllocation, WheelUnloading
 from ffsat_drake.trajectory import CircleTrajectorySource, OrientationTrajectorySource
 
 #: system (class or builder function) -> {its argument: (the dataclass, the field it is)}.
@@ -96,6 +99,13 @@ SETTINGS = {
         n: (CircleTrajectory, n) for n in ("radius", "omega", "center", "normal")
     },
     OrientationTrajectorySource: {n: (OrientationTrajectory, n) for n in ("rate", "axis")},
+    ThrustAllocation: {"max_force": (ThrusterSet, "max_force")},
+    WheelUnloading: {
+        "inertia": (ReactionWheels, "inertia"),
+        "max_speed": (ReactionWheels, "max_speed"),
+        "above": (ThrusterSet, "unload_above"),
+        "rate": (ThrusterSet, "unload_rate"),
+    },
 }
 
 

@@ -473,18 +473,10 @@ def test_the_unloading_switches_on_above_its_fraction_and_off_below_half_of_it()
     """Wheels limited to 100 rad/s, unload_above 0.6: on past 60 rad/s, still on at 40, off
     below 30; while on, the torque is -rate h_w (world, h_w = I_w Σ ω_i a_i) when within the
     0.8 N m pure-torque reach, and scaled into it when not."""
-    from ffsat_drake.thrust_allocation import ThrustAllocation
+    from ffsat_drake.thrust_allocation import ThrustAllocation, WheelUnloading
 
-    system = ThrustAllocation(
-        **SHIPPED,
-        period=1e-3,
-        base_body_index=1,
-        wheel_axes=AXES,
-        wheel_inertia=0.05,
-        max_speed=100.0,
-        unload_above=0.6,
-        unload_rate=0.1,
-    )
+    unloading = WheelUnloading(axes=AXES, inertia=0.05, max_speed=100.0, above=0.6, rate=0.1)
+    system = ThrustAllocation(**SHIPPED, period=1e-3, base_body_index=1, unloading=unloading)
     R_WB = np.eye(3)
     context = _allocation_context(system, R_WB=R_WB, speeds=[0.0, 0.0, 59.0])
     torque = lambda c: system.GetOutputPort("base_wrench").Eval(c)[:3]  # noqa: E731
