@@ -47,30 +47,31 @@ class ThrusterSet(_Normalised):
     non-negative bounded forces at the control ticks (``thrust_allocation``). No positions: no
     thrusters (the paper's free floating).
 
-    The law commands the base wrench the wheels cannot make (``builders.base_wrench_rows``):
+    The law commands the base wrench the wheels cannot make (:func:`thrust_rows`):
     the torque when the robot has no wheels, the force when ``base_task`` is "pose"; with
     ``unload_above`` > 0 the thrusters also unload the wheels (momentum management).
 
     Fields:
         positions: where each thruster acts on the base, in the base frame [m] ([]: none).
         directions: the unit direction of each thruster's force on the base (base frame).
-        max_force: each thruster's largest force [N] (the smallest is 0).
+        max_force: each thruster's largest force [N] (the smallest is 0), at most 1 MN.
         specific_impulse: Isp [s] of the propellant, for the logged ``propellant``
-            (∫Σ F dt / (Isp g0)); default hydrazine's, 220 s.
+            (∫Σ F dt / (Isp g0)); default hydrazine's, 220 s; at most 1e5 s (ion engines
+            reach 1e4).
         unload_above: momentum management: when a wheel's speed passes this fraction of
             ``reaction_wheels.max_speed``, the thrusters torque the base against the wheels'
             momentum (the wheels, holding the attitude, spin down) until every wheel is below
             half of it; 0: never (default).
         unload_rate: the rate [1/s] at which an unloading brings the wheels' momentum down
-            (torque -unload_rate h_w, within what the thrusters can make).
+            (torque -unload_rate h_w, within what the thrusters can make), at most 1e3.
     """
 
     positions: list[list[float]] = field(default_factory=list)
     directions: list[list[float]] = field(default_factory=list, metadata={"unit_vectors": True})
-    max_force: float = _number(2.0, bound="> 0", unit="N")
-    specific_impulse: float = _number(HYDRAZINE_ISP, bound="> 0", unit="s")
+    max_force: float = _number(2.0, bound="> 0", unit="N", max=1e6)
+    specific_impulse: float = _number(HYDRAZINE_ISP, bound="> 0", unit="s", max=1e5)
     unload_above: float = _number(0.0, bound="[0, 1)")
-    unload_rate: float = _number(0.5, bound="> 0", unit="1/s")
+    unload_rate: float = _number(0.5, bound="> 0", unit="1/s", max=1e3)
 
 
 def thrust_rows(scenario) -> list[int]:
