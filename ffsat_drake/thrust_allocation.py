@@ -116,6 +116,7 @@ class ThrustAllocation(LeafSystem):
         super().__init__()
         self._A = thrust_matrix(positions=positions, directions=directions)
         self._damped = damped_thrust_matrix(self._A)
+        self._last = (b"", None)  # the last (wrench and R_WB, forces) allocated
         self._max_force = check_number("max_force", max_force, minimum=0.0, inclusive=False)
         self._period = check_number("period", period, minimum=0.0, inclusive=True, unit=" s")
         self._rows = [int(j) for j in rows]
@@ -208,12 +209,17 @@ class ThrustAllocation(LeafSystem):
 
     def _calc_forces(self, context, output: BasicVector) -> None:
         wrench = self._wrench.Eval(context)
-        if not wrench.any():
-            output.SetFromVector(np.zeros(self._A.shape[1]))
-            return
-        R_WB = self._held_sample(context)[:9].reshape(3, 3)
-        w_B = np.r_[R_WB.T @ wrench[:3], R_WB.T @ wrench[3:]]
-        output.SetFromVector(allocation_forces(self._damped, w_B, self._max_force))
+        R_WB = self._held_sample(context)[:9]
+        key = wrench.tobytes() + R_WB.tobytes()
+        if key != self._last[0]:  # Drake recomputes at every integrator stage (its input's
+            # source depends on time), while the held values change only at the ticks
+            forces = np.zeros(self._A.shape[1])
+            if wrench.any():
+                R_WB = R_WB.reshape(3, 3)
+                w_B = np.concatenate([R_WB.T @ wrench[:3], R_WB.T @ wrench[3:]])
+                forces = allocation_forces(self._damped, w_B, self._max_force)
+            self._last = (key, forces)
+        output.SetFromVector(self._last[1])
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
