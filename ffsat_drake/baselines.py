@@ -60,27 +60,73 @@ def damped_pseudo_inverse(J: np.ndarray, s_min: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _gjm_terms(v, y, J, d, M, B, base_v):
-    """[e; ė] (2m), J* and its singular values (descending), compiled: e = y - y_d,
-    ė = J v - ẏ_d with d = [y_d; ẏ_d; ÿ_d]."""
-    m = y.shape[0]
-    e = np.empty(2 * m)
+def _gjm_terms_into(v, y, J, d, M, B, base_v, result):
+    """The part of a tick every law shares, compiled: writes [e; ė] (2m), cond(J*) and
+    σ_min(J*) into their places in result = [u, e, ė, cond, σ_min] (e = y - y_d,
+    ė = J v - ẏ_d with d = [y_d; ẏ_d; ÿ_d]) and returns J* and σ_min(J*). cond is inf
+    where σ_min = 0."""
+    m, nu = y.shape[0], B.shape[1]
+    e = result[nu : nu + 2 * m]
     e[:m] = y - d[:m]
     e[m:] = J @ v - d[m : 2 * m]
     J_star, _ = generalized_jacobian(M, J, B, base_v)
-    return e, J_star, np.linalg.svd(J_star)[1]
+    s = np.linalg.svd(J_star)[1]
+    s_min = s[s.shape[0] - 1]
+    result[nu + 2 * m] = s[0] / s_min if s_min != 0.0 else np.inf
+    result[nu + 2 * m + 1] = s_min
+    return J_star, s_min
 
 
 @numba.njit(cache=True)
-def _rmrc_torque(J_star, s_min, e, d, k, kv, qd_r):
-    m = e.shape[0] // 2
-    return kv * (damped_pseudo_inverse(J_star, s_min) @ (d[m : 2 * m] - k * e[:m]) - qd_r)
+def _finite(u) -> bool:
+    for value in u:
+        if not math.isfinite(value):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
-def _transpose_torque(J_star, e, kp, kd, kv, qd_r):
-    m = e.shape[0] // 2
-    return -(J_star.T @ (kp * e[:m] + kd * e[m:])) - kv * qd_r
+def _rmrc_tick(v, y, J, d, M, B, base_v, k, kv, min_singular_value, result) -> int:
+    """One RMRC tick into result = [u, e, ė, cond(J*), σ_min(J*)]:
+    u = K_v (J*⁺(ẏ_d - K e) - q̇_r), q̇_r = Bᵀv. Returns 0, 1 if σ_min(J*) is below
+    ``min_singular_value`` (u not computed), 2 if u is not finite."""
+    J_star, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    if not s_min >= min_singular_value:
+        return 1
+    m, nu = y.shape[0], B.shape[1]
+    e = result[nu : nu + m]
+    u = kv * (damped_pseudo_inverse(J_star, s_min) @ (d[m : 2 * m] - k * e) - B.T @ v)
+    result[:nu] = u
+    return 0 if _finite(u) else 2
+
+
+@numba.njit(cache=True)
+def _transpose_tick(v, y, J, d, M, B, base_v, kp, kd, kv, min_singular_value, result) -> int:
+    """One transposed-J* PD tick into result (as :func:`_rmrc_tick`):
+    u = -J*ᵀ(K_p e + K_d ė) - K_v q̇_r."""
+    J_star, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    if not s_min >= min_singular_value:
+        return 1
+    m, nu = y.shape[0], B.shape[1]
+    e = result[nu : nu + 2 * m]
+    u = -(J_star.T @ (kp * e[:m] + kd * e[m:])) - kv * (B.T @ v)
+    result[:nu] = u
+    return 0 if _finite(u) else 2
+
+
+@numba.njit(cache=True)
+def _joint_pd_tick(
+    v, y, J, d, M, B, base_v, kp, kd, q_r, q_d, qd_d, min_singular_value, result
+) -> int:
+    """One joint PD tick into result (as :func:`_rmrc_tick`):
+    u = K_p (q_d - q_r) + K_d (q̇_d - q̇_r); the guard on J* at the estimated state."""
+    _, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    if not s_min >= min_singular_value:
+        return 1
+    nu = B.shape[1]
+    u = kp * (q_d - q_r) + kd * (qd_d - B.T @ v)
+    result[:nu] = u
+    return 0 if _finite(u) else 2
 
 
 def _gain(value, name: str, size: int) -> np.ndarray:
@@ -92,15 +138,18 @@ def _gain(value, name: str, size: int) -> np.ndarray:
 
 
 class _Scratch:
-    """A controller's per-context cache value: its own plant context and work arrays."""
+    """A controller's per-context cache value: its own plant context, work arrays and the
+    tick's result [u, e, ė, cond, σ_min] with a view of each of the four held parts."""
 
-    def __init__(self, plant_context: Context, m: int, nv: int):
+    def __init__(self, plant_context: Context, m: int, nv: int, nu: int):
         self.plant_context = plant_context
         self.y, self.stacked_desired = np.zeros(m), np.zeros(3 * m)
         self.J = np.zeros((m, nv))
+        self.result = np.zeros(nu + 2 * m + 2)
+        self.parts = np.split(self.result, np.cumsum((nu, 2 * m, 1))[:3])
 
     def __deepcopy__(self, memo):
-        return _Scratch(self.plant_context.Clone(), *self.J.shape)
+        return _Scratch(self.plant_context.Clone(), *self.J.shape, self.parts[0].size)
 
 
 class _GjmController(LeafSystem):
@@ -153,7 +202,7 @@ class _GjmController(LeafSystem):
         self._scratch = self.DeclareCacheEntry(
             "the controller's plant context and work arrays",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Scratch(model(), m, nv)),
+                allocate=lambda: AbstractValue.Make(_Scratch(model(), m, nv, nu)),
                 calc=lambda context, value: None,
             ),
             prerequisites_of_calc={self.nothing_ticket()},
@@ -186,10 +235,15 @@ class _GjmController(LeafSystem):
         """(ticks, seconds): the control updates so far and the wall time they took."""
         return self._ticks, self._seconds
 
-    def _law(self, context: Context, x, v, e, stacked_desired, J_star, s_min) -> np.ndarray:
+    def _tick(self, context: Context, x, v, y, J, d, M, result) -> int:
+        """The law's compiled tick (``_rmrc_tick``, ...) into ``result``; its status."""
         raise NotImplementedError
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        """One tick: the pydrake calls (both inputs, the state into the controller's plant
+        context, the tasks' y and J, M), then one compiled kernel for everything else
+        (e, ė, J*, its SVD and guard, u, the finiteness check) into the scratch result,
+        whose four parts are held."""
         start = time.perf_counter()
         x = self._estimated_state_input.Eval(context)
         if not math.isfinite(sum(x.tolist())):
@@ -198,23 +252,22 @@ class _GjmController(LeafSystem):
         scratch = self._scratch.Eval(context)
         plant, plant_context = self._plant, scratch.plant_context
         plant.SetPositionsAndVelocities(plant_context, x)
-        self._stacked.fill(plant_context, desired, scratch.y, scratch.J, scratch.stacked_desired)
-        v = x[self._nq :]
-        d = scratch.stacked_desired
+        y, J, d = scratch.y, scratch.J, scratch.stacked_desired
+        self._stacked.fill(plant_context, desired, y, J, d)
         M = plant.CalcMassMatrix(plant_context)
-        e, J_star, s = _gjm_terms(v, scratch.y, scratch.J, d, M, self._B, self._base_v)
-        if not s[-1] >= self._min_singular_value:
-            self._raise(
-                context,
-                x,
-                f"singularity: sigma_min(J*) = {s[-1]:.6g} is below min_singular_value = "
-                f"{self._min_singular_value:.6g}",
-            )
-        u = self._law(context, x, v, e, d, J_star, s[-1])
-        if not np.isfinite(u).all():
-            self._raise(context, x, f"non-finite torque {u.tolist()}")
-        for index, value in zip(self._held, (u, e, [s[0] / s[-1]], [s[-1]]), strict=True):
-            discrete_state.set_value(index, value)
+        status = self._tick(context, x, x[self._nq :], y, J, d, M, scratch.result)
+        if status:
+            u, _, _, s_min = scratch.parts
+            if status == 1:
+                what = (
+                    f"singularity: sigma_min(J*) = {s_min[0]:.6g} is below min_singular_value"
+                    f" = {self._min_singular_value:.6g}"
+                )
+            else:
+                what = f"non-finite torque {u.tolist()}"
+            self._raise(context, x, what)
+        for index, part in zip(self._held, scratch.parts, strict=True):
+            discrete_state.set_value(index, part)
         self._ticks += 1
         self._seconds += time.perf_counter() - start
 
@@ -251,8 +304,20 @@ class GjmRmrcController(_GjmController):
         self._k = _gain(k, "k", self._m)
         self._kv = _gain(kv, "kv", plant.num_actuators())
 
-    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
-        return _rmrc_torque(J_star, s_min, e, d, self._k, self._kv, self._B.T @ v)
+    def _tick(self, context, x, v, y, J, d, M, result) -> int:
+        return _rmrc_tick(
+            v,
+            y,
+            J,
+            d,
+            M,
+            self._B,
+            self._base_v,
+            self._k,
+            self._kv,
+            self._min_singular_value,
+            result,
+        )
 
 
 class GjmTransposeController(_GjmController):
@@ -283,8 +348,21 @@ class GjmTransposeController(_GjmController):
         self._kp, self._kd = _gain(kp, "kp", self._m), _gain(kd, "kd", self._m)
         self._kv = _gain(kv, "kv", plant.num_actuators())
 
-    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
-        return _transpose_torque(J_star, e, self._kp, self._kd, self._kv, self._B.T @ v)
+    def _tick(self, context, x, v, y, J, d, M, result) -> int:
+        return _transpose_tick(
+            v,
+            y,
+            J,
+            d,
+            M,
+            self._B,
+            self._base_v,
+            self._kp,
+            self._kd,
+            self._kv,
+            self._min_singular_value,
+            result,
+        )
 
 
 def resolve_joint_path(
@@ -380,13 +458,27 @@ class JointPdController(_GjmController):
         if joint_path.rows() != n:
             raise ValueError(f"joint_path has {joint_path.rows()} rows; expected {n} joints")
         self._path, self._path_rate = joint_path, joint_path.derivative(1)
+        self._path_end = joint_path.end_time()
         self._kp, self._kd = _gain(kp, "kp", n), _gain(kd, "kd", n)
 
-    def _law(self, context, x, v, e, d, J_star, s_min) -> np.ndarray:
-        t = min(context.get_time(), self._path.end_time())
-        q_d = self._path.value(t)[:, 0]
-        qd_d = self._path_rate.value(t)[:, 0]
-        return self._kp * (q_d - x[self._q_r]) + self._kd * (qd_d - self._B.T @ v)
+    def _tick(self, context, x, v, y, J, d, M, result) -> int:
+        t = min(context.get_time(), self._path_end)
+        return _joint_pd_tick(
+            v,
+            y,
+            J,
+            d,
+            M,
+            self._B,
+            self._base_v,
+            self._kp,
+            self._kd,
+            x[self._q_r],
+            self._path.value(t)[:, 0],
+            self._path_rate.value(t)[:, 0],
+            self._min_singular_value,
+            result,
+        )
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).

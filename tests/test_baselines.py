@@ -48,13 +48,18 @@ def _numpy_terms(plant, x, desired_row):
     return e, e_dot, J_star, B.T @ v
 
 
-def _tick(controller, x, desired_row) -> np.ndarray:
-    """The torque of one control update at the inputs (x, desired)."""
+def _held(controller, x, desired_row) -> list[np.ndarray]:
+    """The four held groups [u, [e; ė], cond, σ_min] of one control update at (x, desired)."""
     context = controller.CreateDefaultContext()
     controller.GetInputPort("estimated_state").FixValue(context, x)
     controller.GetInputPort("desired_trajectory").FixValue(context, desired_row)
     state = controller.EvalUniquePeriodicDiscreteUpdate(context)
-    return state.get_vector(0).CopyToVector()
+    return [state.get_vector(i).CopyToVector() for i in range(4)]
+
+
+def _tick(controller, x, desired_row) -> np.ndarray:
+    """The torque of one control update at the inputs (x, desired)."""
+    return _held(controller, x, desired_row)[0]
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -79,8 +84,27 @@ def test_torque_matches_numpy_formula(law, paper):
             expected = c.kp * (path.value(0.0)[:, 0] - x[joint_position_indices(plant)]) + c.kd * (
                 path.derivative(1).value(0.0)[:, 0] - qd_r
             )
-        u = _tick(controller, x, desired)  # the update reads the context's time: t = 0
+        u, error, cond, sigma_min = _held(controller, x, desired)  # read at t = 0
         assert np.abs(u - expected).max() <= 1e-10 * np.abs(expected).max()
+        # The other held parts, from the same compiled tick: [e; ė] and J*'s σ (numpy's SVD).
+        s = np.linalg.svd(J_star, compute_uv=False)
+        assert np.abs(error - np.concatenate([e, e_dot])).max() <= 1e-12 * (1 + np.abs(e_dot).max())
+        assert sigma_min[0] == pytest.approx(s[-1], rel=1e-12)
+        assert cond[0] == pytest.approx(s[0] / s[-1], rel=1e-12)
+
+
+@pytest.mark.parametrize("law", ["gjm_rmrc", "gjm_transpose"])
+def test_non_finite_torque_stops_the_tick(law, paper):
+    """A NaN in the desired trajectory (the state is checked before) reaches u through e: the
+    compiled tick reports it and the update raises, naming the torque."""
+    scenario = validate(with_changes(dataclasses.replace(paper[0], duration=1.0), law=law))
+    controller = make_controller(scenario)
+    plant = make_robot_plant(scenario)
+    x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+    desired = trajectory_source(scenario).evaluate(np.array([0.0]))[0]
+    desired[0] = np.nan
+    with pytest.raises(SingularityError, match=r"non-finite torque \[nan"):
+        _tick(controller, x, desired)
 
 
 def test_damped_pseudo_inverse():
