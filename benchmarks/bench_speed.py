@@ -4,6 +4,7 @@
     python benchmarks/bench_speed.py --quick    # a subset, ~1.5 min: shorter runs, no full run
     python benchmarks/bench_speed.py --out /tmp/RESULTS.md   # write the report elsewhere
     python benchmarks/bench_speed.py --quick --robots dual_arm   # sections 1-3: one robot
+    python benchmarks/bench_speed.py --quick --laws gjm_rmrc     # and one law on each robot
 
 Measured in one run, on this machine, each number the minimum of ``--repeat`` repeats (the
 machine may be shared: the minimum is the least disturbed):
@@ -39,6 +40,13 @@ robot" puts all of them side by side, with the <= 1.5x aim per robot. The contin
 the robots other than the paper's (25-50x their floor) runs in half of the repeats (``--quick``:
 once), the table says so. Sections 4-6 are the paper's robot's whatever ``--robots`` says.
 
+Every law of ``--laws`` (default all, ``config.controllers.LAWS``) runs on each robot of
+``--robots`` against its own floor (the replay of that robot's and law's torques), loop,
+stand-in and floor as in 2-3, with the ratio in wall and in this thread's CPU time (the aim,
+<= 2x, on the CPU ratio: the machine may be shared), and what each of the law's pydrake calls
+costs in the order the controller makes them (:func:`drake_call_costs`). A law that
+``simulation.check_scenario`` refuses on a robot is listed with the reason.
+
 Prints the ratios and writes ``benchmarks/RESULTS.md`` (numbers, machine, load, versions, date);
 the hand-written change log below the marker line in that file is kept.
 """
@@ -73,6 +81,7 @@ TARGETS = {
     "full_run": 30.0,  # s, at most
     "linearity": 0.05,  # CPU times within 5 % of a straight line in the duration
     "jobs_speedup": 1.8,  # --jobs 2 over --jobs 1, at least
+    "law_floor_ratio": 2.0,  # every robot and law / its own floor (CPU time), at most
 }
 
 
@@ -153,29 +162,33 @@ def controller_evaluation_us(
     return timed(evaluate) - timed(change)
 
 
-def _law_calls(plant, tasks):
-    """The pydrake plant queries the decoupling law cannot do without, as one function of a
-    plant context (after SetPositionsAndVelocities), as the controller makes them: per position
-    task the point's position, translational Jacobian and bias acceleration; per pose task the
-    frame's pose, spatial Jacobian and spatial bias acceleration; then the mass matrix and the
-    bias term. The paper's robot: five queries."""
+def _law_calls(plant, tasks, *, bias: bool = True):
+    """The pydrake plant queries a law cannot do without, as one function of a plant context
+    (after SetPositionsAndVelocities), as the controller makes them: per position task the
+    point's position, translational Jacobian and bias acceleration; per pose or orientation
+    task the frame's pose, spatial Jacobian and spatial bias acceleration; then the mass matrix
+    and the bias term. ``bias=False`` (the baselines, which need J* only): no bias
+    accelerations and no bias term. The paper's robot: five queries (three without bias)."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
     W, p, p3, kV = plant.world_frame(), _P_EoE, _P_EoE[:, 0], JacobianWrtVariable.kV
-    layout = [(plant.GetFrameByName(task.frame), task.kind == "pose") for task in tasks]
+    layout = [(plant.GetFrameByName(task.frame), task.kind != "position") for task in tasks]
 
     def calls(pc):
-        for E, pose in layout:
-            if pose:
+        for E, rotation in layout:
+            if rotation:
                 plant.CalcRelativeTransform(pc, W, E)
                 plant.CalcJacobianSpatialVelocity(pc, kV, E, p3, W, W)
-                plant.CalcBiasSpatialAcceleration(pc, kV, E, p3, W, W)
+                if bias:
+                    plant.CalcBiasSpatialAcceleration(pc, kV, E, p3, W, W)
             else:
                 plant.CalcPointsPositions(pc, E, p, W)
                 plant.CalcJacobianTranslationalVelocity(pc, kV, E, p, W, W)
-                plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
+                if bias:
+                    plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
         plant.CalcMassMatrix(pc)
-        plant.CalcBiasTerm(pc)
+        if bias:
+            plant.CalcBiasTerm(pc)
 
     return calls
 
@@ -189,7 +202,7 @@ def drake_calls_us(*, n: int, repeat: int, robot: str = "paper", clock=time.perf
     scenario = _scenario(1.0, robot=robot)
     plant = make_robot_plant(scenario)
     pc = plant.CreateDefaultContext()
-    queries = _law_calls(plant, scenario.robot.tasks())
+    queries = _law_calls(plant, scenario.tasks())
     states = _evaluation_states(scenario)
 
     def calls(k):
@@ -208,14 +221,39 @@ def _scenario(
     controller: str = "sampled",
     scenario_id: int = SCENARIO,
     robot: str = "paper",
+    law: str = "io_decoupling",
 ):
     """Scenario ``scenario_id`` of the shipped robot ``robot`` (``config.files.ROBOTS``), run
-    for ``duration`` s with the controller in mode ``controller``."""
-    from ffsat_drake.config import load_scenarios
+    for ``duration`` s with the control law ``law`` (``config.controllers.LAWS``; a baseline
+    with its default gains), the decoupling law in mode ``controller`` (the baselines are
+    sampled). Not validated (:func:`law_scenario` is)."""
+    from ffsat_drake.config import load_scenarios, with_changes
 
     scenario = load_scenarios(robot=robot)[scenario_id]
+    if law != "io_decoupling":
+        return with_changes(scenario, law=law, duration=duration)
     mode = dataclasses.replace(scenario.controller, mode=controller)
     return dataclasses.replace(scenario, duration=duration, controller=mode)
+
+
+def _is_decoupling(scenario) -> bool:
+    return type(scenario.controller).__name__ == "IoDecoupling"
+
+
+def law_scenario(duration: float, *, robot: str, law: str):
+    """:func:`_scenario` of ``law`` on ``robot``, validated and checked as run and sweep check
+    it (``simulation.check_scenario``), or the reason it is refused (a str): e.g. a baseline
+    cannot take paper_wheels' base task, and the 7-joint arm's lightest joint refuses the
+    baselines' default joint servo."""
+    from ffsat_drake.config import validate
+    from ffsat_drake.simulation import check_scenario
+
+    try:
+        scenario = validate(_scenario(duration, robot=robot, law=law))
+        check_scenario(scenario)
+    except ValueError as error:  # ConfigError, ModelError
+        return f"refused: {str(error).split(': ', 1)[-1]}"
+    return scenario
 
 
 #: The controller's output ports, in the order of the replayed [u; e; ė; cond; σ_min].
@@ -323,7 +361,7 @@ def python_minimum(scenario, *, times: np.ndarray, values: np.ndarray, period: f
             super().__init__()
             self._plant = make_robot_plant(scenario)
             self._plant_context = self._plant.CreateDefaultContext()  # a benchmark: one context
-            self._queries = _law_calls(self._plant, scenario.robot.tasks())
+            self._queries = _law_calls(self._plant, scenario.tasks(), bias=_is_decoupling(scenario))
             self._x = self.DeclareVectorInputPort("estimated_state", sizes["nx"])
             self._d = self.DeclareVectorInputPort("desired_trajectory", sizes["nd"])
             self._held = [self.DeclareDiscreteState(sizes["outputs"][n]) for n in OUTPUT_NAMES]
@@ -359,18 +397,20 @@ _P_EoE = np.zeros((3, 1))
 
 def time_loop(scenario, controller=None) -> dict:
     """Builds the scenario's diagram (with ``controller`` instead of the project's, if given)
-    and times AdvanceTo alone."""
+    and times AdvanceTo alone: wall time, and this thread's CPU time (``time.thread_time``: on
+    a shared machine, without the time the loop waited for a core)."""
     from ffsat_drake.simulation import build_diagram, make_simulator
 
     built = build_diagram(scenario, controller=controller)
     simulator = make_simulator(built, scenario)
     simulator.Initialize()
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.thread_time()
     simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - cpu
     plant_context = built.plant.GetMyContextFromRoot(simulator.get_context())
     return {
         "wall": wall,
+        "cpu": cpu,
         "steps": simulator.get_num_steps_taken(),
         "x_final": built.plant.GetPositionsAndVelocities(plant_context),
         "loggers": len(built.loggers),
@@ -378,16 +418,26 @@ def time_loop(scenario, controller=None) -> dict:
 
 
 def loop_and_floor(
-    *, duration: float, repeat: int, robot: str = "paper", continuous: int | None = None
+    *,
+    duration: float,
+    repeat: int,
+    robot: str = "paper",
+    continuous: int | None = None,
+    law: str = "io_decoupling",
 ) -> dict:
-    """The project's loop (sampled and continuous), the Python stand-in and the floor of the
-    robot's scenario 6, interleaved in each repeat; the floor replays that robot's own
-    commanded torques. ``continuous``: in how many of the repeats the continuous loop runs
-    (default all; 0: not measured)."""
-    sampled, continuous_scenario = (
-        _scenario(duration, "sampled", robot=robot),
-        _scenario(duration, "continuous", robot=robot),
-    )
+    """The project's loop (sampled and, for the decoupling law, continuous), the Python
+    stand-in and the floor of the robot's scenario 6 with ``law``, interleaved in each repeat;
+    the floor replays that robot's and law's own commanded torques. ``continuous``: in how many
+    of the repeats the continuous loop runs (default all; 0: not measured; never for a
+    baseline, which is sampled)."""
+    if law == "io_decoupling":
+        sampled, continuous_scenario = (
+            _scenario(duration, "sampled", robot=robot),
+            _scenario(duration, "continuous", robot=robot),
+        )
+    else:
+        sampled, continuous = law_scenario(duration, robot=robot, law=law), 0
+        assert not isinstance(sampled, str), sampled
     continuous = repeat if continuous is None else min(continuous, repeat)
     times, values = record_commands(sampled)
     sizes = robot_sizes(sampled)
@@ -405,6 +455,7 @@ def loop_and_floor(
             runs["continuous"].append(time_loop(continuous_scenario))
     out = {
         "robot": robot,
+        "law": law,
         "n": sizes["n"],
         "m": sizes["m"],
         "loggers": runs["sampled"][0]["loggers"],
@@ -415,6 +466,7 @@ def loop_and_floor(
         wall = min(m["wall"] for m in measured)
         out[key] = {
             "per_sim_s": wall / duration,
+            "cpu_per_sim_s": min(m["cpu"] for m in measured) / duration,
             "rtf": duration / wall,
             "steps_per_s": measured[0]["steps"] / duration,
             "walls": [m["wall"] for m in measured],
@@ -426,6 +478,63 @@ def loop_and_floor(
     out["python_per_tick_us"] = per_tick["sampled"] - per_tick["floor"]
     out["python_minimum_per_tick_us"] = per_tick["python_minimum"] - per_tick["floor"]
     return out
+
+
+def drake_call_costs(*, robot: str, law: str, n: int, repeat: int) -> dict:
+    """What each of the law's pydrake calls costs in the order the controller makes them [us,
+    this thread's CPU]: on one plant context whose state alternates (so that every call
+    recomputes what it needs), SetPositionsAndVelocities alone, then with each group of plant
+    queries added in turn (the task frames' positions, which pay the position kinematics;
+    their Jacobians; their bias accelerations, which pay the velocity kinematics; M; C v). Each
+    entry is the increase over the previous one: that call's share of a tick."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from ffsat_drake.builders import make_robot_plant
+
+    scenario = _scenario(1.0, robot=robot, law=law)
+    plant = make_robot_plant(scenario)
+    pc = plant.CreateDefaultContext()
+    states = _evaluation_states(scenario)
+    W, p, p3, kV = plant.world_frame(), _P_EoE, _P_EoE[:, 0], JacobianWrtVariable.kV
+    frames = [(plant.GetFrameByName(t.frame), t.kind != "position") for t in scenario.tasks()]
+    groups = {
+        "SetPositionsAndVelocities": lambda: None,
+        "frame positions (CalcPointsPositions / CalcRelativeTransform)": lambda: [
+            plant.CalcRelativeTransform(pc, W, E) if r else plant.CalcPointsPositions(pc, E, p, W)
+            for E, r in frames
+        ],
+        "Jacobians (CalcJacobianTranslationalVelocity / SpatialVelocity)": lambda: [
+            plant.CalcJacobianSpatialVelocity(pc, kV, E, p3, W, W)
+            if r
+            else plant.CalcJacobianTranslationalVelocity(pc, kV, E, p, W, W)
+            for E, r in frames
+        ],
+        "bias accelerations (CalcBiasTranslationalAcceleration / SpatialAcceleration)": lambda: [
+            plant.CalcBiasSpatialAcceleration(pc, kV, E, p3, W, W)
+            if r
+            else plant.CalcBiasTranslationalAcceleration(pc, kV, E, p, W, W)
+            for E, r in frames
+        ],
+        "CalcMassMatrix": lambda: plant.CalcMassMatrix(pc),
+        "CalcBiasTerm": lambda: plant.CalcBiasTerm(pc),
+    }
+    if not _is_decoupling(scenario):  # the baselines need y, J and M only
+        del groups["bias accelerations (CalcBiasTranslationalAcceleration / SpatialAcceleration)"]
+        del groups["CalcBiasTerm"]
+    chosen, cumulative = [], {}
+    for name, call in groups.items():
+        chosen.append(call)
+
+        def tick(k, calls=tuple(chosen)):
+            plant.SetPositionsAndVelocities(pc, states[k & 1])
+            for c in calls:
+                c()
+
+        cumulative[name] = _timed_us(tick, n=n, repeat=repeat, clock=time.thread_time)
+    costs, previous = {}, 0.0
+    for name, total in cumulative.items():
+        costs[name], previous = total - previous, total
+    return costs
 
 
 def controller_evaluations(*, robot: str, n: int, repeat: int) -> dict:
@@ -667,7 +776,7 @@ def _fmt(x: float, digits: int = 3) -> str:
 
 def _tasks_text(robot: str) -> str:
     """The robot's scenario-6 tasks in words: "position", "2 x position", "pose"."""
-    kinds = [task.kind for task in _scenario(1.0, robot=robot).robot.tasks()]
+    kinds = [task.kind for task in _scenario(1.0, robot=robot).tasks()]
     return ", ".join(
         f"{kinds.count(k)} x {k}" if kinds.count(k) > 1 else k for k in dict.fromkeys(kinds)
     )
@@ -761,6 +870,89 @@ def _per_robot_lines(m: dict, verdict) -> list[str]:
     return [*lines, "", "Per 1 ms tick:", "", *ticks, ""]
 
 
+def _laws_lines(m: dict, verdict) -> list[str]:
+    """Every robot and law against its own floor (#30 point 6), the <= 2x aim, and what each
+    law's pydrake calls cost."""
+    aim, laws = TARGETS["law_floor_ratio"], m["laws"]
+    lines = [
+        "## Every robot and law against its own floor",
+        "",
+        f"Scenario {SCENARIO} of each robot with each law (`--laws`; a baseline with its default "
+        "gains, as `--law NAME` runs it), each against the floor of its own run: the C++ "
+        "stand-in replaying that robot's and law's commanded torques. Loops as above "
+        f"({m['loop_duration']:g} s, the minimum of {2 * m['repeat']} interleaved repeats); "
+        "per tick = per simulated s / 1000. Ratios in wall time and in this thread's CPU time "
+        "(`time.thread_time`: without the time the loop waited for a core on the shared "
+        f"machine); the aim (<= {aim}x) is checked on the CPU ratio. The stand-in makes only "
+        "the law's pydrake calls (the decoupling law: per task position, Jacobian, bias; M, "
+        "C v; the baselines: per task position and Jacobian, M).",
+        "",
+        "| robot | law | n | m | floor [us/tick] | project [us/tick] | ratio (wall) | ratio "
+        f"(CPU) | stand-in ratio (CPU) | <= {aim}x |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    failed = []
+    for key, r in laws.items():
+        robot, law = key.split("/")
+        if isinstance(r, str):
+            lines.append(f"| {robot} | {law} | | | {r} | | | | | n/a |")
+            continue
+        lp = r["loop"]
+        floor, project, stand_in = lp["floor"], lp["sampled"], lp["python_minimum"]
+        cpu = project["cpu_per_sim_s"] / floor["cpu_per_sim_s"]
+        ok = cpu <= aim
+        if not ok:
+            failed.append((key, cpu))
+        lines.append(
+            f"| {robot} | {law} | {lp['n']} | {lp['m']} | {_fmt(floor['per_sim_s'] * 1e3)} | "
+            f"{_fmt(project['per_sim_s'] * 1e3)} | {project['per_sim_s'] / floor['per_sim_s']:.2f} "
+            f"| {cpu:.2f} | {stand_in['cpu_per_sim_s'] / floor['cpu_per_sim_s']:.2f} | "
+            f"{'met' if ok else 'NOT met'} |"
+        )
+    lines += [
+        "",
+        "What each pydrake call of a tick costs, in the order the controller makes them (us, "
+        "CPU; one plant context whose state alternates, so that each call recomputes what it "
+        "needs; each the increase over the calls before it: the frame positions pay the "
+        "position kinematics, the bias accelerations the velocity kinematics):",
+        "",
+        "| robot | law | " + " | ".join(_CALL_COLUMNS) + " | sum |",
+        "|---|---|" + "---|" * (len(_CALL_COLUMNS) + 1),
+    ]
+    for key, r in laws.items():
+        if isinstance(r, str):
+            continue
+        robot, law = key.split("/")
+        calls = r["calls"]
+        cells = [
+            _fmt(next(v for k, v in calls.items() if k.startswith(c)), 2)
+            if any(k.startswith(c) for k in calls)
+            else "-"
+            for c in _CALL_COLUMNS
+        ]
+        lines.append(f"| {robot} | {law} | {' | '.join(cells)} | {_fmt(sum(calls.values()))} |")
+    text = "; ".join(f"{k} {x:.2f}x" for k, x in failed)
+    verdict(
+        f"every robot and law within {aim}x of its own floor (CPU time per simulated s)",
+        not failed,
+        f"{len(laws) - len(failed) - sum(isinstance(r, str) for r in laws.values())} of "
+        f"{sum(not isinstance(r, str) for r in laws.values())} run"
+        + (f"; above: {text}" if failed else ""),
+    )
+    return [*lines, ""]
+
+
+#: The columns of the per-call table (prefixes of drake_call_costs' names).
+_CALL_COLUMNS = (
+    "SetPositionsAndVelocities",
+    "frame positions",
+    "Jacobians",
+    "bias accelerations",
+    "CalcMassMatrix",
+    "CalcBiasTerm",
+)
+
+
 def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple[str, list[str]]:
     header, lines, verdicts = [], [], []
 
@@ -843,6 +1035,8 @@ def report(m: dict, *, command: str, load_before: str, load_after: str) -> tuple
             f"{ratio:.2f}x (target <= {TARGETS['floor_ratio']}x)",
         )
     lines += _per_robot_lines(m, verdict)
+    if m.get("laws"):
+        lines += _laws_lines(m, verdict)
     sc, ss = m["scipy"]["continuous"], m["scipy"]["sampled"]
     speedup = ss["per_sim_s"] / m["simulate"]["sampled"]
     speedup_c = sc["per_sim_s"] / m["simulate"]["continuous"]
@@ -999,6 +1193,7 @@ def write_results(path: Path, text: str) -> None:
 
 
 def main(argv=None) -> int:
+    from ffsat_drake.config.controllers import LAWS
     from ffsat_drake.config.files import ROBOTS
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -1015,6 +1210,15 @@ def main(argv=None) -> int:
         metavar="NAME",
         help=f"the robots of sections 1-3, each against its own floor ({', '.join(ROBOTS)}; "
         "default all; 4-6 are the paper's robot's always)",
+    )
+    parser.add_argument(
+        "--laws",
+        nargs="+",
+        choices=list(LAWS),
+        default=list(LAWS),
+        metavar="NAME",
+        help=f"the laws measured on each robot against their own floor ({', '.join(LAWS)}; "
+        "default all)",
     )
     parser.add_argument("--child-simulate", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -1047,6 +1251,24 @@ def main(argv=None) -> int:
             robot=robot,
             continuous=None if robot == "paper" else (1 if args.quick else repeat),
         )
+    m["laws"] = {}
+    for robot in robots:
+        for law in dict.fromkeys(args.laws):
+            key = f"{robot}/{law}"
+            scenario = law_scenario(m["loop_duration"], robot=robot, law=law)
+            if isinstance(scenario, str):
+                m["laws"][key] = scenario
+                continue
+            step(f"the loop and its floor: {key}")
+            loop = (
+                m["robots"][robot]["loop"]
+                if law == "io_decoupling"
+                else loop_and_floor(
+                    duration=m["loop_duration"], repeat=2 * repeat, robot=robot, law=law
+                )
+            )
+            calls = drake_call_costs(robot=robot, law=law, n=n, repeat=repeat + 2)
+            m["laws"][key] = {"loop": loop, "calls": calls}
     if "paper" in robots:  # the paper's sections, as before
         m["controller_us"] = m["robots"]["paper"]["controller_us"]
         m["loop"] = m["robots"]["paper"]["loop"]
