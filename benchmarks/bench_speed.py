@@ -126,15 +126,18 @@ def controller_evaluation_us(
     robot: str = "paper",
     controller=None,
     clock=time.perf_counter,
+    scenario=None,
 ) -> float:
     """The cost of one evaluation [us] of the robot's scenario-6 controller
     (``builders.make_controller``): the input changes (two states alternate, so every call
     recomputes; the desired trajectory at t = 0), minus the cost of changing the input alone.
     ``controller`` (sampled harness only) replaces the project's, e.g. by the Python
-    stand-in; ``clock`` as in :func:`_timed_us`."""
+    stand-in; ``clock`` as in :func:`_timed_us`; ``scenario`` replaces the robot's scenario 6
+    (e.g. with another law)."""
     from ffsat_drake.builders import make_controller, trajectory_source
 
-    scenario = _scenario(1.0, mode, robot=robot)
+    if scenario is None:
+        scenario = _scenario(1.0, mode, robot=robot)
     if controller is None:
         controller = make_controller(scenario)
     context = controller.CreateDefaultContext()
@@ -537,6 +540,51 @@ def drake_call_costs(*, robot: str, law: str, n: int, repeat: int) -> dict:
     return costs
 
 
+#: Each law's compiled kernel, by module and name, for :func:`kernel_cost_us`.
+_KERNELS = {
+    "io_decoupling": ("ffsat_drake.io_decoupling", ("square_law_3", "general_law")),
+    "gjm_rmrc": ("ffsat_drake.baselines", ("_rmrc_tick",)),
+    "gjm_transpose": ("ffsat_drake.baselines", ("_transpose_tick",)),
+    "joint_pd": ("ffsat_drake.baselines", ("_joint_pd_tick",)),
+}
+
+
+def kernel_cost_us(*, robot: str, law: str, n: int, repeat: int) -> dict:
+    """The sampled update of the law on ``robot`` [us, this thread's CPU] as
+    :func:`controller_evaluation_us` measures it, and again with the law's compiled kernel
+    replaced by a stub that returns at once (the held values stay the last real tick's): the
+    difference is what the kernel (its LAPACK and BLAS calls among the Drake calls) costs in
+    the tick, where the caches hold the rest of the update too."""
+    import importlib
+
+    from ffsat_drake.builders import make_controller
+
+    scenario = law_scenario(1.0, robot=robot, law=law)
+    module_name, names = _KERNELS[law]
+    module = importlib.import_module(module_name)
+    controller = make_controller(scenario)
+    measure = lambda: controller_evaluation_us(  # noqa: E731
+        "sampled",
+        n=n,
+        repeat=repeat,
+        robot=robot,
+        controller=controller,
+        clock=time.thread_time,
+        scenario=scenario,
+    )
+    tick = measure()
+    kept = {name: getattr(module, name) for name in names}
+    stub = 1.0 if law == "io_decoupling" else 0  # a passing cond, or status
+    try:
+        for name in names:
+            setattr(module, name, lambda *args: stub)
+        without = measure()
+    finally:
+        for name, kernel in kept.items():
+            setattr(module, name, kernel)
+    return {"tick": tick, "without_kernel": without, "kernel": tick - without}
+
+
 def controller_evaluations(*, robot: str, n: int, repeat: int) -> dict:
     """Section 1 for one robot [us]: its controller, continuous and sampled, its Python
     stand-in in the sampled harness, and the pydrake calls alone."""
@@ -914,10 +962,14 @@ def _laws_lines(m: dict, verdict) -> list[str]:
         "What each pydrake call of a tick costs, in the order the controller makes them (us, "
         "CPU; one plant context whose state alternates, so that each call recomputes what it "
         "needs; each the increase over the calls before it: the frame positions pay the "
-        "position kinematics, the bias accelerations the velocity kinematics):",
+        "position kinematics, the bias accelerations the velocity kinematics), next to the "
+        "whole sampled update in the harness of 'One controller evaluation' (CPU) and the "
+        "share of its compiled kernel, measured as the update's cost with the kernel replaced "
+        "by a stub (the kernel's LAPACK SVD and solves, among the Drake calls):",
         "",
-        "| robot | law | " + " | ".join(_CALL_COLUMNS) + " | sum |",
-        "|---|---|" + "---|" * (len(_CALL_COLUMNS) + 1),
+        "| robot | law | " + " | ".join(_CALL_COLUMNS) + " | sum | the update (harness) | "
+        "its compiled kernel in it |",
+        "|---|---|" + "---|" * (len(_CALL_COLUMNS) + 3),
     ]
     for key, r in laws.items():
         if isinstance(r, str):
@@ -930,7 +982,11 @@ def _laws_lines(m: dict, verdict) -> list[str]:
             else "-"
             for c in _CALL_COLUMNS
         ]
-        lines.append(f"| {robot} | {law} | {' | '.join(cells)} | {_fmt(sum(calls.values()))} |")
+        k = r.get("kernel")
+        kernel = f" {_fmt(k['tick'])} | {_fmt(k['kernel'])} |" if k else " | |"
+        lines.append(
+            f"| {robot} | {law} | {' | '.join(cells)} | {_fmt(sum(calls.values()))} |{kernel}"
+        )
     text = "; ".join(f"{k} {x:.2f}x" for k, x in failed)
     verdict(
         f"every robot and law within {aim}x of its own floor (CPU time per simulated s)",
@@ -1268,7 +1324,8 @@ def main(argv=None) -> int:
                 )
             )
             calls = drake_call_costs(robot=robot, law=law, n=n, repeat=repeat + 2)
-            m["laws"][key] = {"loop": loop, "calls": calls}
+            kernel = kernel_cost_us(robot=robot, law=law, n=n, repeat=repeat + 2)
+            m["laws"][key] = {"loop": loop, "calls": calls, "kernel": kernel}
     if "paper" in robots:  # the paper's sections, as before
         m["controller_us"] = m["robots"]["paper"]["controller_us"]
         m["loop"] = m["robots"]["paper"]["loop"]
