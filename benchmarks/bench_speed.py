@@ -574,10 +574,16 @@ def kernel_cost_us(*, robot: str, law: str, n: int, repeat: int) -> dict:
     )
     tick = measure()
     kept = {name: getattr(module, name) for name in names}
-    stub = 1.0 if law == "io_decoupling" else 0  # a passing cond, or status
+
+    def stub(*args):  # a passing status; the decoupling law's: cond = σ_min = 1
+        if law != "io_decoupling":
+            return 0
+        args[-2][-2:] = 1.0  # result[..., cond, σ_min]
+        return 1.0
+
     try:
         for name in names:
-            setattr(module, name, lambda *args: stub)
+            setattr(module, name, stub)
         without = measure()
     finally:
         for name, kernel in kept.items():
