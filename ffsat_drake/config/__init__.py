@@ -2,6 +2,7 @@
 validator, and their YAML files. Imports only the systems layer (for its constants and the
 checks the systems define)."""
 
+from ffsat_drake.config.capture import Capture, JawedGripper, Target, Weld
 from ffsat_drake.config.changes import with_changes, with_trajectory
 from ffsat_drake.config.checks import ConfigError, is_validated, validate
 from ffsat_drake.config.controllers import (
@@ -58,6 +59,10 @@ from ffsat_drake.config.types import (
 )
 
 __all__ = [
+    "Capture",
+    "JawedGripper",
+    "Target",
+    "Weld",
     "AdditiveNoise",
     "BaseNoise",
     "COMPENSATIONS",

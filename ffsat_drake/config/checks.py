@@ -11,6 +11,7 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
+from ffsat_drake.config.capture import check_capture
 from ffsat_drake.config.fields import shown
 from ffsat_drake.config.schema import Field, field_map, fields, walk
 from ffsat_drake.config.types import Scenario, scenario_to_dict
@@ -252,6 +253,8 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
         scenario, lambda message, key, value: _fail(message, key=key, value=value, where=where)
     )
     _check_base_task(scenario, where)
+    check_capture(scenario, lambda message, key, value: _fail(message, key=key, value=value,
+                                                              where=where))  # fmt: skip
     scenario._validated = scenario_to_dict(scenario)  # what passed (a Scenario is mutable)
     return scenario
 

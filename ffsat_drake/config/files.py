@@ -130,13 +130,17 @@ def _merged(base: dict, over: dict, kind=Scenario) -> dict:
 
 
 def _resolve_paths(mapping: dict, base_dir: Path | None) -> dict:
-    robot = mapping.get("robot")
-    if base_dir is None or not isinstance(robot, dict):
+    """``robot.model_file`` and ``target.model_file`` resolved against ``base_dir``."""
+    if base_dir is None:
         return mapping
-    model_file = robot.get("model_file")
-    if isinstance(model_file, str) and model_file:
-        robot = {**robot, "model_file": str((base_dir / Path(model_file).expanduser()).resolve())}
-    return {**mapping, "robot": robot}
+    result = dict(mapping)
+    for key in ("robot", "target"):
+        part = mapping.get(key)
+        model_file = part.get("model_file") if isinstance(part, dict) else None
+        if isinstance(model_file, str) and model_file:
+            resolved = str((base_dir / Path(model_file).expanduser()).resolve())
+            result[key] = {**part, "model_file": resolved}
+    return result
 
 
 def _checked(base: Scenario, mapping, *, where: dict, base_dir: Path | None) -> dict:

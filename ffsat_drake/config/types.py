@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from pydrake.systems.analysis import SimulatorConfig
 
+from ffsat_drake.config.capture import Capture, Target
 from ffsat_drake.config.controllers import (
     Controller,
     IoDecoupling,
@@ -377,6 +378,10 @@ class Scenario(_Normalised):
             (:class:`ModelErrors`; zeros: exact, the paper's).
         reaction_wheels: wheels in the base (:class:`ReactionWheels`; no axes: none).
         base_task: "none" (the paper's), "attitude" (hold the base's start orientation), "pose".
+        target: a tumbling object to catch (:class:`~ffsat_drake.config.capture.Target`;
+            model_file "": none, the paper's).
+        capture: how it is caught (:class:`~ffsat_drake.config.capture.Capture`: the grasp,
+            the contact model, the discrete plant's step); read only with a target.
         log_period: period of the logged samples [s] (10 ms); at most 1e6 samples in a run
             (``config.checks.MAX_LOG_SAMPLES``).
         steady_fraction: the steady window is t >= steady_fraction * duration.
@@ -404,6 +409,8 @@ class Scenario(_Normalised):
         default_factory=ReactionWheels, metadata={"neutral": "default"}
     )
     base_task: str = field(default="none", metadata={"choices": BASE_TASKS, "neutral": "none"})
+    target: Target = field(default_factory=Target, metadata={"neutral": "default"})
+    capture: Capture = field(default_factory=Capture, metadata={"neutral": "default"})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)

@@ -1,0 +1,135 @@
+"""A tumbling object to catch (``Scenario.target``) and how it is caught (``Scenario.capture``),
+issue #31. Neutral defaults: no target (``target.model_file`` ""), the paper's scenarios
+unchanged: a scenario with a target runs on a discrete SAP plant (``capture.time_step``), one
+without on its continuous plant as before.
+
+What is not built yet is refused before anything runs, in one line that names it
+(:func:`check_capture`): the jawed gripper, detumbling with reaction wheels, a measurement
+delay and a base task with a target, and more than one end effector.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from ffsat_drake.capture import CONTACT_MODELS, DEFAULT_TIME_STEP
+from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
+from ffsat_drake.target import GRAPPLE_FRAME, TARGET_BODY
+
+# No `from __future__ import annotations` here: yaml_load_typed reads the field types.
+
+#: The largest capture step [s]: SAP's weld halves a gap every step, and the grasp condition is
+#: checked once per step, so a step much above the control period (1 ms) misses the grasp.
+MAX_TIME_STEP = 1e-2
+
+
+@dataclass
+class Target(_Normalised):
+    """The free object to catch (``target.add_target``, ``target.set_target_state``).
+
+    Fields:
+        model_file: its SDFormat file (one free body with a grapple frame); "" (the default)
+            is no target. The shipped box is ``models/target_box.sdf`` (``target.py`` states
+            its mass and inertia). A relative path in a YAML file is relative to that file's
+            folder (stored resolved), as ``robot.model_file``.
+        body: the free body.
+        grapple_frame: the frame on it the end effector is to meet.
+        position: the body's origin in the world at t = 0 [m].
+        rpy: its roll-pitch-yaw in the world at t = 0 [rad].
+        velocity: its origin's velocity at t = 0 [m/s], world.
+        angular_velocity: its angular velocity at t = 0 [rad/s], world.
+    """
+
+    model_file: str = field(default="", metadata={"file": True})
+    body: str = TARGET_BODY
+    grapple_frame: str = GRAPPLE_FRAME
+    position: list[float] = field(
+        default_factory=lambda: [2.2, 0.0, 0.0], metadata={"length": 3, "unit": "m"}
+    )
+    rpy: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "rad"}
+    )
+    velocity: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "m/s"}
+    )
+    angular_velocity: list[float] = field(
+        default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "rad/s"}
+    )
+
+    @property
+    def present(self) -> bool:
+        """Whether the scenario has a target (a model file is named)."""
+        return bool(self.model_file)
+
+
+@dataclass
+class Weld(_Normalised):
+    """The idealised grasp: Drake's weld constraint from the end-effector frame to the
+    grapple frame (``capture.WeldGrasp``), switched on at the first plant step after which
+    |p_EH| <= ``position_tolerance`` and |v_EH| <= ``velocity_tolerance``. A weld switched on
+    across a gap closes it within a few steps and makes momentum (``capture.py``: 5 mm at 1 ms,
+    3.7e-4 of the object's angular momentum): keep the tolerances small.
+
+    Fields:
+        position_tolerance: the largest gap at which the weld is switched on [m].
+        velocity_tolerance: the largest relative speed of the grapple frame's origin [m/s].
+    """
+
+    position_tolerance: float = _number(0.005, bound="> 0", unit="m", max=0.1)
+    velocity_tolerance: float = _number(0.005, bound="> 0", unit="m/s", max=1.0)
+
+    #: What is not built of this grasp (None: it is).
+    missing = None
+
+
+@dataclass
+class JawedGripper(_Normalised):
+    """A gripper whose jaws close on the handle through contact with friction: not built yet
+    (issue #31, point 3); a scenario that names it is refused before it runs."""
+
+    missing = "capture.grasp = !JawedGripper: the jawed gripper is not built yet; use !Weld"
+
+
+#: ``Scenario.capture.grasp``: how the end effector holds the object (tag ``!Weld``, default).
+Grasp = Weld | JawedGripper
+
+
+@dataclass
+class Capture(_Normalised):
+    """How the object is caught (only read when ``target.model_file`` names one).
+
+    Fields:
+        grasp: ``!Weld`` (default; :class:`Weld`) or ``!JawedGripper`` (not built yet).
+        contact: Drake's contact model of the robot and the object: "point" or
+            "hydroelastic" (with point contact where a pair declares no hydroelastic
+            properties).
+        time_step: the discrete plant's step [s] (SAP; 1 ms, the control period: the grasp
+            condition is checked once per step), at least 1 µs and at most 10 ms.
+    """
+
+    grasp: Grasp = field(default_factory=Weld)
+    contact: str = field(default="point", metadata={"choices": tuple(CONTACT_MODELS)})
+    time_step: float = _number(DEFAULT_TIME_STEP, bound="> 0", unit="s", min=MIN_PERIOD,
+                               max=MAX_TIME_STEP)  # fmt: skip
+
+
+def check_capture(scenario, fail: Callable[[str, str, object], None]) -> None:
+    """Refuses, in one line, a scenario with a target that asks for what is not built yet:
+    ``fail(message, key, value)``. Nothing for a scenario without a target."""
+    if not scenario.target.present:
+        return
+    grasp = scenario.capture.grasp
+    if grasp.missing:
+        fail(grasp.missing.split(": ", 1)[1], "capture.grasp", f"!{type(grasp).__name__}")
+    for key, neutral, what in (
+        ("reaction_wheels.axes", [], "detumbling with reaction wheels"),
+        ("measurement_delay", 0, "a measurement delay"),
+        ("base_task", "none", "a base task"),
+    ):
+        value = scenario
+        for name in key.split("."):
+            value = getattr(value, name)
+        if value != neutral:
+            fail(f"{what} with a target is not built yet (issue #31)", key, value)
+    if len(scenario.robot.end_effectors) != 1:
+        fail("a target is caught by one end effector (not built for more)",
+             "robot.end_effectors", len(scenario.robot.end_effectors))  # fmt: skip
