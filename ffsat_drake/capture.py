@@ -25,16 +25,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import (
     ContactModel,
+    ContactResults,
     DiscreteContactApproximation,
     MultibodyPlant,
 )
 from pydrake.multibody.tree import Frame, ModelInstanceIndex, MultibodyConstraintId, RigidBody
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import Context, DiagramBuilder, EventStatus
+from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, EventStatus, LeafSystem
 
-from ffsat_drake.plant import END_EFFECTOR_FRAME, add_satellite
+from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME, add_satellite
 from ffsat_drake.target import GRAPPLE_FRAME, TARGET_BODY, add_target
 from ffsat_drake.util import check_number, is_finite
 
@@ -66,6 +68,7 @@ def add_capture_plant(
     time_step: float = DEFAULT_TIME_STEP,
     contact: str = "point",
     robot_model_file: str | Path | None = None,
+    base_body: str = BASE_BODY,
     end_effector_frame: str = END_EFFECTOR_FRAME,
     target_model_file: str | Path | None = None,
     target_body: str = TARGET_BODY,
@@ -74,11 +77,12 @@ def add_capture_plant(
     velocity_tolerance: float = 0.005,
 ) -> CapturePlant:
     """Adds to ``builder`` a discrete plant (step ``time_step`` [s], SAP, zero gravity) with the
-    robot of ``robot_model_file`` (default the paper's) and the target of ``target_model_file``
-    (default ``models/target_box.sdf``) in its own model instance, and a weld constraint from
-    the robot's ``end_effector_frame`` to the target's ``grapple_frame``. Drake makes a
-    constraint active in every new context: switch it off at the start of a run with
-    ``grasp.activate(plant_context, False)`` (after seeding, which resets parameters).
+    robot of ``robot_model_file`` (default the paper's; its free body ``base_body``) and the
+    target of ``target_model_file`` (default ``models/target_box.sdf``) in its own model
+    instance, and a weld constraint from the robot's ``end_effector_frame`` to the target's
+    ``grapple_frame``. Drake makes a constraint active in every new context: switch it off at
+    the start of a run with ``grasp.activate(plant_context, False)`` (after seeding, which
+    resets parameters).
     ``contact`` is a key of :data:`CONTACT_MODELS`. ValueError for a bad setting, before
     anything is built."""
     time_step = check_number("time_step", time_step, minimum=0.0, inclusive=False)
@@ -108,6 +112,7 @@ def add_capture_plant(
         builder,
         time_step=time_step,
         model_file=robot_model_file,
+        base_body=base_body,
         frames=(end_effector_frame,),
         before_finalize=before_finalize,
         other_free_bodies=(target_body,),
@@ -223,28 +228,124 @@ def net_spatial_force_on(plant: MultibodyPlant, context: Context, body: RigidBod
 
 def contact_force_on(plant: MultibodyPlant, context: Context, body: RigidBody) -> np.ndarray:
     """f_B_W, the sum of the contact forces on ``body`` in world [N] (3-vector), from the
-    plant's ``contact_results`` output: every point pair's ``contact_force()`` (the force on the
-    pair's body B, so negated when ``body`` is its body A) and every hydroelastic surface's
-    ``F_Ac_W`` (the force on the body of the surface's geometry M, negated for N's). Forces of
-    the weld are not contact forces: see :func:`net_spatial_force_on`."""
+    plant's ``contact_results`` output (:func:`sum_contact_forces`). Forces of the weld are
+    not contact forces: see :func:`net_spatial_force_on`."""
     results = plant.get_contact_results_output_port().Eval(context)
+    inspector = plant.get_geometry_query_input_port().Eval(context).inspector()
+    return sum_contact_forces(plant, results, body, inspector)
+
+
+def sum_contact_forces(
+    plant: MultibodyPlant, results: ContactResults, body: RigidBody, inspector
+) -> np.ndarray:
+    """f_B_W [N], the sum of the forces on ``body`` in ``results``: every point pair's
+    ``contact_force()`` (the force on the pair's body B, so negated when ``body`` is its body
+    A) and every hydroelastic surface's ``F_Ac_W`` (the force on the body of the surface's
+    geometry M, negated for N's; ``inspector``, a SceneGraph inspector, names the bodies)."""
     f_B_W = np.zeros(3)
     for i in range(results.num_point_pair_contacts()):
         info = results.point_pair_contact_info(i)
         if body.index() in (info.bodyA_index(), info.bodyB_index()):
             f_B_W += info.contact_force() * (1 if info.bodyB_index() == body.index() else -1)
-    if results.num_hydroelastic_contacts():
-        inspector = plant.get_geometry_query_input_port().Eval(context).inspector()
-        for i in range(results.num_hydroelastic_contacts()):
-            info = results.hydroelastic_contact_info(i)
-            surface = info.contact_surface()
-            M, N = (
-                plant.GetBodyFromFrameId(inspector.GetFrameId(geometry)).index()
-                for geometry in (surface.id_M(), surface.id_N())
-            )
-            if body.index() in (M, N):
-                f_B_W += info.F_Ac_W().translational() * (1 if M == body.index() else -1)
+    for i in range(results.num_hydroelastic_contacts()):
+        info = results.hydroelastic_contact_info(i)
+        surface = info.contact_surface()
+        M, N = (
+            plant.GetBodyFromFrameId(inspector.GetFrameId(geometry)).index()
+            for geometry in (surface.id_M(), surface.id_N())
+        )
+        if body.index() in (M, N):
+            f_B_W += info.F_Ac_W().translational() * (1 if M == body.index() else -1)
     return f_B_W
+
+
+class ContactForce(LeafSystem):
+    """The sum of the contact forces on one body of ``plant``, in world [N]
+    (:func:`sum_contact_forces`), for a logger.
+
+    .. pydrake_system::
+
+        name: ContactForce
+        input_ports:
+        - contact_results
+        output_ports:
+        - contact_force
+
+    Connect ``contact_results`` to the plant's ``contact_results`` output; ``inspector`` is
+    the SceneGraph's model inspector (the geometries of a hydroelastic surface)."""
+
+    def __init__(self, *, plant: MultibodyPlant, body: RigidBody, inspector):
+        LeafSystem.__init__(self)
+        self._plant, self._body, self._inspector = plant, body, inspector
+        self._contact_results = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults())
+        )
+        self.DeclareVectorOutputPort("contact_force", 3, self._calc)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        results = self._contact_results.Eval(context)
+        output.SetFromVector(sum_contact_forces(self._plant, results, self._body, self._inspector))
+
+
+#: The capture's phases, logged as ``phase``: approaching (the weld off), grasping (the weld
+#: switched on, its transient), holding (:data:`HOLD_STEPS` plant steps after the switch).
+APPROACH, GRASP, HOLD = 0.0, 1.0, 2.0
+#: Plant steps after the weld's switch to "hold": SAP halves a residual gap every step, so ten
+#: steps leave 1e-3 of it.
+HOLD_STEPS = 10
+
+
+class CapturePhase(LeafSystem):
+    """The capture's phase (:data:`APPROACH`, :data:`GRASP`, :data:`HOLD`), a discrete state
+    that :class:`GraspSwitch` writes between two steps, as an output for a logger.
+
+    .. pydrake_system::
+
+        name: CapturePhase
+        output_ports:
+        - phase
+    """
+
+    def __init__(self):
+        LeafSystem.__init__(self)
+        self._phase = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("phase", self._phase)
+
+    def set_phase(self, context: Context, phase: float) -> None:
+        context.SetDiscreteState(self._phase, [phase])
+
+
+class GraspSwitch:
+    """A Simulator monitor (``simulator.set_monitor``, or one of ``simulate``'s) that switches
+    the weld on after the first step at which the grasp condition holds
+    (:meth:`WeldGrasp.ready`) and moves ``phase`` from approach to grasp, then to hold
+    :data:`HOLD_STEPS` plant steps later. The weld's status is a parameter of the plant's
+    context that no system may write, so the monitor writes it between two steps, where
+    :func:`run_with_grasp` writes it between two advances: the same state at the same time.
+    It records the switch: ``event`` = (t, |p_EH|, |v_EH|) then, None before."""
+
+    def __init__(self, *, grasp: WeldGrasp, phase: CapturePhase, time_step: float):
+        self._grasp, self._phase, self._hold_after = grasp, phase, HOLD_STEPS * time_step
+        self.event: tuple[float, float, float] | None = None
+
+    def __call__(self, root: Context) -> EventStatus:
+        plant = self._grasp.plant
+        t = root.get_time()
+        if self.event is None:
+            plant_context = plant.GetMyContextFromRoot(root)
+            if self._grasp.is_active(plant_context) or not self._grasp.ready(plant_context):
+                return EventStatus.DidNothing()
+            self.event = (t, *self._grasp.errors(plant_context))
+            self._grasp.activate(plant.GetMyMutableContextFromRoot(root))
+            self._set(root, GRASP)
+        elif t >= self.event[0] + self._hold_after * (1 - 1e-9):
+            self._set(root, HOLD)
+        return EventStatus.Succeeded()
+
+    def _set(self, root: Context, phase: float) -> None:
+        context = self._phase.GetMyMutableContextFromRoot(root)
+        if context.get_discrete_state(0).GetAtIndex(0) != phase:
+            self._phase.set_phase(context, phase)
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
@@ -254,5 +355,9 @@ __all__ = [
     "WeldGrasp",
     "run_with_grasp",
     "contact_force_on",
+    "sum_contact_forces",
+    "ContactForce",
+    "CapturePhase",
+    "GraspSwitch",
     "net_spatial_force_on",
 ]

@@ -29,7 +29,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort, System
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    EventStatus,
+    OutputPort,
+    System,
+)
 from pydrake.systems.primitives import (
     Demultiplexer,
     DiscreteTimeDelay,
@@ -39,6 +46,7 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
+from ffsat_drake import capture_parts
 from ffsat_drake.actuators import WheelLimits, wheels_instance
 from ffsat_drake.builders import (
     apply_payload,
@@ -94,6 +102,9 @@ class ScenarioDiagram:
     to_results: dict[str, ToResults] = field(default_factory=dict)
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     initializers: list[Callable[[Context], None]] = field(default_factory=list)
+    #: Simulator monitors ``simulation.simulate`` runs after every step (a grasp's switch).
+    monitors: list[Callable[[Context], EventStatus]] = field(default_factory=list)
+    capture: object | None = None  # a capture.CapturePlant when the scenario has a target
 
     def log(self, key: str, port: OutputPort, to_results: ToResults | None = None) -> None:
         """Logs ``port`` as ``key`` (every ``log_period``); ``to_results`` makes the log's
@@ -390,16 +401,18 @@ Part = Callable[..., None]
 
 #: The scenario's parts, in the order ``simulation.build_diagram`` adds them.
 PARTS: tuple[Part, ...] = (
-    add_robot,
+    capture_parts.with_target(add_robot),
     add_controller,
     add_joint_sensor,
     add_actuation,
     add_wheel_limits,
-    add_trajectory,
+    capture_parts.with_grapple_task(add_trajectory),
     add_base_sensor,
     add_delay,
+    capture_parts.select_robot_state,
     add_compensation,
     close_loop,
+    capture_parts.add_grasp,
     add_loggers,
 )
 

@@ -7,6 +7,7 @@ A worker process builds everything from the plain Scenario value: nothing here p
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 import sys
@@ -171,6 +172,7 @@ def simulate(
     built = build_diagram(scenario, parts=parts)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
+    monitors = list(built.monitors)  # the parts' (a grasp's switch), then the run's own
     if report is not None or max_wall_time > 0 or note is not None:
         step = REPORT_FRACTION * scenario.duration
         due, noted = [0.0], [note is None]
@@ -190,7 +192,9 @@ def simulate(
                 return EventStatus.ReachedTermination(None, "the wall-time limit")
             return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
+        monitors.append(monitor)
+    if monitors:
+        simulator.set_monitor(functools.partial(_all_monitors, monitors))
     simulator.Initialize()
     status = simulator.AdvanceTo(scenario.duration)
     if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
@@ -203,6 +207,15 @@ def simulate(
     meta["controller"] = {"evaluations": ticks, "seconds": seconds}
     results["meta"] = np.array(json.dumps(meta))
     return results
+
+
+def _all_monitors(monitors, context: Context) -> EventStatus:
+    """Every monitor in turn; the first that ends the run ends it (Drake takes one monitor)."""
+    for monitor in monitors:
+        status = monitor(context)
+        if int(status.severity()) >= int(EventStatus.Severity.kReachedTermination):
+            return status
+    return EventStatus.Succeeded()
 
 
 def _wall_time_limit(simulator: Simulator, scenario: Scenario, limit: float) -> WallTimeLimit:

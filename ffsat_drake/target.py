@@ -288,6 +288,46 @@ class TargetPredictor(LeafSystem):
         return motion
 
 
+class GrappleReference(LeafSystem):
+    """The grapple frame's predicted motion (:class:`TargetPredictor`'s outputs) as a position
+    task's desired trajectory: (p_WG, v_WG, a_WG), 9 values in world [m, m/s, m/s²], the form
+    of ``trajectory.CircleTrajectorySource``'s output, so the end effector follows the grapple
+    frame's origin.
+
+    .. pydrake_system::
+
+        name: GrappleReference
+        input_ports:
+        - grapple_pose
+        - grapple_twist
+        - grapple_acceleration
+        output_ports:
+        - desired_trajectory
+    """
+
+    def __init__(self):
+        LeafSystem.__init__(self)
+        self._pose = self.DeclareAbstractInputPort(
+            "grapple_pose", AbstractValue.Make(RigidTransform())
+        )
+        self._twist = self.DeclareAbstractInputPort(
+            "grapple_twist", AbstractValue.Make(SpatialVelocity())
+        )
+        self._acceleration = self.DeclareAbstractInputPort(
+            "grapple_acceleration", AbstractValue.Make(SpatialAcceleration())
+        )
+        self.DeclareVectorOutputPort("desired_trajectory", 9, self._calc)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector(
+            np.concatenate([
+                self._pose.Eval(context).translation(),
+                self._twist.Eval(context).translational(),
+                self._acceleration.Eval(context).translational(),
+            ])
+        )  # fmt: skip
+
+
 #: Stated default measurement noise (a vision-based pose tracker at 10 Hz): standard deviations.
 DEFAULT_POSITION_NOISE = 1e-3
 """σ of each coordinate of p_WT [m]."""
@@ -350,6 +390,7 @@ __all__ = [
     "set_target_state",
     "predict_grapple",
     "TargetPredictor",
+    "GrappleReference",
     "make_target_sensor",
     "default_target_file",
 ]

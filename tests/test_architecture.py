@@ -39,6 +39,7 @@ LAYERS = {
     "ffsat_drake.config.campaign": 2,
     "ffsat_drake.builders": 3,
     "ffsat_drake.parts": 3,
+    "ffsat_drake.capture_parts": 3,
     "ffsat_drake.simulation": 3,
     "ffsat_drake.results": 4,
     "ffsat_drake.analysis": 5,

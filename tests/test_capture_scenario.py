@@ -1,13 +1,29 @@
 """A tumbling target in a scenario (issue #31): the ``target:`` and ``capture:`` fields, their
 one-line refusals before anything runs, and the paper's scenarios untouched by them."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
-from ffsat_drake.config import ConfigError, load_scenarios, scenario_to_dict, without_neutral
+from ffsat_drake.builders import make_robot_plant
+from ffsat_drake.capture import add_capture_plant
+from ffsat_drake.capture_parts import robot_state_selection
+from ffsat_drake.config import (
+    Capture,
+    ConfigError,
+    IoDecoupling,
+    Scenario,
+    Target,
+    load_scenarios,
+    scenario_to_dict,
+    without_neutral,
+)
+from ffsat_drake.simulation import build_diagram, simulate
 from ffsat_drake.target import default_target_file
 
 ROOT = Path(__file__).parents[1]
@@ -117,3 +133,141 @@ def test_the_command_refuses_a_bad_target_in_one_line_exit_2(tmp_path):
         and "target.rpy = [0.0, 0.0]: must be a list of 3" in done.stderr
     ), done.stderr
     assert not (tmp_path / "out").exists()
+
+
+# --- The parts, through simulate ------------------------------------------------------------
+
+
+def _near_end_effector(offset, *, duration, time_step=1e-3, **target):
+    """A scenario whose box starts with its handle ``offset`` [m] (world) from the paper arm's
+    end effector and its axes along the end effector's, tracked with a fast critically damped
+    loop (kp = 100, kd = 20: ω = 10 rad/s), so the capture takes under a second."""
+    scenario = Scenario()
+    plant = make_robot_plant(scenario)
+    X_WE = plant.GetFrameByName("end_effector").CalcPoseInWorld(plant.CreateDefaultContext())
+    R_WE = X_WE.rotation()
+    # p_TH = (-0.25, 0, 0) m in the box's frame (models/target_box.sdf): T = E's axes.
+    p_WT = X_WE.translation() + R_WE.matrix() @ [0.25, 0.0, 0.0] + np.asarray(offset)
+    return dataclasses.replace(
+        scenario,
+        id=80,
+        duration=duration,
+        controller=IoDecoupling(kp=100.0, kd=20.0),
+        capture=Capture(time_step=time_step),
+        target=Target(
+            model_file=BOX,
+            position=p_WT.tolist(),
+            rpy=R_WE.ToRollPitchYaw().vector().tolist(),
+            **target,
+        ),
+    )
+
+
+def test_a_scenario_without_a_target_builds_the_diagram_it_always_did():
+    built = build_diagram(Scenario(duration=1.0))
+    names = {system.get_name() for system in built.diagram.GetSystems()}
+    assert not names & {"robot_state", "target_predictor", "capture_phase", "contact_force"}
+    assert built.plant.time_step() == 0.0 and built.monitors == [] and built.capture is None
+
+
+def test_the_controller_reads_the_robots_share_of_the_state_in_the_robots_order():
+    """The selection from the plant with the object gives the state of a plant of the robot
+    alone (the controller's model): the same names in the same order."""
+    scenario = _near_end_effector([0.0, 0.3, 0.0], duration=0.1)
+    built = build_diagram(scenario)
+    plant, robot = built.plant, make_robot_plant(scenario)
+    names = np.array(plant.GetStateNames(add_model_instance_prefix=False))
+    D = robot_state_selection(plant, built.capture.target_body)
+    selected = [names[np.flatnonzero(row)[0]] for row in D]
+    assert (D.sum(axis=1) == 1).all()
+    assert selected == robot.GetStateNames(add_model_instance_prefix=False)
+    assert built.plant.time_step() == scenario.capture.time_step
+
+
+def _prediction_error(time_step: float) -> np.ndarray:
+    """The predicted grapple origin (logged y_d) minus the simulated object's, (K, 3), sampled
+    every plant step over 0.2 s of the issue's tumble, the handle out of reach (no grasp)."""
+    scenario = _near_end_effector(
+        [0.0, 0.3, 0.0], duration=0.2, time_step=time_step,
+        velocity=[0.01, 0.0, 0.0], angular_velocity=[0.02, 0.0, 0.05],
+    )  # fmt: skip
+    scenario.log_period = time_step
+    results = simulate(scenario)
+    assert np.isnan(results["capture_event"]).all() and (results["phase"] == 0).all()
+    plant = make_capture_plant_for_test()
+    context, H = plant.CreateDefaultContext(), plant.GetFrameByName("handle")
+    p_WH = []
+    for q, v in zip(results["q"], results["v"], strict=True):
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        p_WH.append(H.CalcPoseInWorld(context).translation())
+    # The discrete plant's logged state at sample k + 1 is its state at the step's start,
+    # t_k (measured: without rotation the two agree to 7e-15 m): compare them so.
+    return results["y_d"][1:-1] - np.array(p_WH)[2:]
+
+
+def make_capture_plant_for_test():
+    builder = DiagramBuilder()
+    return add_capture_plant(builder).plant
+
+
+def test_the_noiseless_prediction_follows_the_simulated_object():
+    """The torque-free prediction (TargetPredictor, exact to DOP853's 1e-13) against the
+    object as the discrete SAP plant moves it: their difference is the plant's first-order
+    integration error, halving with the step (measured: 3.4e-9 m at 1 ms, 1.7e-9 m at
+    0.5 ms); extrapolated to a zero step (Richardson, 2 e(h/2) - e(h)), the prediction is
+    the simulated object's motion to 1e-9 m over the approach."""
+    coarse, fine = _prediction_error(1e-3), _prediction_error(5e-4)[1::2]
+    n = min(len(coarse), len(fine))
+    coarse, fine = coarse[:n], fine[:n]
+    assert np.abs(coarse).max() < 1e-8
+    assert np.abs(coarse).max() / np.abs(fine).max() == pytest.approx(2.0, rel=0.05)
+    assert np.abs(2 * fine - coarse).max() <= 1e-9
+
+
+def _grapple_errors(results) -> np.ndarray:
+    """(|p_EH| [m], |v_EH| [m/s]) at every logged sample, from the logged state."""
+    built = add_capture_plant(DiagramBuilder())
+    plant, grasp = built.plant, built.grasp
+    context = plant.CreateDefaultContext()
+    errors = []
+    for q, v in zip(results["q"], results["v"], strict=True):
+        plant.SetPositions(context, q)
+        plant.SetVelocities(context, v)
+        errors.append(grasp.errors(context))
+    return np.array(errors)
+
+
+#: The weld's momentum residual allowed through a grasp, as a fraction of the object's
+#: angular momentum: the issue's figure for the largest gap the default tolerance lets the
+#: weld close (5 mm at a 1 ms step: about 4e-4, capture.py measured 3.7e-4), rounded up.
+GRASP_MOMENTUM_RESIDUAL = 5e-4
+
+
+def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_momentum():
+    """The box 1 cm from the end effector, tumbling at 0.02 rad/s: the arm closes the gap on
+    the predicted grapple frame, the monitor switches the weld on within the tolerances, the
+    phase goes approach -> grasp -> hold, the weld holds the handle, no contact force acts
+    (the weld is no contact), and the stack's angular momentum (logged ``momentum``: robot
+    and object, about their centre of mass) changes through the grasp by less than
+    :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 2.7e-4)."""
+    scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.7,
+                                  angular_velocity=[0.0, 0.0, 0.02])  # fmt: skip
+    results = simulate(scenario)
+    t_grasp, gap, speed = results["capture_event"]
+    weld = scenario.capture.grasp
+    assert 0 < t_grasp < scenario.duration
+    assert gap <= weld.position_tolerance and speed <= weld.velocity_tolerance
+    phase, t = results["phase"], results["t"]
+    assert set(np.unique(phase)) == {0.0, 1.0, 2.0} and (np.diff(phase) >= 0).all()
+    assert t[phase > 0][0] == pytest.approx(t_grasp, abs=scenario.log_period)
+    errors = _grapple_errors(results)
+    before, held = np.flatnonzero(phase == 0)[-1], np.flatnonzero(phase == 2)
+    assert (errors[: before + 1, 0] > weld.position_tolerance / 10).all()  # it was apart
+    assert errors[held, 0].max() < 1e-6 and errors[held, 1].max() < 1e-5  # then held
+    assert results["contact_force"].shape == (len(t), 3)
+    assert (results["contact_force"] == 0).all()
+    L = results["momentum"][:, :3]
+    L_object = np.linalg.norm(L[0])  # the robot starts at rest: all of it is the object's
+    change = np.abs(L[held[:5]] - L[before]).max() / L_object
+    assert change < GRASP_MOMENTUM_RESIDUAL, change

@@ -1,0 +1,224 @@
+"""The parts of a scenario with a tumbling target (``Scenario.target``, issue #31); each is
+nothing without one, so the paper's scenarios build the diagram they always did.
+
+With a target:
+
+- :func:`with_target` (in place of ``parts.add_robot``): the discrete SAP plant with the robot
+  and the object (``capture.add_capture_plant``, step ``capture.time_step``) and its inactive
+  weld; after seeding, the object's pose and twist (``target.set_target_state``) and the weld
+  off. The measurement chain starts at the whole plant's state (robot, then object: Drake
+  orders the object's q and v after the robot's), so the joint sensor's noise is on the joints
+  as before, and ``state``, ``q``, ``v`` and ``momentum`` are the stack's.
+- :func:`with_grapple_task` (in place of ``parts.add_trajectory``): the end effector's
+  position task follows the grapple frame as ``target.TargetPredictor`` predicts it from the
+  object's true state (noiseless), latched every ``target.DEFAULT_SENSOR_PERIOD``.
+- :func:`select_robot_state` (before the compensation): the robot's share of the measured
+  state, which the controller's own model (the robot alone) reads.
+- :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
+  ``simulation.simulate`` runs the parts' monitors) and the logs ``phase`` (K; 0 approach,
+  1 grasp, 2 hold: ``capture.APPROACH``, ``GRASP``, ``HOLD``), ``contact_force`` (K x 3, world
+  [N], on the object) and ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
+  NaN if there was none).
+
+A part here receives the wiring (``parts.ScenarioDiagram``) but does not import ``parts``:
+``parts.PARTS`` lists these.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Context, DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
+
+from ffsat_drake.builders import apply_payload
+from ffsat_drake.capture import (
+    CapturePhase,
+    ContactForce,
+    GraspSwitch,
+    add_capture_plant,
+)
+from ffsat_drake.config import Scenario
+from ffsat_drake.plant import set_default_joint_positions
+from ffsat_drake.target import (
+    DEFAULT_SENSOR_PERIOD,
+    GrappleReference,
+    RigidBodyModel,
+    TargetPredictor,
+    set_target_state,
+)
+
+
+def with_target(add_robot):
+    """``add_robot``, or, for a scenario with a target, the capture plant in its place (the
+    module's docstring)."""
+
+    def part(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+        if not scenario.target.present:
+            return add_robot(scenario, builder=builder, wiring=wiring)
+        _add_capture_plant(scenario, builder=builder, wiring=wiring)
+
+    part.__name__ = part.__qualname__ = add_robot.__name__
+    part.__doc__ = add_robot.__doc__
+    return part
+
+
+def _add_capture_plant(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+    robot, target, capture = scenario.robot, scenario.target, scenario.capture
+    built = add_capture_plant(
+        builder,
+        time_step=capture.time_step,
+        contact=capture.contact,
+        robot_model_file=robot.model_file or None,
+        base_body=robot.base_body,
+        end_effector_frame=robot.end_effectors[0].frame,
+        target_model_file=target.model_file,
+        target_body=target.body,
+        grapple_frame=target.grapple_frame,
+        position_tolerance=capture.grasp.position_tolerance,
+        velocity_tolerance=capture.grasp.velocity_tolerance,
+    )
+    plant = built.plant
+    set_default_joint_positions(plant, robot.initial_joint_positions)
+    wiring.plant, wiring.scene_graph, wiring.capture = plant, built.scene_graph, built
+    wiring.measured_state = plant.get_state_output_port()
+    wiring.log("state", plant.get_state_output_port())
+
+    def initialize(root: Context) -> None:  # after seeding, which resets the parameters
+        context = plant.GetMyMutableContextFromRoot(root)
+        apply_payload(scenario, plant, context)
+        set_target_state(
+            plant,
+            context,
+            body=target.body,
+            position=target.position,
+            rpy=target.rpy,
+            velocity=target.velocity,
+            angular_velocity=target.angular_velocity,
+        )
+        built.grasp.activate(context, False)
+
+    wiring.initializers.append(initialize)
+
+
+def robot_state_selection(plant, target_body) -> np.ndarray:
+    """The 0/1 matrix that picks the robot's state out of the whole plant's [q; v]: every
+    position and velocity but the free object's, in the plant's order (that of a plant of the
+    robot alone)."""
+    nq, nv = plant.num_positions(), plant.num_velocities()
+    q0, v0 = target_body.floating_positions_start(), target_body.floating_velocities_start_in_v()
+    drop = set(range(q0, q0 + 7)) | {nq + i for i in range(v0, v0 + 6)}
+    keep = [i for i in range(nq + nv) if i not in drop]
+    return np.eye(nq + nv)[keep]
+
+
+def select_robot_state(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+    """With a target, the robot's share of the measured state ("robot_state", Drake's
+    ``MatrixGain`` with :func:`robot_state_selection`) ends the measurement chain so far: the
+    compensation and the controller model the robot alone. Nothing without a target."""
+    if wiring.capture is None:
+        return
+    D = robot_state_selection(wiring.plant, wiring.capture.target_body)
+    select = builder.AddNamedSystem("robot_state", MatrixGain(D))
+    builder.Connect(wiring.measured_state, select.get_input_port())
+    wiring.measured_state = select.get_output_port()
+
+
+def with_grapple_task(add_trajectory):
+    """``add_trajectory``, or, with a target, the grapple frame's predicted motion as the end
+    effector's desired trajectory (``target.TargetPredictor`` on the object's true state, then
+    ``target.GrappleReference``), logged as ``y_d``'s source (:class:`LoggedTrajectory`)."""
+
+    def part(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+        if wiring.capture is None:
+            return add_trajectory(scenario, builder=builder, wiring=wiring)
+        plant, target = wiring.plant, scenario.target
+        model = RigidBodyModel.from_plant(
+            plant, body=target.body, grapple_frame=target.grapple_frame
+        )
+        predictor = builder.AddNamedSystem(
+            "target_predictor", TargetPredictor(model=model, period=DEFAULT_SENSOR_PERIOD)
+        )
+        builder.Connect(
+            plant.get_state_output_port(wiring.capture.target_instance),
+            predictor.GetInputPort("measured_state"),
+        )
+        reference = builder.AddNamedSystem("trajectory", GrappleReference())
+        for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):
+            builder.Connect(predictor.GetOutputPort(name), reference.GetInputPort(name))
+        port = reference.GetOutputPort("desired_trajectory")
+        builder.Connect(port, wiring.controller.GetInputPort("desired_trajectory"))
+        wiring.trajectory = LoggedTrajectory(wiring)
+        wiring.initializers.append(wiring.trajectory.initialize)
+        wiring.log("desired_trajectory", port)
+
+    part.__name__ = part.__qualname__ = add_trajectory.__name__
+    part.__doc__ = add_trajectory.__doc__
+    return part
+
+
+class LoggedTrajectory:
+    """A position task's desired trajectory as it was logged ("desired_trajectory"), in the
+    place of a ``trajectory.DesiredTrajectorySource`` for ``simulation``'s results
+    (``evaluate``, ``outputs``): a target's grapple frame has no closed form. Read at the log's
+    own sample times (the state's: the same ``log_period``), from the run's root context
+    (:meth:`initialize` keeps it)."""
+
+    def __init__(self, wiring):
+        self._wiring, self._root = wiring, None
+
+    def initialize(self, root: Context) -> None:
+        self._root = root
+
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        log = self._wiring.loggers["desired_trajectory"].FindLog(self._root)
+        if not np.array_equal(log.sample_times(), np.atleast_1d(t)):
+            raise RuntimeError("the logged desired trajectory is read at its own sample times")
+        return log.data().T
+
+    def outputs(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        samples = self.evaluate(t)
+        return samples[:, :3], samples[:, 3:6]
+
+
+def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+    """With a target, the weld's switch (a monitor), the phase and the contact force on the
+    object, logged (the module's docstring). Nothing without a target."""
+    built = wiring.capture
+    if built is None:
+        return
+    phase = builder.AddNamedSystem("capture_phase", CapturePhase())
+    force = builder.AddNamedSystem(
+        "contact_force",
+        ContactForce(
+            plant=wiring.plant,
+            body=built.target_body,
+            inspector=wiring.scene_graph.model_inspector(),
+        ),
+    )
+    builder.Connect(
+        wiring.plant.get_contact_results_output_port(), force.GetInputPort("contact_results")
+    )
+    switch = GraspSwitch(grasp=built.grasp, phase=phase, time_step=scenario.capture.time_step)
+    wiring.monitors.append(switch)
+
+    def phases(samples: np.ndarray) -> dict[str, np.ndarray]:
+        event = np.full(3, np.nan) if switch.event is None else np.array(switch.event)
+        return {"phase": samples[:, 0], "capture_event": event}
+
+    wiring.log("phase", phase.GetOutputPort("phase"), phases)
+    wiring.log("contact_force", force.GetOutputPort("contact_force"), _as("contact_force"))
+
+
+def _as(name: str):
+    return lambda samples: {name: samples}
+
+
+# The public names: docs/reference/api.md renders them (tests/test_docs.py).
+__all__ = [
+    "with_target",
+    "with_grapple_task",
+    "select_robot_state",
+    "add_grasp",
+    "robot_state_selection",
+    "LoggedTrajectory",
+]
