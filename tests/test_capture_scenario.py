@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
+from ffsat_drake.analysis.metrics import CAPTURE_METRICS, METRICS, capture_summary, summarize
 from ffsat_drake.builders import make_robot_plant
 from ffsat_drake.capture import add_capture_plant
 from ffsat_drake.capture_parts import robot_state_selection
@@ -271,3 +272,37 @@ def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_moment
     L_object = np.linalg.norm(L[0])  # the robot starts at rest: all of it is the object's
     change = np.abs(L[held[:5]] - L[before]).max() / L_object
     assert change < GRASP_MOMENTUM_RESIDUAL, change
+    summary = summarize(results, steady_fraction=scenario.steady_fraction)
+    assert summary["captured"] == 1.0 and summary["capture_time"] == t_grasp
+    assert summary["capture_speed"] == speed and summary["peak_contact_force"] == 0.0
+    omega_end = results["v"][-1, :3]  # the base's ω_WB: the first free body's velocities
+    assert summary["final_stack_rate"] == pytest.approx(np.degrees(np.linalg.norm(omega_end)))
+
+
+# --- The summary columns --------------------------------------------------------------------
+
+
+def _capture_results(event, phase_end: float) -> dict:
+    """Hand-made logs of a run with a target: three samples."""
+    return {
+        "capture_event": np.array(event, dtype=float),
+        "phase": np.array([0.0, 1.0, phase_end]),
+        "contact_force": np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [1.0, 0.0, 0.0]]),
+        "v": np.array([[0.0] * 9, [0.0] * 9, [0.0, 0.0, 0.01, *[0.5] * 6]]),
+        "v_names": np.array(["base_wx", "base_wy", "base_wz"] + [f"other_{i}" for i in range(6)]),
+    }
+
+
+def test_the_capture_columns_read_the_event_the_phase_and_the_force():
+    held = capture_summary(_capture_results([0.5, 1e-3, 2e-3], 2.0))
+    assert held == {
+        "captured": 1.0,
+        "capture_time": 0.5,
+        "capture_speed": 2e-3,
+        "peak_contact_force": 5.0,  # |(3, 4, 0)|
+        "final_stack_rate": pytest.approx(0.01 * 180 / np.pi),  # 0.01 rad/s in deg/s
+    }
+    assert capture_summary(_capture_results([0.5, 1e-3, 2e-3], 1.0))["captured"] == 0.0
+    missed = capture_summary(_capture_results([np.nan] * 3, 0.0))
+    assert missed["captured"] == 0.0 and np.isnan(missed["capture_time"])
+    assert set(held) == set(CAPTURE_METRICS) and not set(CAPTURE_METRICS) & set(METRICS)

@@ -28,6 +28,36 @@ METRICS = {
 }
 
 
+#: A run with a target's metrics (issue #31), added to :func:`summarize`'s only for such a run
+#: (its results have ``capture_event``): the paper's columns stay as they are.
+CAPTURE_METRICS = {
+    "captured": ("1 if the weld was switched on and held to the end, else 0", "1"),
+    "capture_time": ("time of the weld's switch (NaN: none)", "s"),
+    "capture_speed": ("|v_EH| at the switch: the grapple frame's speed relative to E", "m/s"),
+    "peak_contact_force": ("max |contact force| on the object", "N"),
+    "final_stack_rate": ("|ω_WB| of the base at the end (the stack's rate once held)", "deg/s"),
+}
+#: ``phase``'s value once the weld holds (``capture.HOLD``).
+HOLD_PHASE = 2.0
+
+
+def capture_summary(results: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """The :data:`CAPTURE_METRICS` of a run with a target, from its logs ``capture_event``
+    ((t, |p_EH|, |v_EH|) at the switch, NaN if none), ``phase``, ``contact_force`` and the
+    base's angular velocity (the first free body's ω, ``v``'s first three columns)."""
+    t_grasp, _, speed = (float(x) for x in results["capture_event"])
+    names = [str(n) for n in results["v_names"][:3]]
+    if not all(n.endswith(f"_w{axis}") for n, axis in zip(names, "xyz", strict=True)):
+        raise ValueError(f"v_names starts with {names}; expected the base's ω (…_wx, _wy, _wz)")
+    return {
+        "captured": float(math.isfinite(t_grasp) and results["phase"][-1] == HOLD_PHASE),
+        "capture_time": t_grasp,
+        "capture_speed": speed,
+        "peak_contact_force": _max_norm(results["contact_force"]),
+        "final_stack_rate": float(np.degrees(np.linalg.norm(results["v"][-1, :3]))),
+    }
+
+
 #: The metrics that are wall time on the machine that ran the run, not functions of the
 #: configuration: the same run gives other values on another run or worker.
 TIMING_METRICS = ("tick_time",)
@@ -84,7 +114,8 @@ def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
 
 
 def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict[str, float]:
-    """The METRICS of one run, from the true tracking error e and the logged signals."""
+    """The METRICS of one run, from the true tracking error e and the logged signals; with a
+    target, the :data:`CAPTURE_METRICS` too."""
     e, t = position_error(results), results["t"]
     steady = steady_mask(t, steady_fraction)
     return {
@@ -102,6 +133,7 @@ def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict
         "tick_time": tick_time(results),
         "com_drift": _max_norm(results["com"] - results["com"][0]),
         "momentum_drift": float(np.max(np.abs(results["momentum"] - results["momentum"][0]))),
+        **(capture_summary(results) if "capture_event" in results else {}),
     }
 
 
