@@ -76,6 +76,7 @@ nav:
       - Disturbances and sensors: guide/disturbances.md
       - Compensation: guide/compensation.md
       - Free flying: guide/free-flying.md
+      - Catching a tumbling object: guide/capture.md
       - The model and the paper's open choices: guide/model.md
       - Notebooks and the 3D view: guide/notebooks.md
   - Notebooks:

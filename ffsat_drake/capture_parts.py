@@ -11,7 +11,9 @@ With a target:
   as before, and ``state``, ``q``, ``v`` and ``momentum`` are the stack's.
 - :func:`with_grapple_task` (in place of ``parts.add_trajectory``): the end effector's
   position task follows the grapple frame as ``target.TargetPredictor`` predicts it from the
-  object's true state (noiseless), latched every ``target.DEFAULT_SENSOR_PERIOD``.
+  object's measured state (``target.make_target_sensor``, "target_sensor", ``target.sensor``'s
+  noise, default none; its noise logged as ``noise_target``, K x 13), latched every
+  ``target.sensor.period``.
 - :func:`select_robot_state` (before the compensation): the robot's share of the measured
   state, which the controller's own model (the robot alone) reads.
 - :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
@@ -40,10 +42,10 @@ from ffsat_drake.capture import (
 from ffsat_drake.config import Scenario
 from ffsat_drake.plant import set_default_joint_positions
 from ffsat_drake.target import (
-    DEFAULT_SENSOR_PERIOD,
     GrappleReference,
     RigidBodyModel,
     TargetPredictor,
+    make_target_sensor,
     set_target_state,
 )
 
@@ -126,7 +128,9 @@ def select_robot_state(scenario: Scenario, *, builder: DiagramBuilder, wiring) -
 def with_grapple_task(add_trajectory):
     """``add_trajectory``, or, with a target, the grapple frame's predicted motion as the end
     effector's desired trajectory (``target.TargetPredictor`` on the object's true state, then
-    ``target.GrappleReference``), logged as ``y_d``'s source (:class:`LoggedTrajectory`)."""
+    ``target.GrappleReference``), logged as ``y_d``'s source (:class:`LoggedTrajectory`).
+    The target sensor is the last random system added (after the joint sensor's and the
+    torque noise, before the base sensor's)."""
 
     def part(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
         if wiring.capture is None:
@@ -135,12 +139,26 @@ def with_grapple_task(add_trajectory):
         model = RigidBodyModel.from_plant(
             plant, body=target.body, grapple_frame=target.grapple_frame
         )
-        predictor = builder.AddNamedSystem(
-            "target_predictor", TargetPredictor(model=model, period=DEFAULT_SENSOR_PERIOD)
+        sensor = target.sensor
+        measurement = builder.AddSystem(
+            make_target_sensor(
+                position_noise=sensor.position_noise,
+                attitude_noise=sensor.attitude_noise,
+                angular_velocity_noise=sensor.angular_velocity_noise,
+                velocity_noise=sensor.velocity_noise,
+                sample_period=sensor.period,
+            )
         )
         builder.Connect(
             plant.get_state_output_port(wiring.capture.target_instance),
-            predictor.GetInputPort("measured_state"),
+            measurement.GetInputPort("signal"),
+        )
+        wiring.log("noise_target", measurement.GetOutputPort("noise"), _as("noise_target"))
+        predictor = builder.AddNamedSystem(
+            "target_predictor", TargetPredictor(model=model, period=sensor.period)
+        )
+        builder.Connect(
+            measurement.GetOutputPort("noisy_signal"), predictor.GetInputPort("measured_state")
         )
         reference = builder.AddNamedSystem("trajectory", GrappleReference())
         for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):

@@ -20,6 +20,7 @@ from ffsat_drake.config import (
     IoDecoupling,
     Scenario,
     Target,
+    TargetSensor,
     load_scenarios,
     scenario_to_dict,
     without_neutral,
@@ -306,3 +307,22 @@ def test_the_capture_columns_read_the_event_the_phase_and_the_force():
     missed = capture_summary(_capture_results([np.nan] * 3, 0.0))
     assert missed["captured"] == 0.0 and np.isnan(missed["capture_time"])
     assert set(held) == set(CAPTURE_METRICS) and not set(CAPTURE_METRICS) & set(METRICS)
+
+
+def test_the_target_sensors_noise_has_its_stated_level_and_follows_the_seed():
+    """``target.sensor``'s noise (logged, measured minus true): position σ as set, within
+    three standard errors of a sample standard deviation (σ sqrt(1 / (2 N))) over N draws, and
+    the same draws for the same seed."""
+    sigma, period = 1e-3, 2e-3
+    scenario = _near_end_effector(
+        [0.0, 0.3, 0.0], duration=0.15,
+        sensor=TargetSensor(position_noise=sigma, period=period),
+    )  # fmt: skip
+    scenario.log_period = 2 * period  # one draw per sample, away from the draws' edges
+    results = simulate(scenario)
+    noise = results["noise_target"][1:, 4:7]  # p_WT's three coordinates
+    n = noise.size
+    assert abs(noise.std() / sigma - 1) < 3 * np.sqrt(1 / (2 * n))
+    assert (results["noise_target"][:, 7:] == 0).all()  # no twist noise asked for
+    again = simulate(scenario)
+    assert np.array_equal(again["noise_target"], results["noise_target"])

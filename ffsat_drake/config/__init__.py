@@ -2,7 +2,7 @@
 validator, and their YAML files. Imports only the systems layer (for its constants and the
 checks the systems define)."""
 
-from ffsat_drake.config.capture import Capture, JawedGripper, Target, Weld
+from ffsat_drake.config.capture import Capture, JawedGripper, Target, TargetSensor, Weld
 from ffsat_drake.config.changes import with_changes, with_trajectory
 from ffsat_drake.config.checks import ConfigError, is_validated, validate
 from ffsat_drake.config.controllers import (
@@ -62,6 +62,7 @@ __all__ = [
     "Capture",
     "JawedGripper",
     "Target",
+    "TargetSensor",
     "Weld",
     "AdditiveNoise",
     "BaseNoise",

@@ -13,13 +13,35 @@ from dataclasses import dataclass, field
 
 from ffsat_drake.capture import CONTACT_MODELS, DEFAULT_TIME_STEP
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number
-from ffsat_drake.target import GRAPPLE_FRAME, TARGET_BODY
+from ffsat_drake.target import DEFAULT_SENSOR_PERIOD, GRAPPLE_FRAME, TARGET_BODY
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types.
 
 #: The largest capture step [s]: SAP's weld halves a gap every step, and the grasp condition is
 #: checked once per step, so a step much above the control period (1 ms) misses the grasp.
 MAX_TIME_STEP = 1e-2
+
+
+@dataclass
+class TargetSensor(_Normalised):
+    """How the object's pose and twist are measured (``target.make_target_sensor``): the true
+    state plus Gaussian noise, drawn every ``period`` and held; the prediction latches each
+    measurement. Default: no noise (``target.DEFAULT_POSITION_NOISE`` etc. state a
+    vision-based tracker's levels: 1 mm, 1 mrad, 0.5 mrad/s, 1 mm/s).
+
+    Fields:
+        position_noise: σ of each coordinate of the body's origin [m].
+        attitude_noise: σ of each component of the attitude error's rotation vector [rad].
+        angular_velocity_noise: σ of each component of ω_WT [rad/s].
+        velocity_noise: σ of each component of v_WT [m/s].
+        period: time between two measurements [s] (10 Hz), at least 1 µs.
+    """
+
+    position_noise: float = _number(0.0, bound=">= 0", unit="m", max=1.0)
+    attitude_noise: float = _number(0.0, bound=">= 0", unit="rad", max=1.0)
+    angular_velocity_noise: float = _number(0.0, bound=">= 0", unit="rad/s", max=1.0)
+    velocity_noise: float = _number(0.0, bound=">= 0", unit="m/s", max=1.0)
+    period: float = _number(DEFAULT_SENSOR_PERIOD, bound="> 0", unit="s", min=MIN_PERIOD)
 
 
 @dataclass
@@ -37,6 +59,7 @@ class Target(_Normalised):
         rpy: its roll-pitch-yaw in the world at t = 0 [rad].
         velocity: its origin's velocity at t = 0 [m/s], world.
         angular_velocity: its angular velocity at t = 0 [rad/s], world.
+        sensor: how its pose and twist are measured (:class:`TargetSensor`; default exact).
     """
 
     model_file: str = field(default="", metadata={"file": True})
@@ -54,6 +77,7 @@ class Target(_Normalised):
     angular_velocity: list[float] = field(
         default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "rad/s"}
     )
+    sensor: TargetSensor = field(default_factory=TargetSensor)
 
     @property
     def present(self) -> bool:
