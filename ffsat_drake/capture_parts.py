@@ -29,10 +29,13 @@ A part here receives the wiring (``parts.ScenarioDiagram``) but does not import 
 from __future__ import annotations
 
 import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
 
-from ffsat_drake.builders import apply_payload
+from ffsat_drake.builders import apply_payload, make_robot_plant
 from ffsat_drake.capture import (
     CapturePhase,
     ContactForce,
@@ -45,9 +48,12 @@ from ffsat_drake.target import (
     GrappleReference,
     RigidBodyModel,
     TargetPredictor,
+    add_target,
     make_target_sensor,
+    predict_grapple,
     set_target_state,
 )
+from ffsat_drake.trajectory import UnreachableTrajectoryError, arm_reach
 
 
 def with_target(add_robot):
@@ -227,6 +233,43 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
     wiring.log("contact_force", force.GetOutputPort("contact_force"), _as("contact_force"))
 
 
+#: How often :func:`check_target_reach` looks at the predicted grapple frame [s] (the slowest
+#: arm-relative motion the check can miss is the object's speed times this).
+REACH_CHECK_STEP = 0.01
+
+
+def check_target_reach(scenario: Scenario, *, margin: float) -> None:
+    """UnreachableTrajectoryError if the grapple frame's origin, predicted as a torque-free
+    body from the object's initial pose and twist (``target.predict_grapple``), never comes
+    within the arm's reach minus ``margin`` of its mount (``trajectory.arm_reach`` at the
+    initial pose) during the run, looked at every :data:`REACH_CHECK_STEP`. Necessary, not
+    sufficient, as for a path: the base recoils as the arm moves. Nothing without a target."""
+    target = scenario.target
+    if not target.present:
+        return
+    robot = make_robot_plant(scenario)
+    frame = scenario.robot.end_effectors[0].frame
+    p_WJ1, reach = arm_reach(robot, robot.CreateDefaultContext(), frame)
+    alone = MultibodyPlant(0.0)
+    add_target(alone, model_file=target.model_file, body=target.body,
+               grapple_frame=target.grapple_frame)  # fmt: skip
+    alone.Finalize()
+    model = RigidBodyModel.from_plant(alone, body=target.body, grapple_frame=target.grapple_frame)
+    X_WT = RigidTransform(RollPitchYaw(target.rpy), target.position)
+    V_WT = SpatialVelocity(np.asarray(target.angular_velocity), np.asarray(target.velocity))
+    times = np.arange(0.0, scenario.duration + REACH_CHECK_STEP / 2, REACH_CHECK_STEP)
+    p_WG = np.array([m.X_WG.translation() for m in predict_grapple(model, X_WT, V_WT, times)])
+    distance = np.linalg.norm(p_WG - p_WJ1, axis=1)
+    nearest = int(np.argmin(distance))
+    if distance[nearest] > reach - margin:
+        raise UnreachableTrajectoryError(
+            f"target: its grapple frame {target.grapple_frame!r} comes no nearer than "
+            f"{distance[nearest]:.3f} m to the arm's mount at {np.round(p_WJ1, 3).tolist()} in "
+            f"the run (at t = {times[nearest]:.3g} s), beyond the reach of {frame!r}, "
+            f"{reach:.3f} m minus the margin {margin:.3f} m"
+        )
+
+
 def _as(name: str):
     return lambda samples: {name: samples}
 
@@ -238,5 +281,6 @@ __all__ = [
     "select_robot_state",
     "add_grasp",
     "robot_state_selection",
+    "check_target_reach",
     "LoggedTrajectory",
 ]

@@ -19,6 +19,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
+from ffsat_drake.capture_parts import check_target_reach
 from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
@@ -96,7 +97,8 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
 def check_scenario(scenario: Scenario) -> None:
     """The checks done before any simulation: the model loads and is a free-floating robot with
     the named joints and frames, it has as many actuated joints as the tasks have outputs, and
-    every end effector's path is reachable from the initial pose. Raises ModelError,
+    every end effector's path is reachable from the initial pose, and a target comes within
+    reach in the run (``capture_parts.check_target_reach``). Raises ModelError,
     ValueError or UnreachableTrajectoryError."""
     plant = make_robot_plant(scenario)
     check_task_count(num_outputs(scenario.tasks()), plant.num_actuators())
@@ -109,6 +111,7 @@ def check_scenario(scenario: Scenario) -> None:
         )
     check_joint_rate_filter(scenario, plant, context)
     check_joint_servo(scenario, plant, context)
+    check_target_reach(scenario, margin=REACH_MARGIN)
 
 
 #: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.

@@ -13,7 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from ffsat_drake.analysis.metrics import CAPTURE_METRICS, METRICS, capture_summary, summarize
 from ffsat_drake.builders import make_robot_plant
 from ffsat_drake.capture import add_capture_plant
-from ffsat_drake.capture_parts import robot_state_selection
+from ffsat_drake.capture_parts import check_target_reach, robot_state_selection
 from ffsat_drake.config import (
     Capture,
     ConfigError,
@@ -27,6 +27,7 @@ from ffsat_drake.config import (
 )
 from ffsat_drake.simulation import build_diagram, simulate
 from ffsat_drake.target import default_target_file
+from ffsat_drake.trajectory import UnreachableTrajectoryError
 
 ROOT = Path(__file__).parents[1]
 BOX = str(default_target_file())
@@ -326,3 +327,30 @@ def test_the_target_sensors_noise_has_its_stated_level_and_follows_the_seed():
     assert (results["noise_target"][:, 7:] == 0).all()  # no twist noise asked for
     again = simulate(scenario)
     assert np.array_equal(again["noise_target"], results["noise_target"])
+
+
+def test_a_target_the_arm_cannot_reach_in_the_run_is_refused_in_one_line(tmp_path):
+    """The box drifting away from 5 m out (the arm's reach is 3 m from its mount): refused
+    by ``run`` before anything is simulated; the same box drifting in within the run is not
+    refused (``capture_parts.check_target_reach``)."""
+    away = "velocity: [0.1, 0.0, 0.0]"
+    path = _scenario_file(tmp_path, f"  target: {{model_file: {BOX}, position: [5.0, 0.0, 0.0], "
+                                    f"{away}}}\n")  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
+         "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stdout == "", done.stderr
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert "target: its grapple frame 'handle' comes no nearer than" in done.stderr
+    toward = dataclasses.replace(
+        load_scenarios(path)[80],
+        duration=30.0,
+        target=Target(model_file=BOX, position=[5.0, 0.0, 0.0], velocity=[-0.1, 0.0, 0.0]),
+    )
+    check_target_reach(
+        toward, margin=0.05
+    )  # within 2.95 m of the mount once x < 3.13 m: after 16 s
+    with pytest.raises(UnreachableTrajectoryError):
+        check_target_reach(dataclasses.replace(toward, duration=10.0), margin=0.05)
