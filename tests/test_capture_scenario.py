@@ -354,3 +354,14 @@ def test_a_target_the_arm_cannot_reach_in_the_run_is_refused_in_one_line(tmp_pat
     )  # within 2.95 m of the mount once x < 3.13 m: after 16 s
     with pytest.raises(UnreachableTrajectoryError):
         check_target_reach(dataclasses.replace(toward, duration=10.0), margin=0.05)
+
+
+def test_hydroelastic_contact_runs_and_without_contact_changes_nothing():
+    """``capture.contact: hydroelastic`` builds and runs; the paper's robot has no collision
+    geometry, so no pair is in contact and the run is the point-contact run, bit for bit
+    (the contact force is zero in both)."""
+    point = _near_end_effector([0.0, 0.3, 0.0], duration=0.05)
+    hydroelastic = dataclasses.replace(point, capture=Capture(contact="hydroelastic"))
+    a, b = simulate(point), simulate(hydroelastic)
+    assert np.array_equal(a["q"], b["q"]) and np.array_equal(a["v"], b["v"])
+    assert (a["contact_force"] == 0).all() and (b["contact_force"] == 0).all()
