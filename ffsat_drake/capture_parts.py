@@ -1,15 +1,13 @@
-"""The parts of a scenario with a tumbling target (``Scenario.target``, issue #31); each is
-nothing without one, so the paper's scenarios build the diagram they always did.
+"""The parts of a scenario with a tumbling target (``Scenario.target``, issue #31).
+:func:`for_target` puts them among a scenario's parts (``simulation.build_diagram`` calls it):
 
-With a target:
-
-- :func:`with_target` (in place of ``parts.add_robot``): the discrete SAP plant with the robot
-  and the object (``capture.add_capture_plant``, step ``capture.time_step``) and its inactive
-  weld; after seeding, the object's pose and twist (``target.set_target_state``) and the weld
-  off. The measurement chain starts at the whole plant's state (robot, then object: Drake
-  orders the object's q and v after the robot's), so the joint sensor's noise is on the joints
-  as before, and ``state``, ``q``, ``v`` and ``momentum`` are the stack's.
-- :func:`with_grapple_task` (in place of ``parts.add_trajectory``): the end effector's
+- :func:`add_capture_robot` (in place of ``parts.add_robot``): the discrete SAP plant with
+  the robot and the object (``capture.add_capture_plant``, step ``capture.time_step``) and
+  its inactive weld; after seeding, the object's pose and twist (``target.set_target_state``)
+  and the weld off. The measurement chain starts at the whole plant's state (robot, then
+  object: Drake orders the object's q and v after the robot's), so the joint sensor's noise is
+  on the joints as before, and ``state``, ``q``, ``v`` and ``momentum`` are the stack's.
+- :func:`add_grapple_task` (in place of ``parts.add_trajectory``): the end effector's
   position task follows the grapple frame as ``target.TargetPredictor`` predicts it from the
   object's measured state (``target.make_target_sensor``, "target_sensor", ``target.sensor``'s
   noise, default none; its noise logged as ``noise_target``, K x 13), latched every
@@ -22,11 +20,14 @@ With a target:
   [N], on the object) and ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
   NaN if there was none).
 
-A part here receives the wiring (``parts.ScenarioDiagram``) but does not import ``parts``:
-``parts.PARTS`` lists these.
+``parts.PARTS`` stays the paper's sequence: a scenario without a target builds the diagram it
+always did, and a caller's own parts list keeps working (its ``add_robot`` is found and
+replaced).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -43,6 +44,13 @@ from ffsat_drake.capture import (
     add_capture_plant,
 )
 from ffsat_drake.config import Scenario
+from ffsat_drake.parts import (
+    Part,
+    add_compensation,
+    add_loggers,
+    add_robot,
+    add_trajectory,
+)
 from ffsat_drake.plant import set_default_joint_positions
 from ffsat_drake.target import (
     GrappleReference,
@@ -56,21 +64,23 @@ from ffsat_drake.target import (
 from ffsat_drake.trajectory import UnreachableTrajectoryError, arm_reach
 
 
-def with_target(add_robot):
-    """``add_robot``, or, for a scenario with a target, the capture plant in its place (the
-    module's docstring)."""
+def for_target(scenario: Scenario, parts: Sequence[Part]) -> list[Part]:
+    """``parts`` as a scenario with a target needs them (``simulation.build_diagram`` calls
+    this; ``parts`` unchanged without a target): ``parts.add_robot`` replaced by
+    :func:`add_capture_robot`, ``parts.add_trajectory`` by :func:`add_grapple_task`,
+    :func:`select_robot_state` before ``parts.add_compensation`` and :func:`add_grasp` before
+    ``parts.add_loggers`` (each found by identity: a caller's own parts stay where they are)."""
+    if not scenario.target.present:
+        return list(parts)
+    replaced = {add_robot: [add_capture_robot], add_trajectory: [add_grapple_task],
+                add_compensation: [select_robot_state, add_compensation],
+                add_loggers: [add_grasp, add_loggers]}  # fmt: skip
+    return [new for part in parts for new in replaced.get(part, [part])]
 
-    def part(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
-        if not scenario.target.present:
-            return add_robot(scenario, builder=builder, wiring=wiring)
-        _add_capture_plant(scenario, builder=builder, wiring=wiring)
 
-    part.__name__ = part.__qualname__ = add_robot.__name__
-    part.__doc__ = add_robot.__doc__
-    return part
-
-
-def _add_capture_plant(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+def add_capture_robot(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+    """The robot and the object on the discrete SAP plant (the module's docstring), in place
+    of ``parts.add_robot``; the payload too."""
     robot, target, capture = scenario.robot, scenario.target, scenario.capture
     built = add_capture_plant(
         builder,
@@ -120,64 +130,52 @@ def robot_state_selection(plant, target_body) -> np.ndarray:
 
 
 def select_robot_state(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
-    """With a target, the robot's share of the measured state ("robot_state", Drake's
-    ``MatrixGain`` with :func:`robot_state_selection`) ends the measurement chain so far: the
-    compensation and the controller model the robot alone. Nothing without a target."""
-    if wiring.capture is None:
-        return
+    """The robot's share of the measured state ("robot_state", Drake's ``MatrixGain`` with
+    :func:`robot_state_selection`) ends the measurement chain so far: the compensation and
+    the controller model the robot alone."""
     D = robot_state_selection(wiring.plant, wiring.capture.target_body)
     select = builder.AddNamedSystem("robot_state", MatrixGain(D))
     builder.Connect(wiring.measured_state, select.get_input_port())
     wiring.measured_state = select.get_output_port()
 
 
-def with_grapple_task(add_trajectory):
-    """``add_trajectory``, or, with a target, the grapple frame's predicted motion as the end
-    effector's desired trajectory (``target.TargetPredictor`` on the object's true state, then
+def add_grapple_task(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
+    """In place of ``parts.add_trajectory``: the grapple frame's predicted motion as the end
+    effector's desired trajectory (the target sensor, ``target.TargetPredictor``, then
     ``target.GrappleReference``), logged as ``y_d``'s source (:class:`LoggedTrajectory`).
     The target sensor is the last random system added (after the joint sensor's and the
     torque noise, before the base sensor's)."""
-
-    def part(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
-        if wiring.capture is None:
-            return add_trajectory(scenario, builder=builder, wiring=wiring)
-        plant, target = wiring.plant, scenario.target
-        model = RigidBodyModel.from_plant(
-            plant, body=target.body, grapple_frame=target.grapple_frame
+    plant, target = wiring.plant, scenario.target
+    model = RigidBodyModel.from_plant(plant, body=target.body, grapple_frame=target.grapple_frame)
+    sensor = target.sensor
+    measurement = builder.AddSystem(
+        make_target_sensor(
+            position_noise=sensor.position_noise,
+            attitude_noise=sensor.attitude_noise,
+            angular_velocity_noise=sensor.angular_velocity_noise,
+            velocity_noise=sensor.velocity_noise,
+            sample_period=sensor.period,
         )
-        sensor = target.sensor
-        measurement = builder.AddSystem(
-            make_target_sensor(
-                position_noise=sensor.position_noise,
-                attitude_noise=sensor.attitude_noise,
-                angular_velocity_noise=sensor.angular_velocity_noise,
-                velocity_noise=sensor.velocity_noise,
-                sample_period=sensor.period,
-            )
-        )
-        builder.Connect(
-            plant.get_state_output_port(wiring.capture.target_instance),
-            measurement.GetInputPort("signal"),
-        )
-        wiring.log("noise_target", measurement.GetOutputPort("noise"), _as("noise_target"))
-        predictor = builder.AddNamedSystem(
-            "target_predictor", TargetPredictor(model=model, period=sensor.period)
-        )
-        builder.Connect(
-            measurement.GetOutputPort("noisy_signal"), predictor.GetInputPort("measured_state")
-        )
-        reference = builder.AddNamedSystem("trajectory", GrappleReference())
-        for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):
-            builder.Connect(predictor.GetOutputPort(name), reference.GetInputPort(name))
-        port = reference.GetOutputPort("desired_trajectory")
-        builder.Connect(port, wiring.controller.GetInputPort("desired_trajectory"))
-        wiring.trajectory = LoggedTrajectory(wiring)
-        wiring.initializers.append(wiring.trajectory.initialize)
-        wiring.log("desired_trajectory", port)
-
-    part.__name__ = part.__qualname__ = add_trajectory.__name__
-    part.__doc__ = add_trajectory.__doc__
-    return part
+    )
+    builder.Connect(
+        plant.get_state_output_port(wiring.capture.target_instance),
+        measurement.GetInputPort("signal"),
+    )
+    wiring.log("noise_target", measurement.GetOutputPort("noise"), _as("noise_target"))
+    predictor = builder.AddNamedSystem(
+        "target_predictor", TargetPredictor(model=model, period=sensor.period)
+    )
+    builder.Connect(
+        measurement.GetOutputPort("noisy_signal"), predictor.GetInputPort("measured_state")
+    )
+    reference = builder.AddNamedSystem("trajectory", GrappleReference())
+    for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):
+        builder.Connect(predictor.GetOutputPort(name), reference.GetInputPort(name))
+    port = reference.GetOutputPort("desired_trajectory")
+    builder.Connect(port, wiring.controller.GetInputPort("desired_trajectory"))
+    wiring.trajectory = LoggedTrajectory(wiring)
+    wiring.initializers.append(wiring.trajectory.initialize)
+    wiring.log("desired_trajectory", port)
 
 
 class LoggedTrajectory:
@@ -205,11 +203,9 @@ class LoggedTrajectory:
 
 
 def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
-    """With a target, the weld's switch (a monitor), the phase and the contact force on the
-    object, logged (the module's docstring). Nothing without a target."""
+    """The weld's switch (a monitor), the phase and the contact force on the object, logged
+    (the module's docstring)."""
     built = wiring.capture
-    if built is None:
-        return
     phase = builder.AddNamedSystem("capture_phase", CapturePhase())
     force = builder.AddNamedSystem(
         "contact_force",
@@ -276,8 +272,9 @@ def _as(name: str):
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
 __all__ = [
-    "with_target",
-    "with_grapple_task",
+    "for_target",
+    "add_capture_robot",
+    "add_grapple_task",
     "select_robot_state",
     "add_grasp",
     "robot_state_selection",

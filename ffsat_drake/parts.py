@@ -46,7 +46,6 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
-from ffsat_drake import capture_parts
 from ffsat_drake.actuators import WheelLimits, wheels_instance
 from ffsat_drake.builders import (
     apply_payload,
@@ -401,18 +400,16 @@ Part = Callable[..., None]
 
 #: The scenario's parts, in the order ``simulation.build_diagram`` adds them.
 PARTS: tuple[Part, ...] = (
-    capture_parts.with_target(add_robot),
+    add_robot,
     add_controller,
     add_joint_sensor,
     add_actuation,
     add_wheel_limits,
-    capture_parts.with_grapple_task(add_trajectory),
+    add_trajectory,
     add_base_sensor,
     add_delay,
-    capture_parts.select_robot_state,
     add_compensation,
     close_loop,
-    capture_parts.add_grasp,
     add_loggers,
 )
 

@@ -19,7 +19,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
-from ffsat_drake.capture_parts import check_target_reach
+from ffsat_drake.capture_parts import check_target_reach, for_target
 from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
@@ -71,6 +71,7 @@ def build_diagram(
     ``parts``."""
     if controller is not None:
         parts = with_controller(parts, controller)
+    parts = for_target(scenario, parts)
     builder, built = DiagramBuilder(), ScenarioDiagram()
     for part in parts:
         part(scenario, builder=builder, wiring=built)
@@ -159,8 +160,10 @@ def simulate(
     :data:`REPORT_FRACTION` of the duration. ``max_wall_time`` [s] > 0 bounds the run's wall
     time (0: none): a run still going then raises WallTimeLimit, which says how far it got.
     ``note(text)``, if given, hears once, early, of a run that crawls (:func:`crawl_note`).
-    All three are a Simulator monitor: it changes no step. ``parts``: the diagram's parts
-    (``build_diagram``).
+    All three are a Simulator monitor: it changes no step. The parts' own monitors
+    (``ScenarioDiagram.monitors``: a target's weld switch, which does change the run) run
+    first, after every step; Drake takes one monitor, so one calls them all. ``parts``: the
+    diagram's parts (``build_diagram``).
 
     Validation: a scenario made from a file, ``--vary`` paths or the command line was validated
     there (``config.validate``, once); one built or changed in Python since is validated here
