@@ -51,7 +51,7 @@ from ffsat_drake.parts import (
     add_robot,
     add_trajectory,
 )
-from ffsat_drake.plant import set_default_joint_positions
+from ffsat_drake.plant import ModelError, set_default_joint_positions
 from ffsat_drake.target import (
     GrappleReference,
     RigidBodyModel,
@@ -235,11 +235,13 @@ REACH_CHECK_STEP = 0.01
 
 
 def check_target_reach(scenario: Scenario, *, margin: float) -> None:
-    """UnreachableTrajectoryError if the grapple frame's origin, predicted as a torque-free
-    body from the object's initial pose and twist (``target.predict_grapple``), never comes
-    within the arm's reach minus ``margin`` of its mount (``trajectory.arm_reach`` at the
-    initial pose) during the run, looked at every :data:`REACH_CHECK_STEP`. Necessary, not
-    sufficient, as for a path: the base recoils as the arm moves. Nothing without a target."""
+    """ModelError if the target's model file does not load or lacks its body or grapple frame
+    (``target.add_target``); UnreachableTrajectoryError if the grapple frame's origin,
+    predicted as a torque-free body from the object's initial pose and twist
+    (``target.predict_grapple``), never comes within the arm's reach minus ``margin`` of its
+    mount (``trajectory.arm_reach`` at the initial pose) during the run, looked at every
+    :data:`REACH_CHECK_STEP`. Necessary, not sufficient, as for a path: the base recoils as
+    the arm moves. Nothing without a target."""
     target = scenario.target
     if not target.present:
         return
@@ -247,8 +249,11 @@ def check_target_reach(scenario: Scenario, *, margin: float) -> None:
     frame = scenario.robot.end_effectors[0].frame
     p_WJ1, reach = arm_reach(robot, robot.CreateDefaultContext(), frame)
     alone = MultibodyPlant(0.0)
-    add_target(alone, model_file=target.model_file, body=target.body,
-               grapple_frame=target.grapple_frame)  # fmt: skip
+    try:
+        add_target(alone, model_file=target.model_file, body=target.body,
+                   grapple_frame=target.grapple_frame)  # fmt: skip
+    except ValueError as e:  # the file, its body or its frame: one line, before any run
+        raise ModelError(f"target: {e}") from None
     alone.Finalize()
     model = RigidBodyModel.from_plant(alone, body=target.body, grapple_frame=target.grapple_frame)
     X_WT = RigidTransform(RollPitchYaw(target.rpy), target.position)

@@ -365,3 +365,25 @@ def test_hydroelastic_contact_runs_and_without_contact_changes_nothing():
     a, b = simulate(point), simulate(hydroelastic)
     assert np.array_equal(a["q"], b["q"]) and np.array_equal(a["v"], b["v"])
     assert (a["contact_force"] == 0).all() and (b["contact_force"] == 0).all()
+
+
+@pytest.mark.parametrize(
+    "fields, expected",
+    [
+        (f"model_file: {BOX}, grapple_frame: knob", "has no grapple_frame 'knob'"),
+        (f"model_file: {BOX}, body: lump", "has no body 'lump'"),
+        (f"model_file: {ROOT / 'README.md'}", "cannot load target model_file"),
+    ],
+    ids=["frame", "body", "not a model"],
+)
+def test_a_target_model_without_its_body_or_frame_is_refused_in_one_line(
+    tmp_path, fields, expected
+):
+    path = _scenario_file(tmp_path, f"  target: {{{fields}}}\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
+         "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stdout == "", done.stderr
+    assert done.stderr.count("\n") == 1 and expected in done.stderr, done.stderr
