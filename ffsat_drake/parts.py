@@ -31,7 +31,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder, OutputPort, System
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    EventStatus,
+    OutputPort,
+    System,
+)
 from pydrake.systems.primitives import (
     Demultiplexer,
     DiscreteTimeDelay,
@@ -100,6 +107,9 @@ class ScenarioDiagram:
     to_results: dict[str, ToResults] = field(default_factory=dict)
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     initializers: list[Callable[[Context], None]] = field(default_factory=list)
+    #: Simulator monitors ``simulation.simulate`` runs after every step (a grasp's switch).
+    monitors: list[Callable[[Context], EventStatus]] = field(default_factory=list)
+    capture: object | None = None  # a capture.CapturePlant when the scenario has a target
 
     def log(self, key: str, port: OutputPort, to_results: ToResults | None = None) -> None:
         """Logs ``port`` as ``key`` (every ``log_period``); ``to_results`` makes the log's

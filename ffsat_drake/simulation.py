@@ -7,6 +7,7 @@ A worker process builds everything from the plain Scenario value: nothing here p
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 import sys
@@ -18,6 +19,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
+from ffsat_drake.capture_parts import check_target_reach, for_target
 from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, thrust_rows, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
@@ -69,6 +71,7 @@ def build_diagram(
     ``parts``."""
     if controller is not None:
         parts = with_controller(parts, controller)
+    parts = for_target(scenario, parts)
     builder, built = DiagramBuilder(), ScenarioDiagram()
     for part in parts:
         part(scenario, builder=builder, wiring=built)
@@ -95,8 +98,9 @@ def make_simulator(built: ScenarioDiagram, scenario: Scenario) -> Simulator:
 def check_scenario(scenario: Scenario) -> None:
     """The checks done before any simulation: the model loads and is a free-floating robot with
     the named joints and frames, it has as many actuated joints (and base wrench rows the
-    thrusters make, ``config.thrust_rows``) as the tasks have outputs, and every end effector's
-    path is reachable from the initial pose. Raises ModelError, ValueError or
+    thrusters make, ``config.thrust_rows``) as the tasks have outputs, every end effector's
+    path is reachable from the initial pose, and a target comes within reach in the run
+    (``capture_parts.check_target_reach``). Raises ModelError, ValueError or
     UnreachableTrajectoryError."""
     plant = make_robot_plant(scenario)
     inputs = plant.num_actuators() + len(thrust_rows(scenario))
@@ -110,6 +114,7 @@ def check_scenario(scenario: Scenario) -> None:
         )
     check_joint_rate_filter(scenario, plant, context)
     check_joint_servo(scenario, plant, context)
+    check_target_reach(scenario, margin=REACH_MARGIN)
 
 
 #: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.
@@ -157,8 +162,10 @@ def simulate(
     :data:`REPORT_FRACTION` of the duration. ``max_wall_time`` [s] > 0 bounds the run's wall
     time (0: none): a run still going then raises WallTimeLimit, which says how far it got.
     ``note(text)``, if given, hears once, early, of a run that crawls (:func:`crawl_note`).
-    All three are a Simulator monitor: it changes no step. ``parts``: the diagram's parts
-    (``build_diagram``).
+    All three are a Simulator monitor: it changes no step. The parts' own monitors
+    (``ScenarioDiagram.monitors``: a target's weld switch, which does change the run) run
+    first, after every step; Drake takes one monitor, so one calls them all. ``parts``: the
+    diagram's parts (``build_diagram``).
 
     Validation: a scenario made from a file, ``--vary`` paths or the command line was validated
     there (``config.validate``, once); one built or changed in Python since is validated here
@@ -173,6 +180,7 @@ def simulate(
     built = build_diagram(scenario, parts=parts)
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
+    monitors = list(built.monitors)  # the parts' (a grasp's switch), then the run's own
     if report is not None or max_wall_time > 0 or note is not None:
         step = REPORT_FRACTION * scenario.duration
         due, noted = [0.0], [note is None]
@@ -192,7 +200,9 @@ def simulate(
                 return EventStatus.ReachedTermination(None, "the wall-time limit")
             return EventStatus.Succeeded()
 
-        simulator.set_monitor(monitor)
+        monitors.append(monitor)
+    if monitors:
+        simulator.set_monitor(functools.partial(_all_monitors, monitors))
     simulator.Initialize()
     status = simulator.AdvanceTo(scenario.duration)
     if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
@@ -205,6 +215,15 @@ def simulate(
     meta["controller"] = {"evaluations": ticks, "seconds": seconds}
     results["meta"] = np.array(json.dumps(meta))
     return results
+
+
+def _all_monitors(monitors, context: Context) -> EventStatus:
+    """Every monitor in turn; the first that ends the run ends it (Drake takes one monitor)."""
+    for monitor in monitors:
+        status = monitor(context)
+        if int(status.severity()) >= int(EventStatus.Severity.kReachedTermination):
+            return status
+    return EventStatus.Succeeded()
 
 
 def _wall_time_limit(simulator: Simulator, scenario: Scenario, limit: float) -> WallTimeLimit:
