@@ -382,7 +382,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_scenario(scenario)
         if args.animation is None:
             cli.check_out(args.out)
-            read_campaign(args.out / CAMPAIGN_FILE, run_columns())  # a sweep's with --vary?
+            wheels = any(s.reaction_wheels.axes for s in scenarios)
+            read_campaign(args.out / CAMPAIGN_FILE, run_columns(wheels=wheels))  # a --vary's?
         else:
             check_html_path(args.animation)
             check_meshes(scenarios[0], args.allow_mesh_dir)

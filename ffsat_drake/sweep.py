@@ -43,7 +43,7 @@ from ffsat_drake.campaigns.plan import (
 )
 from ffsat_drake.campaigns.report import CONCLUSION_FILE, statistics_table
 from ffsat_drake.campaigns.runner import run_campaign
-from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign, run_columns
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, campaign_columns, read_campaign
 from ffsat_drake.config import LAWS, ConfigError
 
 PROG = "python -m ffsat_drake.sweep"
@@ -191,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 check_scenario(run.scenario)
                 checked.add((run.scenario.id, run.varied))
         cli.check_out(args.out)
-        read_campaign(args.out / CAMPAIGN_FILE, run_columns(varied_paths(runs)))  # before work
+        read_campaign(args.out / CAMPAIGN_FILE, campaign_columns(runs))  # before work
     except (ConfigError, cli.UsageError, ModelError, UnreachableTrajectoryError) as e:
         return cli.error_line(PROG, e)
 

@@ -28,6 +28,26 @@ METRICS = {
 }
 
 
+#: The reaction wheels' metrics and the held base's (``Scenario.reaction_wheels``,
+#: ``parts.add_wheel_limits``): only a run with wheels has them, so a campaign without wheels
+#: keeps its columns (``metrics_of``). Over the logged samples; the torque is the applied one
+#: (after the noise and the limits) on the wheels' share of u (its last w entries).
+WHEEL_METRICS = {
+    "max_wheel_speed": ("max |a wheel's speed relative to the base|", "rad/s"),
+    "max_wheel_torque": ("max |a wheel's applied torque|", "N·m"),
+    "wheel_limit_time": ("time with a wheel at its torque or speed limit", "s"),
+    "rms_base_attitude_steady": (
+        "RMS |Euler angles − their start| of the base in the steady window",
+        "deg",
+    ),
+}
+
+
+def metrics_of(*, wheels: bool) -> dict[str, tuple[str, str]]:
+    """The metrics (name -> (description, unit)) of a run with or without reaction wheels."""
+    return {**METRICS, **WHEEL_METRICS} if wheels else dict(METRICS)
+
+
 #: The metrics that are wall time on the machine that ran the run, not functions of the
 #: configuration: the same run gives other values on another run or worker.
 TIMING_METRICS = ("tick_time",)
@@ -83,10 +103,27 @@ def steady_mask(t: np.ndarray, steady_fraction: float) -> np.ndarray:
     return t >= steady_fraction * t[-1]
 
 
+def wheel_summary(results: Mapping[str, np.ndarray], steady: np.ndarray) -> dict[str, float]:
+    """The WHEEL_METRICS of a run with wheels (``wheel_speed``, ``wheel_at_limit`` logged;
+    ``steady``: the steady window's mask)."""
+    speed, t = results["wheel_speed"], results["t"]
+    torque = results["u"][:, -speed.shape[1] :]
+    at_limit = results["wheel_at_limit"].any(axis=1)[:-1]  # held until the next sample
+    attitude = results["euler_xyz"] - results["euler_xyz"][0]
+    return {
+        "max_wheel_speed": float(np.max(np.abs(speed))),
+        "max_wheel_torque": float(np.max(np.abs(torque))),
+        "wheel_limit_time": float(np.sum(np.diff(t)[at_limit])),
+        "rms_base_attitude_steady": float(np.degrees(rms(attitude[steady]))),
+    }
+
+
 def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict[str, float]:
-    """The METRICS of one run, from the true tracking error e and the logged signals."""
+    """The METRICS of one run, from the true tracking error e and the logged signals, and the
+    WHEEL_METRICS if it has reaction wheels."""
     e, t = position_error(results), results["t"]
     steady = steady_mask(t, steady_fraction)
+    wheels = wheel_summary(results, steady) if "wheel_speed" in results else {}
     return {
         "rms_e": rms(e),
         "max_e": _max_norm(e),
@@ -102,6 +139,7 @@ def summarize(results: dict[str, np.ndarray], *, steady_fraction: float) -> dict
         "tick_time": tick_time(results),
         "com_drift": _max_norm(results["com"] - results["com"][0]),
         "momentum_drift": float(np.max(np.abs(results["momentum"] - results["momentum"][0]))),
+        **wheels,
     }
 
 

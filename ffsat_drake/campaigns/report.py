@@ -26,12 +26,13 @@ from ffsat_drake.analysis.conclusions import (
     statement,
     transient_note,
 )
-from ffsat_drake.analysis.metrics import METRICS
+from ffsat_drake.analysis.metrics import METRICS, metrics_of
 from ffsat_drake.campaigns import comparison, grid
 from ffsat_drake.campaigns.plan import Run, varied_paths
 from ffsat_drake.campaigns.store import (
     GRID_COLUMNS,
     format_value,
+    has_wheels,
     latest_rows,
     with_path_columns,
 )
@@ -109,7 +110,7 @@ def campaign_statistics(runs: Sequence[Run], rows: Iterable[dict]) -> list[dict]
             "ok": statuses.count("ok"),
             "failed": len(statuses) - statuses.count("ok"),
         }
-        for metric, (_, unit) in METRICS.items():
+        for metric, (_, unit) in metrics_of(wheels=has_wheels(first)).items():
             stats = statistics.describe(_ok_values(group_runs, latest, metric))
             table.append({**head, "metric": metric, "unit": unit, **stats})
     return table

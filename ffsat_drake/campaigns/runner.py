@@ -25,17 +25,17 @@ from ffsat_drake.campaigns.executors import (
     map_unordered,
 )
 from ffsat_drake.campaigns.folder import OutputError, describe_os_error, folder_lock
-from ffsat_drake.campaigns.plan import Campaign, Run, campaign_yaml, varied_paths
+from ffsat_drake.campaigns.plan import Campaign, Run, campaign_yaml
 from ffsat_drake.campaigns.report import varying, write_outputs
 from ffsat_drake.campaigns.store import (
     CAMPAIGN_FILE,
     DONE_STATUSES,
     CampaignWriter,
+    campaign_columns,
     damaged_note,
     latest_rows,
     read_store,
     row_of,
-    run_columns,
 )
 from ffsat_drake.results import save_results
 from ffsat_drake.util import format_duration, write_atomically
@@ -146,7 +146,7 @@ def run_campaign(
 
 def _loop(runs, out, executor, outputs, progress, status, max_wall_time) -> dict:
     path = out / CAMPAIGN_FILE
-    columns = run_columns(varied_paths(runs))
+    columns = campaign_columns(runs)
     rows, damaged = read_store(path, columns)
     if damaged:
         progress(damaged_note(path, damaged))

@@ -16,8 +16,8 @@ import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from ffsat_drake.analysis.metrics import METRICS
-from ffsat_drake.campaigns.plan import Run
+from ffsat_drake.analysis.metrics import METRICS, WHEEL_METRICS
+from ffsat_drake.campaigns.plan import Run, varied_paths
 from ffsat_drake.config import ConfigError
 
 CAMPAIGN_FILE = "campaign.csv"
@@ -50,10 +50,25 @@ def with_path_columns(columns: Sequence[str], paths: Sequence[str]) -> list[str]
     return columns[:at] + [p for p in paths if p not in columns] + columns[at:]
 
 
-def run_columns(paths: Sequence[str] = ()) -> list[str]:
+def run_columns(paths: Sequence[str] = (), *, wheels: bool = False) -> list[str]:
     """The columns of campaign.csv for a campaign varying ``paths`` (:data:`RUN_COLUMNS` if
-    none)."""
-    return with_path_columns(RUN_COLUMNS, paths)
+    none), with the ``WHEEL_METRICS`` after the others if a run has reaction ``wheels``."""
+    columns = RUN_COLUMNS
+    if wheels:
+        at = columns.index(list(METRICS)[-1]) + 1
+        columns = [*columns[:at], *WHEEL_METRICS, *columns[at:]]
+    return with_path_columns(columns, paths)
+
+
+def has_wheels(run: Run) -> bool:
+    """Whether the run's robot has reaction wheels (then its row has the ``WHEEL_METRICS``)."""
+    return bool(run.scenario.reaction_wheels.axes)
+
+
+def campaign_columns(runs: Sequence[Run]) -> list[str]:
+    """:func:`run_columns` of a plan: its varied paths, and the wheels' metrics if a run has
+    wheels (a campaign without them keeps the columns it had before they existed)."""
+    return run_columns(varied_paths(runs), wheels=any(has_wheels(run) for run in runs))
 
 
 def format_value(value) -> str:
@@ -82,7 +97,8 @@ def row_of(run: Run, report: dict) -> dict:
         "duration": s.duration,
     }
     row.update({path: value for path, value in run.varied if path not in row})
-    row.update({m: float(report["metrics"].get(m, math.nan)) for m in METRICS})
+    metrics = [*METRICS, *(WHEEL_METRICS if has_wheels(run) else ())]
+    row.update({m: float(report["metrics"].get(m, math.nan)) for m in metrics})
     row.update(
         wall_time=float(report["wall_time"]),
         cpu_time=float(report["cpu_time"]),
@@ -102,7 +118,8 @@ def _parse_row(raw: dict) -> dict | None:
     try:
         for key in ("scenario", "seed_index", "seed"):
             row[key] = int(row[key])
-        numbers = ("scale", "delta_q", "delta_v", "delta_u", "duration", *METRICS)
+        wheels = [m for m in WHEEL_METRICS if m in row]
+        numbers = ("scale", "delta_q", "delta_v", "delta_u", "duration", *METRICS, *wheels)
         for key in (*numbers, "wall_time", "cpu_time"):
             row[key] = float(row[key]) if row[key] != "" else math.nan
     except ValueError:
