@@ -1,0 +1,146 @@
+"""``studies/free_flying``: the base held by reaction wheels under Table 1's noise. Its scripts on
+campaign files built here with a known answer (``held_vs_free.py``), the closed form of its
+prediction against a Monte Carlo of the same loop in numpy and its gain against Drake's forward
+dynamics (``predict_base_noise.py``), and the shipped campaign against that prediction."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_lyapunov
+from scripts import load_script
+
+from ffsat_drake.builders import make_robot_plant
+from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, run_columns
+from ffsat_drake.config import load_scenarios
+from ffsat_drake.plant import base_velocity_indices
+
+held_vs_free = load_script("studies/free_flying/held_vs_free.py")
+predict = load_script("studies/free_flying/predict_base_noise.py")
+
+
+SEEDS = 20
+SPREAD = 0.2  # σ of log(metric) across seeds
+
+
+def _write(folder: Path, rows: list[dict], *, wheels: bool) -> None:
+    folder.mkdir()
+    columns = run_columns(wheels=wheels)
+    writer = CampaignWriter(folder / CAMPAIGN_FILE, columns)
+    for i, values in enumerate(rows):
+        row = dict.fromkeys(columns, "")
+        row.update(run_key=f"k{i}", seed_index=0, seed=i, scale=1.0, kp=10.0, kd=50.0,
+                   delta_q=0.0, delta_v=0.0, delta_u=0.0, duration=100.0, error="",
+                   wall_time=1.0, cpu_time=1.0, worker="w", status="ok")  # fmt: skip
+        row.update(values)
+        writer.write(row)
+    writer.close()
+
+
+def _lognormal(rng, gmean: float) -> np.ndarray:
+    """SEEDS values whose sample geometric mean is exactly ``gmean``."""
+    logs = rng.normal(0.0, SPREAD, SEEDS)
+    return np.exp(math.log(gmean) + logs - logs.mean())
+
+
+def test_held_against_free_on_known_rows(tmp_path):
+    """Made-up campaigns: the held base's steady error is exactly 1.5x the free one's on
+    scenario 4 and 1x on 7 (in geometric mean); its steady attitude error is exactly 10x from 7
+    to 8; a baseline's rows in the laws' campaign are left out; the wheels' peaks are the
+    maxima of the rows; a failed run counts in ok/runs only."""
+    rng = np.random.default_rng(30)
+    free, held = [], []
+    for s, ratio in ((4, 1.5), (7, 1.0), (8, 1.0)):
+        for law, scale in (("io_decoupling", 1.0), ("joint_pd", 9.0)):
+            free += [{"scenario": s, "law": law, "max_base_attitude": 138.0 + 0.1 * k,
+                      "rms_e_steady": e, "max_e_steady": 3 * e}
+                     for k, e in enumerate(_lognormal(rng, scale * 1e-4))]  # fmt: skip
+        errors, attitude = _lognormal(rng, ratio * 1e-4), _lognormal(rng, 1e-5 if s == 8 else 1e-6)
+        for k in range(SEEDS):
+            held.append({"scenario": s, "law": "io_decoupling", "rms_e_steady": errors[k],
+                         "max_e_steady": 3 * errors[k], "max_base_attitude": 2 * attitude[k],
+                         "rms_base_attitude_steady": attitude[k], "max_wheel_speed": 4.0 + k,
+                         "max_wheel_torque": 11.0 + k / 100, "wheel_limit_time": 0.0})  # fmt: skip
+    held.append({"scenario": 4, "law": "io_decoupling", "status": "failed"})
+    _write(tmp_path / "laws", free, wheels=False)
+    _write(tmp_path / "held", held, wheels=True)
+    rows = {r["scenario"]: r for r in held_vs_free.comparison(tmp_path / "held", tmp_path / "laws")}
+    assert (rows[4]["ok"], rows[4]["runs"], rows[7]["runs"]) == (20, 21, 20)
+    for s, ratio in ((4, 1.5), (7, 1.0)):
+        for metric in ("rms_e_steady", "max_e_steady"):
+            r = rows[s][metric]
+            assert r["ratio"] == pytest.approx(ratio, rel=1e-12)
+            assert r["ci_low"] < ratio < r["ci_high"] < 1.5 * ratio
+    assert rows[4]["rms_e_steady"]["ci_low"] > 1.0  # resolved with 20 + 20 runs at σ 0.2
+    assert rows[7]["free_attitude"]["mean"] == pytest.approx(138.0 + 0.1 * 9.5)
+    assert rows[7]["max_wheel_speed"] == 4.0 + SEEDS - 1 and rows[7]["wheel_limit_time"] == 0.0
+    assert rows[8]["rms_base_attitude_steady"][0] == pytest.approx(1e-5, rel=1e-12)
+    (scaled,) = held_vs_free.scalings(tmp_path / "held")  # only 8 ÷ 7 has both sides
+    assert (scaled["a"], scaled["b"]) == (8, 7)
+    assert scaled["ratio"] == pytest.approx(10.0, rel=1e-12) and scaled["ci_low"] < 10.0
+    text = held_vs_free.markdown(list(rows.values()), [scaled])
+    assert "| 4 | 20/21 |" in text and "| 8 ÷ 7 |" in text
+
+
+def test_the_closed_form_variance_matches_a_monte_carlo_of_the_held_noise():
+    """e'' + K_d e' + K_p e = w, w a uniform draw in [-δ, δ] held for h = 1 ms (the paper's
+    gains): the stationary variance of e is (δ²/3) h / (2 K_p K_d) (the formula of
+    predict_base_noise.predicted_rms, for ‖Ḡ_b‖ = 1). The loop is integrated exactly over each
+    hold (the matrix exponential of the augmented system), 1000 seeded chains for 100 s after a
+    30 s burn-in (6 time constants). The relative tolerance is 4 standard errors of the sample
+    variance, sqrt(2 τ / (N T)) for N chains of T seconds whose correlation decays as e^(-t/τ),
+    τ = 1 / 0.2 s (the slow pole, 98 % of the variance). The law sampled at the noise's ticks
+    has the same variance (its discrete Lyapunov equation)."""
+    kp, kd, h, delta = 10.0, 50.0, 1e-3, 1.0
+    A = np.array([[0.0, 1.0, 0.0], [-kp, -kd, 1.0], [0.0, 0.0, 0.0]])
+    Phi = expm(A * h)  # [e, e', w] over one hold, w constant
+    rng = np.random.default_rng(5)
+    chains, burn, steps = 1000, 30_000, 100_000
+    x = np.zeros((2, chains))
+    total, count = 0.0, 0
+    for k in range(burn + steps):
+        w = rng.uniform(-delta, delta, chains)
+        x = Phi[:2, :2] @ x + Phi[:2, 2:3] * w
+        if k >= burn and k % 100 == 0:
+            total, count = total + float(np.sum(x[0] ** 2)), count + chains
+    expected = delta**2 / 3.0 * h / (2.0 * kp * kd)
+    tau = 2.0 / (kd - math.sqrt(kd * kd - 4.0 * kp))  # 1 / the slow pole
+    standard_error = math.sqrt(2.0 * tau / (chains * steps * h))
+    assert total / count == pytest.approx(expected, rel=4.0 * standard_error)
+    # the law sampled at the same 1 ms ticks (e'' = u held, u = -K_p e - K_d e' + w): the
+    # discrete Lyapunov equation's variance is the same to 1e-4 (K_d h = 0.05)
+    Phi = expm(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]) * h)
+    closed = Phi[:2, :2] - Phi[:2, 2:3] @ np.array([[kp, kd]])
+    sampled = solve_discrete_lyapunov(closed, Phi[:2, 2:3] @ Phi[:2, 2:3].T * delta**2 / 3.0)
+    assert sampled[0, 0] == pytest.approx(expected, rel=1e-3)
+    scenario = load_scenarios(robot="paper_wheels")[7]
+    predicted = predict.predicted_rms(scenario, 1.0)
+    assert math.radians(predicted) ** 2 == pytest.approx(
+        scenario.noise.delta_u**2 / 3.0 * scenario.noise.period / (2.0 * kp * kd), rel=1e-12
+    )
+
+
+def test_the_base_gain_is_drakes_forward_dynamics():
+    """‖Ḡ_b‖²_F of predict_base_noise is the sum of squares of the base's angular acceleration
+    per unit actuator torque, from Drake's forward dynamics at rest (the plant's time
+    derivatives with one actuator at 1 N m), at the start and at a turned arm."""
+    scenario = load_scenarios(robot="paper_wheels")[7]
+    plant = make_robot_plant(scenario)
+    context = plant.CreateDefaultContext()
+    q0 = plant.GetPositions(context).copy()
+    turned = q0.copy()
+    turned[7:10] += [0.8, -0.9, 0.1]  # the arm's joints (after the base's 7)
+    rows = base_velocity_indices(plant)[:3]
+    nq, nu = plant.num_positions(), plant.num_actuators()
+    for q in (q0, turned):
+        plant.SetPositions(context, q)
+        total = 0.0
+        for j in range(nu):
+            plant.get_actuation_input_port().FixValue(context, np.eye(nu)[j])
+            vdot = plant.EvalTimeDerivatives(context).CopyToVector()[nq:]
+            total += float(np.sum(vdot[rows] ** 2))
+        assert predict.base_gain(scenario, q[None])[0] == pytest.approx(total, rel=1e-10)
+    assert total > 0.1  # the wheels do turn the base
