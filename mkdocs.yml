@@ -86,6 +86,7 @@ nav:
       - Disturbances: notebooks/disturbances.ipynb
   - Studies:
       - The laws compared: studies/laws/README.md
+      - The base held by wheels: studies/free_flying/README.md
       - Disturbance studies: studies/disturbances/README.md
       - Encoders: studies/disturbances/encoders/README.md
       - Measurement delay: studies/disturbances/delay/README.md

@@ -14,12 +14,15 @@ from scipy.linalg import expm, solve_discrete_lyapunov
 from scripts import load_script
 
 from ffsat_drake.builders import make_robot_plant
+from ffsat_drake.campaigns.plan import load_campaign
 from ffsat_drake.campaigns.store import CAMPAIGN_FILE, CampaignWriter, run_columns
 from ffsat_drake.config import load_scenarios
 from ffsat_drake.plant import base_velocity_indices
 
 held_vs_free = load_script("studies/free_flying/held_vs_free.py")
 predict = load_script("studies/free_flying/predict_base_noise.py")
+STUDY = Path(__file__).parents[1] / "studies" / "free_flying"
+LAWS = Path(__file__).parents[1] / "studies" / "laws"
 
 
 SEEDS = 20
@@ -48,17 +51,21 @@ def _lognormal(rng, gmean: float) -> np.ndarray:
 
 def test_held_against_free_on_known_rows(tmp_path):
     """Made-up campaigns: the held base's steady error is exactly 1.5x the free one's on
-    scenario 4 and 1x on 7 (in geometric mean); its steady attitude error is exactly 10x from 7
-    to 8; a baseline's rows in the laws' campaign are left out; the wheels' peaks are the
+    scenario 4 and 1x on 7 (in geometric mean); the base's steady attitude error is a noiseless
+    floor of 3e-7 (scenario 0) plus, in mean square, a noise part exactly 10x larger in 8 than
+    in 7; a baseline's rows in the laws' campaign are left out; the wheels' peaks are the
     maxima of the rows; a failed run counts in ok/runs only."""
     rng = np.random.default_rng(30)
+    floor, noise = 3e-7, _lognormal(rng, 1e-6)
     free, held = [], []
-    for s, ratio in ((4, 1.5), (7, 1.0), (8, 1.0)):
+    for s, ratio in ((0, 1.0), (4, 1.5), (7, 1.0), (8, 1.0)):
         for law, scale in (("io_decoupling", 1.0), ("joint_pd", 9.0)):
             free += [{"scenario": s, "law": law, "max_base_attitude": 138.0 + 0.1 * k,
                       "rms_e_steady": e, "max_e_steady": 3 * e}
                      for k, e in enumerate(_lognormal(rng, scale * 1e-4))]  # fmt: skip
-        errors, attitude = _lognormal(rng, ratio * 1e-4), _lognormal(rng, 1e-5 if s == 8 else 1e-6)
+        errors = _lognormal(rng, ratio * 1e-4)
+        part = {0: 0.0 * noise, 4: noise, 7: noise, 8: 10.0 * noise}[s]
+        attitude = np.sqrt(part**2 + floor**2)
         for k in range(SEEDS):
             held.append({"scenario": s, "law": "io_decoupling", "rms_e_steady": errors[k],
                          "max_e_steady": 3 * errors[k], "max_base_attitude": 2 * attitude[k],
@@ -77,10 +84,14 @@ def test_held_against_free_on_known_rows(tmp_path):
     assert rows[4]["rms_e_steady"]["ci_low"] > 1.0  # resolved with 20 + 20 runs at σ 0.2
     assert rows[7]["free_attitude"]["mean"] == pytest.approx(138.0 + 0.1 * 9.5)
     assert rows[7]["max_wheel_speed"] == 4.0 + SEEDS - 1 and rows[7]["wheel_limit_time"] == 0.0
-    assert rows[8]["rms_base_attitude_steady"][0] == pytest.approx(1e-5, rel=1e-12)
-    (scaled,) = held_vs_free.scalings(tmp_path / "held")  # only 8 ÷ 7 has both sides
+    assert rows[0]["noise_part"][0] == 0.0
+    expected = np.sqrt(np.mean(noise**2))
+    assert rows[7]["noise_part"][0] == pytest.approx(expected, rel=1e-9)
+    assert rows[7]["noise_part"][1] < expected < rows[7]["noise_part"][2]
+    (scaled,) = held_vs_free.scalings(tmp_path / "held")  # 4 ÷ 1 has no scenario 1
     assert (scaled["a"], scaled["b"]) == (8, 7)
-    assert scaled["ratio"] == pytest.approx(10.0, rel=1e-12) and scaled["ci_low"] < 10.0
+    assert scaled["ratio"] == pytest.approx(10.0, rel=1e-9)
+    assert scaled["ci_low"] < 10.0 < scaled["ci_high"]
     text = held_vs_free.markdown(list(rows.values()), [scaled])
     assert "| 4 | 20/21 |" in text and "| 8 ÷ 7 |" in text
 
@@ -144,3 +155,45 @@ def test_the_base_gain_is_drakes_forward_dynamics():
             total += float(np.sum(vdot[rows] ** 2))
         assert predict.base_gain(scenario, q[None])[0] == pytest.approx(total, rel=1e-10)
     assert total > 0.1  # the wheels do turn the base
+
+
+@pytest.mark.slow  # one noiseless run of 100 s
+def test_the_shipped_campaign_meets_the_prediction():
+    """The held base's steady RMS attitude error under torque noise alone (scenarios 7 and 8,
+    every seed of the shipped campaign): the prediction lies inside the campaign's 95 %
+    interval."""
+    rows = predict.compare(STUDY)
+    assert [r["scenario"] for r in rows] == [7, 8]
+    for r in rows:
+        assert r["runs"] == load_campaign(STUDY / "campaign.yaml").seeds
+        assert r["low"] <= r["predicted"] <= r["high"], r
+
+
+def test_the_shipped_tables_are_the_scripts_output(capsys):
+    """The README's tables (vs_free_floating.md) are held_vs_free.py's output on the shipped
+    folders."""
+    assert held_vs_free.main([str(STUDY), str(LAWS)]) == 0
+    assert capsys.readouterr().out == (STUDY / "vs_free_floating.md").read_text()
+
+
+def test_the_shipped_campaign_says_what_its_page_says():
+    """The page's claims on the shipped rows: the base held under 0.01° in every run, where the
+    free-floating one turns by over 100°; no wheel at a limit; the end effector's held / free
+    ratio's interval contains 1 in every noisy scenario (within 2 % of 1 without noise); the
+    base's error grows with the torque noise as the noise (8 ÷ 7: 10 inside its interval) and
+    with the state noise as its square (4 ÷ 1: 10⁴ inside, 100 far below)."""
+    rows = held_vs_free.comparison(STUDY, LAWS)
+    assert [r["scenario"] for r in rows] == load_campaign(STUDY / "campaign.yaml").scenarios
+    for r in rows:
+        assert r["ok"] == r["runs"] == load_campaign(STUDY / "campaign.yaml").seeds
+        assert r["held_attitude_max"] < 0.01 and r["free_attitude"]["mean"] > 100.0
+        assert r["wheel_limit_time"] == 0.0
+        for metric in ("rms_e_steady", "max_e_steady"):
+            ratio = r[metric]
+            if r["scenario"] == 0:  # noiseless: one deterministic run per law, 1 % apart
+                assert ratio["ratio"] == pytest.approx(1.0, abs=0.02), metric
+            else:
+                assert ratio["ci_low"] <= 1.0 <= ratio["ci_high"], (r["scenario"], metric)
+    scaled = {(s["a"], s["b"]): s for s in held_vs_free.scalings(STUDY)}
+    assert scaled[(8, 7)]["ci_low"] <= 10.0 <= scaled[(8, 7)]["ci_high"]
+    assert 100.0 < scaled[(4, 1)]["ci_low"] <= 1e4 <= scaled[(4, 1)]["ci_high"]

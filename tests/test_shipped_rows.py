@@ -1,6 +1,7 @@
-"""The shipped studies' numbers are this code's: one row of the laws comparison and one of a
-disturbance study, simulated again at their full duration, give every metric of the shipped row
-exactly (bit for bit: the CSV stores floats as their repr), but the timings."""
+"""The shipped studies' numbers are this code's: one row of the laws comparison, one of a
+disturbance study and one of the base held by reaction wheels, simulated again at their full
+duration, give every metric of the shipped row exactly (bit for bit: the CSV stores floats as
+their repr), but the timings; the wheeled run its wheels' metrics too."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ STUDIES = Path(__file__).parents[1] / "studies"
         ("laws/campaign.yaml", "laws", {"scenario": 0, "seed": 14000, "law": "io_decoupling"}),
         ("disturbances/delay.yaml", "disturbances/delay",
          {"scenario": 61, "seed": 16061, "measurement_delay": "10"}),
+        # the base held by the wheels under Table 1's large torque noise: the wheels' metrics too
+        ("free_flying/campaign.yaml", "free_flying", {"scenario": 8, "seed": 1008}),
     ],
 )  # fmt: skip
 def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
@@ -32,6 +35,7 @@ def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
     (run,) = [r for r in plan(load_campaign(STUDIES / campaign_file)) if r.key == row["run_key"]]
     report = evaluate(run.scenario, run.scenario.seed)
     assert report["status"] == "ok", report["error"]
-    for metric in METRICS:
+    assert set(METRICS) <= set(report["metrics"])
+    for metric in report["metrics"]:
         if metric not in TIMING_METRICS:
             assert report["metrics"][metric] == row[metric], metric

@@ -12,10 +12,13 @@ comparison campaign (``studies/laws``, its ``io_decoupling`` rows, the same seed
 - the wheels' peaks over the runs (``max_wheel_speed``, ``max_wheel_torque``) and the time any
   wheel spent at a limit (``wheel_limit_time``);
 - how the noise reaches the base: the base's steady RMS attitude error
-  (``rms_base_attitude_steady``), geometric mean and 95 % interval per scenario, and, where
-  both sides ran, its ratio between Table 1's scenarios that differ by one noise only
-  (:data:`SCALINGS`): an error linear in the noise grows as the noise does (10x from δu 1e-3 to
-  1e-2, 100x from the small to the large state noise).
+  (``rms_base_attitude_steady``), geometric mean and 95 % interval per scenario, and the noise's
+  part of it, sqrt(mean of its square − the noiseless run's square) (scenario 0's: the sampled
+  law's own floor, which the noise adds to in the mean square), with the Student-t interval of
+  that mean. Between Table 1's scenarios that differ by one noise only (:data:`SCALINGS`) the
+  ratio of the noise's parts (its interval from the two intervals' ends, conservative) says
+  how the error grows with the noise: as the noise (linear: 10x from δu 1e-3 to 1e-2, 100x
+  from the small to the large state noise) or as its square (100x, 10⁴x).
 
     python studies/free_flying/held_vs_free.py HELD_DIR LAWS_DIR [--figure F.png]
 
@@ -34,14 +37,12 @@ from ffsat_drake.campaigns.store import CAMPAIGN_FILE, read_campaign
 from ffsat_drake.util import save_figure
 
 LAW = "io_decoupling"
-#: (A, B, what differs, the noise's own ratio): pairs of Table 1's scenarios that differ by one
-#: noise only, with the factor by which it grows from B to A.
+#: (A, B, what differs, the noise's ratio A / B): Table 1's scenarios that differ by one noise.
 SCALINGS = (
     (8, 7, "δu 1e-3 → 1e-2, no state noise", 10.0),
-    (4, 1, "state noise δ0, δ1 ×100, no torque noise", 100.0),
-    (3, 1, "δu 0 → 1e-2 on the small state noise", None),
-    (6, 4, "δu 0 → 1e-2 on the large state noise", None),
+    (4, 1, "δ0, δ1 (1e-4, 1e-5) → (1e-2, 1e-3), no torque noise", 100.0),
 )
+NOISELESS = 0
 
 
 def ok_values(folder: Path, metric: str, *, law: str | None = None) -> dict[int, list[float]]:
@@ -82,6 +83,7 @@ def comparison(held: Path, laws: Path) -> list[dict]:
         for m in _WHEELS:
             row[m] = max(mine[m].get(s, [np.nan]))
         row[_BASE] = geometric_interval(mine[_BASE].get(s, []))
+        row["noise_part"] = noise_part(mine[_BASE].get(s, []), _floor(mine[_BASE]))
         out.append(row)
     return out
 
@@ -91,15 +93,30 @@ _WHEELS = ("max_wheel_speed", "max_wheel_torque", "wheel_limit_time")
 _BASE = "rms_base_attitude_steady"
 
 
+def noise_part(values: list[float], floor: float) -> tuple[float, float, float]:
+    """(sqrt(mean(v² − floor²)), and the square roots of that mean's 95 % interval, floored at
+    0): the part of an RMS ``values`` over a deterministic ``floor`` that adds in mean square."""
+    d = describe([v * v - floor * floor for v in values])
+    return tuple(float(np.sqrt(max(d[k], 0.0))) for k in ("mean", "ci_low", "ci_high"))
+
+
+def _floor(base: dict[int, list[float]]) -> float:
+    noiseless = base.get(NOISELESS, [])
+    return float(np.sqrt(np.mean(np.square(noiseless)))) if noiseless else 0.0
+
+
 def scalings(held: Path) -> list[dict]:
     """Per pair of :data:`SCALINGS` whose scenarios both ran (two runs each at least): the ratio
-    of the base's steady RMS attitude errors, gmean A / gmean B with Welch's interval."""
+    of the noise's parts of the base's steady RMS attitude error, A / B, and its interval from
+    the ends of the two (low A / high B to high A / low B; inf if B's reaches 0)."""
     base = ok_values(held, _BASE)
+    floor = _floor(base)
     out = []
     for a, b, what, factor in SCALINGS:
         if min(len(base.get(a, [])), len(base.get(b, []))) >= 2:
-            r = ratio_of_geometric_means(base[a], base[b])
-            out.append({"a": a, "b": b, "what": what, "factor": factor, **r})
+            (ma, la, ha), (mb, lb, hb) = noise_part(base[a], floor), noise_part(base[b], floor)
+            ratio = {"ratio": ma / mb, "ci_low": la / hb, "ci_high": ha / lb if lb else np.inf}
+            out.append({"a": a, "b": b, "what": what, "factor": factor, **ratio})
     return out
 
 
@@ -109,15 +126,18 @@ def _ci(r: dict | None) -> str:
 
 def _g(values: tuple[float, float, float]) -> str:
     mean, low, high = values
-    return f"{mean:.3g} ({low:.3g}-{high:.3g})" if low != high else f"{mean:.3g}"
+    return (
+        f"{mean:.3g} ({low:.3g}-{high:.3g})" if np.isfinite(low) and low != high else f"{mean:.3g}"
+    )
 
 
 def markdown(rows: list[dict], scaled: list[dict]) -> str:
     lines = [
         "| scenario | ok/runs | max base attitude held: mean (max) [deg] | free [deg] "
         "| rms_e_steady held / free | max_e_steady held / free | max wheel speed [rad/s] "
-        "| max wheel torque [N m] | time at a limit [s] | base steady RMS attitude [deg] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| max wheel torque [N m] | time at a limit [s] | base steady RMS attitude [deg] "
+        "| of it the noise's [deg] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         held, free = r["held_attitude"], r["free_attitude"]
@@ -126,14 +146,14 @@ def markdown(rows: list[dict], scaled: list[dict]) -> str:
             f"{r['held_attitude_max']:.3g}) | {free['mean']:.4g} | "
             f"{_ci(r['rms_e_steady'])} | {_ci(r['max_e_steady'])} | "
             f"{r['max_wheel_speed']:.3g} | {r['max_wheel_torque']:.3g} | "
-            f"{r['wheel_limit_time']:.3g} | {_g(r[_BASE])} |"
+            f"{r['wheel_limit_time']:.3g} | {_g(r[_BASE])} | {_g(r['noise_part'])} |"
         )
     if scaled:
-        lines += ["", "| A ÷ B | what differs | the noise's ratio | base steady RMS attitude"
-                  " A / B |", "|---|---|---|---|"]  # fmt: skip
+        lines += ["", "| A ÷ B | what differs | the noise A / B | its square | the base's"
+                  " error's noise part A / B |", "|---|---|---|---|---|"]  # fmt: skip
         for s in scaled:
-            factor = "-" if s["factor"] is None else f"{s['factor']:g}"
-            lines.append(f"| {s['a']} ÷ {s['b']} | {s['what']} | {factor} | {_ci(s)} |")
+            lines.append(f"| {s['a']} ÷ {s['b']} | {s['what']} | {s['factor']:g} | "
+                         f"{s['factor'] ** 2:g} | {_ci(s)} |")  # fmt: skip
     return "\n".join(lines)
 
 
