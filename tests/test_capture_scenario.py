@@ -396,3 +396,33 @@ def test_a_target_model_without_its_body_or_frame_is_refused_in_one_line(
     )  # fmt: skip
     assert done.returncode == 2 and done.stdout == "", done.stderr
     assert done.stderr.count("\n") == 1 and expected in done.stderr, done.stderr
+
+
+def test_only_a_campaign_with_a_target_has_the_capture_columns():
+    """campaign.csv: the paper's runs keep :data:`RUN_COLUMNS` (the shipped studies resume);
+    runs with a target have the capture metrics after the others, in the rows and statistics."""
+    from ffsat_drake.analysis.metrics import metrics_of
+    from ffsat_drake.campaigns.plan import Run
+    from ffsat_drake.campaigns.report import campaign_statistics
+    from ffsat_drake.campaigns.store import RUN_COLUMNS, campaign_columns, row_of
+
+    scenario = _near_end_effector([0.0, 0.0, 0.0], duration=0.5)
+    runs = [
+        Run(key=f"k{i}", scenario=dataclasses.replace(scenario, seed=s), seed_index=i,
+            scale=1.0, kp="100", kd="20")
+        for i, s in enumerate((5, 6))
+    ]  # fmt: skip
+    paper = [dataclasses.replace(run, scenario=Scenario()) for run in runs]
+    assert campaign_columns(paper) == RUN_COLUMNS
+    columns = campaign_columns(runs)
+    assert [c for c in columns if c not in CAPTURE_METRICS] == RUN_COLUMNS
+    at = columns.index(list(METRICS)[-1]) + 1
+    assert columns[at : at + len(CAPTURE_METRICS)] == list(CAPTURE_METRICS)
+    metrics = metrics_of(wheels=False, target=True)
+    reports = [{"status": "ok", "metrics": {m: 1.0 + run.seed_index for m in metrics},
+                "error": "", "wall_time": 1.0, "cpu_time": 1.0, "worker": "fake:1"}
+               for run in runs]  # fmt: skip
+    rows = [row_of(run, report) for run, report in zip(runs, reports, strict=True)]
+    assert all(list(row) == columns for row in rows)
+    stats = [s for s in campaign_statistics(runs, rows) if s["metric"] in CAPTURE_METRICS]
+    assert len(stats) == len(CAPTURE_METRICS) and all(s["mean"] == 1.5 for s in stats)
