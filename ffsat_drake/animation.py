@@ -49,8 +49,10 @@ from ffsat_drake.util import write_atomically
 DEFAULT_FRAME_RATE = 30.0
 #: Meshcat paths of what this module adds besides the visualiser's ``/drake/visualizer``.
 DESIRED_PATH = "/ffsat/desired_path"
-#: The payload's colour: green if the controller's model has it (``known``), orange if not.
-PAYLOAD_COLOR = {True: Rgba(0.2, 0.7, 0.3, 1.0), False: Rgba(0.95, 0.55, 0.1, 1.0)}
+#: The payload's colour: green if the controller's model has it (``known``), orange if not, blue
+#: if it is identified during the run.
+PAYLOAD_COLOR = {True: Rgba(0.2, 0.7, 0.3, 1.0), False: Rgba(0.95, 0.55, 0.1, 1.0),
+                 "identified": Rgba(0.2, 0.45, 0.85, 1.0)}  # fmt: skip
 #: The smallest payload sphere drawn [m] (a point mass has no size of its own).
 PAYLOAD_MIN_RADIUS = 0.03
 #: Meshcat's default camera (``meshcat/src/index.js``): a perspective camera with a vertical

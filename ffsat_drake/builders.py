@@ -20,6 +20,7 @@ from ffsat_drake.baselines import (
     resolve_joint_path,
 )
 from ffsat_drake.config import (
+    IDENTIFIED,
     BaseNoise,
     Encoder,
     GaussianNoise,
@@ -30,11 +31,13 @@ from ffsat_drake.config import (
     Kalman,
     LowPass,
     ModelErrors,
+    Momentum,
     NoCompensation,
     Scenario,
 )
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
 from ffsat_drake.gjm import GeneralizedJacobian
+from ffsat_drake.identification import JointExcitation
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise
 from ffsat_drake.plant import (
@@ -47,6 +50,7 @@ from ffsat_drake.sensors import BaseSensor, JointEncoders
 from ffsat_drake.trajectory import (
     CircleTrajectorySource,
     DesiredTrajectorySource,
+    ExcitedTrajectorySource,
     OrientationTrajectorySource,
 )
 
@@ -83,6 +87,8 @@ def make_controller(scenario: Scenario) -> System:
     plant = make_satellite_plant(**robot_args(scenario))
     model = {"plant": plant, "tasks": scenario.tasks()}
     model["plant_context"] = model_context(scenario, plant)
+    if scenario.payload.known == IDENTIFIED:  # its model takes the estimate on a port
+        model["payload_frame"] = payload_frame(scenario)
     return CONTROLLERS[type(c)](c, scenario, **model)
 
 
@@ -224,13 +230,16 @@ def apply_payload(scenario: Scenario, plant: MultibodyPlant, context: Context) -
         )
 
 
-def model_context(scenario: Scenario, plant: MultibodyPlant) -> Context | None:
+def model_context(
+    scenario: Scenario, plant: MultibodyPlant, *, with_payload: bool = True
+) -> Context | None:
     """The controller's model of the robot as a context of ``plant`` (its own copy of the
     model): the model's mass properties with ``model_error`` applied, plus the payload if it is
-    ``known``. None when that is the model itself (the paper's case: the controllers then use
-    ``plant``'s defaults, as before these options existed)."""
+    ``known`` (true; "identified" has none until its window ends) and ``with_payload``. None
+    when that is the model itself (the paper's case: the controllers then use ``plant``'s
+    defaults, as before these options existed)."""
     payload, errors = scenario.payload, scenario.model_error
-    known = payload.known and payload.mass > 0
+    known = payload.known is True and payload.mass > 0 and with_payload
     if not known and errors == ModelErrors():
         return None
     context = plant.CreateDefaultContext()
@@ -271,14 +280,18 @@ def make_compensation(scenario: Scenario) -> System | None:
             period=noise.period,
             torque="held" if holds_torque(scenario.controller) else "linear",
             plant_context=model_context(scenario, plant),
+            payload_frame=payload_frame(scenario) if scenario.payload.known == IDENTIFIED else None,
         )
     raise ValueError(f"compensation = {compensation!r}; not a compensation type")
 
 
-def circle_source(trajectory) -> CircleTrajectorySource:
-    """One end effector's desired circle (a ``config.CircleTrajectory``) as a system."""
+def circle_source(trajectory, delay: float = 0.0) -> CircleTrajectorySource:
+    """One end effector's desired circle (a ``config.CircleTrajectory``) as a system, ``delay``
+    [s] late (``Scenario.trajectory_start``)."""
     t = trajectory
-    return CircleTrajectorySource(radius=t.radius, omega=t.omega, center=t.center, normal=t.normal)
+    return CircleTrajectorySource(
+        radius=t.radius, omega=t.omega, center=t.center, normal=t.normal, delay=delay
+    )
 
 
 def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
@@ -295,10 +308,14 @@ def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
             context = plant.CreateDefaultContext()
         return plant.GetFrameByName(frame).CalcPoseInWorld(context).rotation().matrix()
 
-    circles = [circle_source(e.trajectory) for e in end_effectors]
+    delay = scenario.trajectory_start
+    circles = [circle_source(e.trajectory, delay) for e in end_effectors]
     orientations = [
         OrientationTrajectorySource(
-            R_WE0=initial_orientation(e.frame), rate=e.orientation.rate, axis=e.orientation.axis
+            R_WE0=initial_orientation(e.frame),
+            rate=e.orientation.rate,
+            axis=e.orientation.axis,
+            delay=delay,
         )
         if e.task == "pose"
         else None
@@ -308,6 +325,35 @@ def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
         R_WB0 = initial_orientation(scenario.robot.base_body)
         circles.append(None)
         orientations.append(OrientationTrajectorySource(R_WE0=R_WB0, rate=0.0, axis=[0, 0, 1]))
-    return DesiredTrajectorySource(
+    source = DesiredTrajectorySource(
         tasks=scenario.tasks(), circles=circles, orientations=orientations
     )
+    excited = isinstance(scenario.identification, Momentum) and scenario.identification.excitation
+    if not (excited or scenario.trajectory_start):
+        return source  # the paper's: Drake's primitives only
+    excitation, gain = (
+        (joint_excitation(scenario), excitation_gain(scenario)) if excited else (None, None)
+    )
+    return ExcitedTrajectorySource(
+        source=source, start=scenario.trajectory_start, excitation=excitation, gain=gain
+    )
+
+
+def joint_excitation(scenario: Scenario) -> JointExcitation:
+    """The identification's joint motion (``Scenario.identification``, a ``Momentum``), every
+    joint of the robot excited over the window."""
+    identification = scenario.identification
+    return JointExcitation(
+        num_joints=make_robot_plant(scenario).num_actuators(),
+        start=identification.start,
+        duration=identification.duration,
+        amplitude=identification.excitation,
+    )
+
+
+def excitation_gain(scenario: Scenario):
+    """J* (m x n) at the initial pose in the controller's model (``model_context``): how the
+    identification's joint motion enters the task's reference (``ExcitedTrajectorySource``)."""
+    plant = make_robot_plant(scenario)
+    context = model_context(scenario, plant) or plant.CreateDefaultContext()
+    return GeneralizedJacobian(plant, scenario.tasks()).calc(context)[0]

@@ -40,6 +40,7 @@ from ffsat_drake.control import (
     singularity_error,
 )
 from ffsat_drake.decoupling_law import general_law, square_law_3
+from ffsat_drake.payload_model import PayloadModelInput
 from ffsat_drake.plant import (
     base_velocity_indices,
     check_plant,
@@ -114,6 +115,7 @@ class InputOutputDecouplingController(LeafSystem):
         null_space: str,
         null_space_gain: float,
         plant_context: Context | None = None,
+        payload_frame: str | None = None,
     ):
         """The settings have no defaults here: ``config.IoDecoupling`` holds them (once), and
         ``builders.io_decoupling_arguments`` gives them from it.
@@ -136,6 +138,8 @@ class InputOutputDecouplingController(LeafSystem):
         plant_context: the model's mass properties, a context of ``plant`` (e.g. with a
             payload or model errors, ``plant.attach_payload``; as Drake's
             InverseDynamicsController takes one); None: ``plant``'s own.
+        payload_frame: if given, a ``payload_model`` input port (π, 10) whose payload, held at
+            this frame, the model carries from the tick it changes (``payload_model``).
         """
         super().__init__()
         tasks = _check_arguments(
@@ -170,6 +174,9 @@ class InputOutputDecouplingController(LeafSystem):
         self._ticks, self._seconds = 0, 0.0
         self._set_model_terms()
         self._declare_ports()
+        self._payload_model = payload_frame and PayloadModelInput(
+            self, plant=plant, frame=payload_frame, model_context=plant_context
+        )
 
     def _set_model_terms(self) -> None:
         """What the law reads of the model and never changes: B, the task frames, the index
@@ -209,9 +216,7 @@ class InputOutputDecouplingController(LeafSystem):
                 calc=self._calc_result if continuous else lambda context, value: None,
             ),
             prerequisites_of_calc=(
-                {self._estimated_state_input.ticket(), self._desired_trajectory_input.ticket()}
-                if continuous
-                else {self.nothing_ticket()}
+                {self.all_input_ports_ticket()} if continuous else {self.nothing_ticket()}
             ),
         )
 
@@ -352,6 +357,8 @@ class InputOutputDecouplingController(LeafSystem):
         ki_z = None if self._ki is None else self._ki * context.get_discrete_state(self._z).value()
         plant, plant_context = self._plant, workspace.plant_context
         plant.SetPositionsAndVelocities(plant_context, x)
+        if self._payload_model:
+            self._payload_model.apply(context, plant_context)
         if self._paper_shape:
             frame_E, frame_W, p_EoE, kV = self._frames[0], self._frame_W, self._p_EoE, _KV
             checked = square_law_3(

@@ -10,7 +10,8 @@ Each part has the signature ``part(scenario, *, builder, wiring)``. The chains t
 extend, with the systems' names::
 
     plant.state ─► measurement_noise ─► [base_sensor] ─► [measurement_delay] ─► [compensation]
-      ▲            (the joint sensor)                                                  │
+      ▲            (the joint sensor)        │                                         │
+      │                                      └► [payload_estimator] ─► [payload_model] ┤
       │                                                  trajectory ─► controller ◄────┘
       │                                                                    │ u_cmd (also read
       └─ plant ◄─ [wheel_limits] ◄─ [torque_limit] ◄─ torque_noise ◄───────┘ by a Kalman filter)
@@ -59,6 +60,7 @@ from ffsat_drake.config import (
     Scenario,
 )
 from ffsat_drake.gjm import GeneralizedJacobian
+from ffsat_drake.identification_parts import add_identification
 from ffsat_drake.loop_analysis import (
     joint_rate_filter_is_stable,
     joint_servo_spectral_radius,
@@ -90,6 +92,7 @@ class ScenarioDiagram:
     trajectory: DesiredTrajectorySource | None = None
     measured_state: OutputPort | None = None
     actuation: OutputPort | None = None
+    payload_model: OutputPort | None = None  # an identified payload (identification_parts)
     logged: dict[str, OutputPort] = field(default_factory=dict)
     to_results: dict[str, ToResults] = field(default_factory=dict)
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
@@ -357,7 +360,8 @@ def add_compensation(
 ) -> None:
     """The filter or estimator between the sensors and the controller
     (``Scenario.compensation``), named "compensation"; the Kalman filter also reads the
-    commanded torque. Nothing for the paper's ``NoCompensation``."""
+    commanded torque (and an identified payload's model, ``wiring.payload_model``). Nothing
+    for the paper's ``NoCompensation``."""
     compensation = make_compensation(scenario)
     if compensation is None:
         return
@@ -367,6 +371,8 @@ def add_compensation(
         builder.Connect(
             wiring.controller.GetOutputPort("actuation"), compensation.GetInputPort("actuation")
         )
+    if compensation.HasInputPort("payload_model"):  # its model takes the identified payload
+        builder.Connect(wiring.payload_model, compensation.GetInputPort("payload_model"))
     wiring.measured_state = compensation.GetOutputPort("estimated_state")
 
 
@@ -397,6 +403,7 @@ PARTS: tuple[Part, ...] = (
     add_wheel_limits,
     add_trajectory,
     add_base_sensor,
+    add_identification,
     add_delay,
     add_compensation,
     close_loop,

@@ -376,14 +376,17 @@ def attach_payload(
     becomes the composite of itself and a body of ``mass`` [kg] with its centre of mass at
     p_FPcm = ``offset`` [m] and principal moments ``inertia`` [kg m²] about it along F's axes.
     A weld adds no degree of freedom, so the composite is the same dynamics as a welded body."""
-    F = plant.GetFrameByName(frame)
-    body = F.body()
-    X_BF = F.GetFixedPoseInBodyFrame()
     M_PFo_F = SpatialInertia.MakeFromCentralInertia(
         float(mass), np.asarray(offset, dtype=float), RotationalInertia(*map(float, inertia))
     )
-    # About Fo, in F  ->  about Bo, in B.
-    M_PBo_B = M_PFo_F.ReExpress(X_BF.rotation()).Shift(-X_BF.translation())
+    body = plant.GetFrameByName(frame).body()
     M_BBo_B = body.CalcSpatialInertiaInBodyFrame(context)
-    M_BBo_B += M_PBo_B
+    M_BBo_B += in_body_frame(plant, frame, M_PFo_F)
     body.SetSpatialInertiaInBodyFrame(context, M_BBo_B)
+
+
+def in_body_frame(plant: MultibodyPlant, frame: str, M_PFo_F: SpatialInertia) -> SpatialInertia:
+    """A body P's spatial inertia about the origin of ``frame`` F, expressed in F, as M_PBo_B:
+    about the origin of F's body B, expressed in B (to add to B's own)."""
+    X_BF = plant.GetFrameByName(frame).GetFixedPoseInBodyFrame()
+    return M_PFo_F.ReExpress(X_BF.rotation()).Shift(-X_BF.translation())

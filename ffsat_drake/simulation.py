@@ -21,6 +21,7 @@ from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant,
 from ffsat_drake.config import Scenario, scenario_to_dict
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
+from ffsat_drake.identification_parts import check_identification
 from ffsat_drake.noise import seed_context
 from ffsat_drake.parts import (
     PARTS,
@@ -108,6 +109,7 @@ def check_scenario(scenario: Scenario) -> None:
         )
     check_joint_rate_filter(scenario, plant, context)
     check_joint_servo(scenario, plant, context)
+    check_identification(scenario, plant, context)
 
 
 #: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.

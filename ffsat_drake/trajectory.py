@@ -9,11 +9,11 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import PrismaticJoint
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer, Sine
 
 from ffsat_drake.plant import base_body_of
-from ffsat_drake.tasks import Task, rotation_vector
+from ffsat_drake.tasks import DESIRED_SIZES, Task, desired_starts, rotation_vector
 
 
 def circle_basis(normal) -> tuple[np.ndarray, np.ndarray]:
@@ -49,16 +49,19 @@ class CircleTrajectorySource(Diagram):
     φ_i = atan2(u_i, w_i) (normal Z: (A, φ) = (r, π/2), (r, 0), (0, 0)).
     """
 
-    def __init__(self, *, radius: float, omega: float, center, normal):
+    def __init__(self, *, radius: float, omega: float, center, normal, delay: float = 0.0):
+        """``delay`` [s]: the circle runs as y_d(t − delay) (its phases shifted by −ω delay)."""
         super().__init__()
         self._omega = float(omega)
+        self._delay = float(delay)
         self._center = np.asarray(center, dtype=float).reshape(3)
         u, w = circle_basis(normal)
         self._amplitudes = float(radius) * np.hypot(u, w)
         self._phases = np.arctan2(u, w)
         builder = DiagramBuilder()
+        phases = self._phases - self._omega * self._delay
         sine = builder.AddNamedSystem(
-            "sine", Sine(self._amplitudes, np.full(3, self._omega), self._phases)
+            "sine", Sine(self._amplitudes, np.full(3, self._omega), phases)
         )
         stack = builder.AddNamedSystem("stack", Multiplexer([3, 3, 3]))
         center_9 = np.concatenate([self._center, np.zeros(6)])
@@ -80,13 +83,14 @@ class CircleTrajectorySource(Diagram):
         """y_d at ``num_points`` times evenly over one lap, both ends included (num_points, 3)
         [m]; over 1 s for ω = 0 (a fixed point)."""
         lap = self.period if np.isfinite(self.period) else 1.0
-        return self.evaluate(np.linspace(0.0, lap, num_points))[:, :3]
+        return self.evaluate(self._delay + np.linspace(0.0, lap, num_points))[:, :3]
 
     def evaluate(self, t: float | np.ndarray) -> np.ndarray:
         """(y_d, ẏ_d, ÿ_d) at time(s) ``t``: shape (9,), or (len(t), 9) for an array; the
         output port's expressions in numpy (equal to it up to the last bit of a sine)."""
         A, w = self._amplitudes, self._omega
-        angle = w * np.atleast_1d(np.asarray(t, dtype=float))[:, np.newaxis] + self._phases
+        times = np.atleast_1d(np.asarray(t, dtype=float))[:, np.newaxis] - self._delay
+        angle = w * times + self._phases
         sin, cos = np.sin(angle), np.cos(angle)
         out = np.hstack([self._center + A * sin, A * w * cos, -A * (w * w) * sin])
         return out[0] if np.ndim(t) == 0 else out
@@ -112,10 +116,12 @@ class OrientationTrajectorySource(Diagram):
     c + A sin(ρt + φ), built from Drake's Sine and a constant like the circle.
     """
 
-    def __init__(self, *, R_WE0, rate: float, axis):
+    def __init__(self, *, R_WE0, rate: float, axis, delay: float = 0.0):
+        """``delay`` [s]: the rotation runs as R_WEd(t − delay)."""
         super().__init__()
         self._R0 = np.asarray(R_WE0, dtype=float).reshape(3, 3)
         self._rate = float(rate)
+        self._delay = float(delay)
         k = np.asarray(axis, dtype=float).reshape(3)
         self._axis = k / np.linalg.norm(k)
         S = _skew(self._axis)
@@ -134,7 +140,12 @@ class OrientationTrajectorySource(Diagram):
             builder.ExportOutput(constant.get_output_port(), "desired_orientation")
         else:
             sine = builder.AddNamedSystem(
-                "sine", Sine(self._amplitudes, np.full(9, self._rate), self._phases)
+                "sine",
+                Sine(
+                    self._amplitudes,
+                    np.full(9, self._rate),
+                    self._phases - self._rate * self._delay,
+                ),
             )
             stack = builder.AddNamedSystem("stack", Multiplexer([9, 6]))
             zeros = builder.AddNamedSystem("zeros", ConstantVectorSource(np.zeros(6)))
@@ -152,7 +163,7 @@ class OrientationTrajectorySource(Diagram):
         S = _skew(self._axis)
         out = np.empty((len(times), 15))
         for i, time in enumerate(times):
-            angle = self._rate * time
+            angle = self._rate * (time - self._delay)
             R = (np.eye(3) + math.sin(angle) * S + (1 - math.cos(angle)) * S @ S) @ self._R0
             out[i] = np.concatenate([R.ravel(), self._offset[9:]])
         return out[0] if np.ndim(t) == 0 else out
@@ -195,6 +206,10 @@ class DesiredTrajectorySource(Diagram):
     def circles(self) -> tuple[CircleTrajectorySource | None, ...]:
         return self._circles
 
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        return self._tasks
+
     def evaluate(self, t: np.ndarray) -> np.ndarray:
         """The output at the times ``t``: (len(t), size)."""
         parts = []
@@ -219,6 +234,108 @@ class DesiredTrajectorySource(Diagram):
                 y_d.append(np.array([rotation_vector(R.reshape(3, 3)) for R in o[:, :9]]))
                 yd_dot.append(o[:, 9:12])
         return np.hstack(y_d), np.hstack(yd_dot)
+
+
+class ExcitedTrajectorySource(Diagram):
+    """A :class:`DesiredTrajectorySource` built to run ``start`` late (its circles' and
+    orientations' ``delay``), held at its value at ``start`` before it, plus a joint
+    ``excitation`` (an ``identification.JointExcitation``: Δq, Δq̇, Δq̈ at t) carried into the
+    position tasks' reference through ``gain`` (m x n: the Generalized Jacobian J* at the
+    initial pose, so that a tracked reference moves the joints by Δq to first order, ẏ = J* q̇):
+
+        y_d(t) = y_s(max(t, start)) + J* Δq(t),  ẏ_d = ẏ_s + J* Δq̇,  ÿ_d = ÿ_s + J* Δq̈,
+
+    with ẏ_s = ÿ_s = 0 (and an orientation's ω_d = α_d = 0) before ``start``. The excitation
+    starts and ends at rest, so the reference is the source's outside its window.
+
+    .. pydrake_system::
+
+        name: ExcitedTrajectorySource
+        output_ports:
+        - desired_trajectory
+
+    The source stays Drake's C++ primitives; a Python system after it holds and adds.
+    """
+
+    def __init__(self, *, source: DesiredTrajectorySource, start: float = 0.0,
+                 excitation=None, gain=None):  # fmt: skip
+        super().__init__()
+        tasks = source.tasks
+        if excitation is not None and any(task.kind != "position" for task in tasks):
+            raise ValueError("excitation: only position tasks can take it (they all must be)")
+        self._source, self._start = source, float(start)
+        self._excitation = excitation
+        self._gain = None if excitation is None else np.asarray(gain, dtype=float)
+        size = sum(DESIRED_SIZES[task.kind] for task in tasks)
+        rates = np.zeros(size, dtype=bool)  # the entries that are rates and accelerations
+        for task, first in zip(tasks, desired_starts(tasks), strict=True):
+            last = first + DESIRED_SIZES[task.kind]
+            if task.kind != "orientation":
+                rates[first + 3 : first + 9] = True
+            if task.kind != "position":
+                rates[last - 6 : last] = True
+        self._held = source.evaluate(np.array([self._start]))[0]
+        self._held[rates] = 0.0
+        window = (excitation.start, excitation.start + excitation.duration) if excitation else ()
+        self._window = window
+        builder = DiagramBuilder()
+        inner = builder.AddNamedSystem("source", source)
+        gate = builder.AddNamedSystem("hold_and_excite", _HoldAndExcite(self, size))
+        builder.Connect(inner.get_output_port(), gate.get_input_port())
+        builder.ExportOutput(gate.get_output_port(), "desired_trajectory")
+        builder.BuildInto(self)
+
+    @property
+    def circles(self) -> tuple[CircleTrajectorySource | None, ...]:
+        return self._source.circles
+
+    def _offset(self, t: float) -> np.ndarray | None:
+        """J* (Δq, Δq̇, Δq̈) laid out as the position tasks' (y, ẏ, ÿ) blocks; None outside
+        the excitation's window."""
+        if not self._window or not self._window[0] < t < self._window[1]:
+            return None
+        m = self._gain.shape[0]
+        dy = [self._gain @ d for d in self._excitation(t)]  # 3 x m
+        return np.stack(dy).reshape(3, m // 3, 3).transpose(1, 0, 2).ravel()
+
+    def at(self, t: float, source_value: np.ndarray) -> np.ndarray:
+        """The output at time t from the source's output there."""
+        out = self._held.copy() if t < self._start else source_value.copy()
+        offset = self._offset(t)
+        return out if offset is None else out + offset
+
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        """The output at the times ``t``: (len(t), size)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        source = self._source.evaluate(t)
+        return np.array([self.at(float(time), row) for time, row in zip(t, source, strict=True)])
+
+    def outputs(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(y_d, ẏ_d) at the times ``t``, as :meth:`DesiredTrajectorySource.outputs`."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        y_d, yd_dot = self._source.outputs(np.maximum(t, self._start))
+        yd_dot[t < self._start] = 0.0
+        for k, time in enumerate(t):
+            offset = self._offset(float(time))
+            if offset is not None:
+                y_d[k] += offset.reshape(-1, 3, 3)[:, 0].ravel()
+                yd_dot[k] += offset.reshape(-1, 3, 3)[:, 1].ravel()
+        return y_d, yd_dot
+
+
+class _HoldAndExcite(LeafSystem):
+    """:meth:`ExcitedTrajectorySource.at` on the delayed source's output."""
+
+    def __init__(self, owner: ExcitedTrajectorySource, size: int):
+        LeafSystem.__init__(self)
+        source = self.DeclareVectorInputPort("source", size)
+        self.DeclareVectorOutputPort(
+            "desired_trajectory",
+            size,
+            lambda context, output: output.SetFromVector(
+                owner.at(context.get_time(), source.Eval(context))
+            ),
+        )
 
 
 class UnreachableTrajectoryError(ValueError):
@@ -285,6 +402,7 @@ def check_reachable(
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
 __all__ = [
     "DesiredTrajectorySource",
+    "ExcitedTrajectorySource",
     "CircleTrajectorySource",
     "OrientationTrajectorySource",
     "UnreachableTrajectoryError",

@@ -196,7 +196,7 @@ def test_config(tmp_path, paper):
             {"payload": Payload(mass=1.0, inertia=[1.0, 0.1, 0.1])},
             r"payload.inertia = \[1.0, 0.1, 0.1\]: must be principal moments",
         ),
-        ({"payload": Payload(known=1)}, r"payload.known = 1: must be true or false"),
+        ({"payload": Payload(known=1)}, r"payload.known = 1: must be true, false or 'identified'"),
         (
             {"model_error": ModelErrors(link_mass=-1.0)},
             r"model_error.link_mass = -1.0: must be a finite number > -1",

@@ -21,6 +21,7 @@ from ffsat_drake.config.files import (
     scenario_from_dict,
     select,
 )
+from ffsat_drake.config.identification import IDENTIFIED, Momentum, NoIdentification
 from ffsat_drake.config.paths import (
     get_path,
     parse_value,
@@ -58,6 +59,9 @@ from ffsat_drake.config.types import (
 )
 
 __all__ = [
+    "IDENTIFIED",
+    "Momentum",
+    "NoIdentification",
     "AdditiveNoise",
     "BaseNoise",
     "COMPENSATIONS",

@@ -14,6 +14,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from ffsat_drake import control
 from ffsat_drake.config.fields import shown
+from ffsat_drake.config.identification import IDENTIFIED
 from ffsat_drake.config.types import Scenario
 from ffsat_drake.noise import MAX_SEED
 from ffsat_drake.tasks import num_outputs
@@ -122,6 +123,10 @@ def _check_field(f: dataclasses.Field, value, *, key: str, where: dict, m: int =
     elif f.type is bool:
         if not isinstance(value, bool):
             _fail("must be true or false", key=key, value=value, where=where)
+    elif typing.get_args(f.type) == (bool, str):  # true, false or one of its choices
+        if not (isinstance(value, bool) or value in meta["choices"]):
+            words = ", ".join(map(repr, meta["choices"]))
+            _fail(f"must be true, false or {words}", key=key, value=value, where=where)
     elif f.type is str:
         choices = meta.get("choices")
         if not isinstance(value, str) or (choices and value not in choices):
@@ -231,7 +236,34 @@ def validate(scenario: Scenario, *, file=None, entry=None) -> Scenario:
         scenario, lambda message, key, value: _fail(message, key=key, value=value, where=where)
     )
     _check_base_task(scenario, where)
+    _check_identification(scenario, where)
     return scenario
+
+
+def _check_identification(scenario: Scenario, where: dict) -> None:
+    """``payload.known: identified`` needs an identification window and a law that takes the
+    model (``takes_payload_model``); the window ends within the run; the excitation is mapped
+    into position tasks only. (Whether it makes every parameter observable needs the model:
+    ``simulation.check_scenario``.)"""
+    window, known = scenario.identification.window, scenario.payload.known
+    if known == IDENTIFIED and window is None:
+        _fail("needs identification: !Momentum {start, duration, excitation} (the window whose "
+              "estimate becomes the model)", key="payload.known", value=known,
+              where=where)  # fmt: skip
+    if known == IDENTIFIED and not scenario.controller.takes_payload_model:
+        law = type(scenario.controller).__name__
+        _fail(f"needs controller !IoDecoupling; !{law} cannot take a new model of the payload",
+              key="payload.known", value=known, where=where)  # fmt: skip
+    if window is None:
+        return
+    if window[1] > scenario.duration:
+        _fail(f"ends the window at {window[1]:g} s, after the {scenario.duration:g} s run",
+              key="identification.duration", value=scenario.identification.duration,
+              where=where)  # fmt: skip
+    kinds = sorted({task.kind for task in scenario.tasks()} - {"position"})
+    if kinds:
+        _fail(f"excites position tasks only; this scenario has {', '.join(kinds)} tasks",
+              key="identification", value="!Momentum", where=where)  # fmt: skip
 
 
 def _check_simulatable(scenario: Scenario, where: dict) -> None:

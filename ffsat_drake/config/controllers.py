@@ -29,6 +29,8 @@ class _Law(_Normalised):
     has_modes: ClassVar[bool] = False
     #: Why it cannot take a base task ("": it can).
     base_task_refusal: ClassVar[str] = ""
+    #: Its model of the payload can change during the run (``Payload.known: identified``).
+    takes_payload_model: ClassVar[bool] = False
 
     def with_paper_overrides(self, *, mode=None, kp=None, kd=None):
         """The law with the command line's mode and gains: only the paper's law takes them (the
@@ -85,6 +87,7 @@ class IoDecoupling(_Law):
 
     takes_paper_gains: ClassVar[bool] = True
     has_modes: ClassVar[bool] = True
+    takes_payload_model: ClassVar[bool] = True
 
     def with_paper_overrides(self, *, mode=None, kp=None, kd=None) -> "IoDecoupling":
         changes = {"mode": mode} if mode is not None else {}

@@ -95,7 +95,10 @@ def _is_part(schema) -> bool:
     return (
         schema is SimulatorConfig
         or dataclasses.is_dataclass(schema)
-        or bool(typing.get_args(schema) and typing.get_origin(schema) is typing.Union)
+        or bool(
+            typing.get_origin(schema) is typing.Union
+            and all(map(dataclasses.is_dataclass, typing.get_args(schema)))
+        )
     )
 
 
@@ -109,6 +112,8 @@ def _leaf_ok(schema, value) -> tuple[bool, str]:
         return isinstance(value, bool), "true or false"
     if schema is str:
         return isinstance(value, str), "a string"
+    if typing.get_args(schema) == (bool, str):  # Payload.known; its choices: config.checks
+        return isinstance(value, bool | str), "true, false or a string"
     if schema == list[float]:
         return isinstance(value, list) and all(map(fits_float, value)), "a list of numbers"
     if schema == dict[str, float]:

@@ -26,7 +26,9 @@ from ffsat_drake.config.types import Scenario
 from ffsat_drake.util import brief, clipped, is_integer, is_real
 
 #: The leaf types a value can be parsed to (a gain, ``np.ndarray``, is set as a scalar float).
-LEAF_TYPES = (int, float, bool, str, np.ndarray)
+#: ``Payload.known``: true, false or a string ("identified").
+BOOL_OR_STR = typing.Union[bool, str]  # noqa: UP007 (the declared type, as config.types has it)
+LEAF_TYPES = (int, float, bool, str, np.ndarray, BOOL_OR_STR)
 
 _TRUE, _FALSE = ("true", "yes", "on"), ("false", "no", "off")
 #: The longest field path (the longest real one has ~50 characters).
@@ -121,6 +123,10 @@ def parse_value(scenario: Scenario, path: str, value):
     string) is parsed, a YAML number or bool is checked. ConfigError (naming the path, the value
     and the type) if it does not fit. A gain (``np.ndarray``) is a float here."""
     kind = path_type(scenario, path)
+    if kind == BOOL_OR_STR:  # a word of true or false is the bool, any other text the string
+        if isinstance(value, str) and value.strip().lower() not in _TRUE + _FALSE:
+            return value.strip()
+        kind = bool
     target = float if kind is np.ndarray else kind
     if isinstance(value, str) and target is not str:
         text = value.strip()

@@ -21,6 +21,7 @@ from ffsat_drake.config.controllers import (
 )
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, plain_data
 from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels
+from ffsat_drake.config.identification import IDENTIFIED, Momentum, NoIdentification
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
 from ffsat_drake.plant import BASE_BODY, END_EFFECTOR_FRAME
@@ -137,7 +138,8 @@ class Payload(_Normalised):
         inertia: its principal moments of inertia about its centre of mass, along the frame's
             axes [kg m²] (each >= 0, none larger than the sum of the other two).
         offset: its centre of mass in the frame [m].
-        known: whether the controller's model includes it.
+        known: whether the controller's model includes it: true, false, or "identified" (none
+            until ``Scenario.identification``'s window ends, then its estimate).
         frame: the frame it is held at ("": the first end effector's).
     """
 
@@ -148,7 +150,9 @@ class Payload(_Normalised):
     offset: list[float] = field(
         default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "m"}
     )
-    known: bool = False
+    known: typing.Union[bool, str] = field(  # noqa: UP007 (yaml_load_typed)
+        default=False, metadata={"choices": (IDENTIFIED,)}
+    )
     frame: str = ""
 
 
@@ -212,6 +216,7 @@ class Kalman(_Compensation, _Normalised):
     accel_std: float = _number(DEFAULT_KALMAN_ACCEL_STD, bound="> 0", unit="rad/s²")
 
 
+Identification = typing.Union[NoIdentification, Momentum]  # noqa: UP007 (yaml_load_typed)
 Compensation = typing.Union[NoCompensation, LowPass, Kalman]  # noqa: UP007 (yaml_load_typed)
 
 #: The command line's names of the compensation alternatives (``--compensation NAME``).
@@ -378,6 +383,11 @@ class Scenario(_Normalised):
             (:class:`ModelErrors`; zeros: exact, the paper's).
         reaction_wheels: wheels in the base (:class:`ReactionWheels`; no axes: none).
         base_task: "none" (the paper's), "attitude" (hold the base's start orientation), "pose".
+        identification: ``!NoIdentification`` (default) or ``!Momentum``: the payload's
+            inertial parameters estimated over a window (``config.identification``).
+        trajectory_start: every task's reference is held at its t = 0 value until this time
+            [s], then runs as y_d(t − trajectory_start) (0: the paper's, at once), e.g. to
+            identify a payload while holding still.
         log_period: period of the logged samples [s] (10 ms); at most 1e6 samples in a run
             (``config.checks.MAX_LOG_SAMPLES``).
         steady_fraction: the steady window is t >= steady_fraction * duration.
@@ -405,6 +415,10 @@ class Scenario(_Normalised):
         default_factory=ReactionWheels, metadata={"neutral": "default"}
     )
     base_task: str = field(default="none", metadata={"choices": BASE_TASKS, "neutral": "none"})
+    identification: Identification = field(
+        default_factory=NoIdentification, metadata={"neutral": {}}
+    )
+    trajectory_start: float = _number(0.0, bound=">= 0", unit="s", metadata_extra={"neutral": 0.0})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)

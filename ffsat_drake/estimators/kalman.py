@@ -12,6 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, DiscreteValues, EventStatus, State
 
 from ffsat_drake.estimators.base import Estimator
+from ffsat_drake.payload_model import PayloadModelInput
 from ffsat_drake.plant import joint_state_indices, joint_velocity_indices, new_model_context
 from ffsat_drake.util import check_number
 
@@ -125,6 +126,7 @@ class JointKalmanFilter(Estimator):
         period: float,
         torque: str,
         plant_context: Context | None = None,
+        payload_frame: str | None = None,
     ):
         """Args:
         plant: a finalised continuous MultibodyPlant, the filter's own model (as the
@@ -142,6 +144,8 @@ class JointKalmanFilter(Estimator):
             9.7e-4 m from a 1.7 m offset, against 2.2e-5 and 1.4e-4 m with a sampled controller).
         plant_context: the model's mass properties, a context of ``plant`` (the controller's
             model; None: ``plant``'s own).
+        payload_frame: if given, a ``payload_model`` input port (π, 10): the model carries
+            its payload, held at this frame, from the tick it changes (``payload_model``).
 
         Raises:
             ValueError: an argument is out of range (the message names it and its value).
@@ -177,6 +181,9 @@ class JointKalmanFilter(Estimator):
         )
         self._declare_state(plant.num_multibody_states(), n, plant.num_actuators())
         self._actuation_input = self.DeclareVectorInputPort("actuation", plant.num_actuators())
+        self._payload_model = payload_frame and PayloadModelInput(
+            self, plant=plant, frame=payload_frame, model_context=plant_context
+        )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update
@@ -337,6 +344,8 @@ class JointKalmanFilter(Estimator):
         s = context.get_discrete_state(self._state_index).value()
         z = self._measured_input.Eval(context)
         u = self._actuation_input.Eval(context)
+        if self._payload_model:
+            self._payload_model.apply(context, self._plant_context)
         t = context.get_time()
         dt = t - s[self._t]
         if dt <= 0.0:  # the periodic event at t = 0, right after the initialization: z_0 is in
