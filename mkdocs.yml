@@ -93,6 +93,7 @@ nav:
       - Unknown payload: studies/disturbances/payload/README.md
       - Star tracker: studies/disturbances/base_attitude/README.md
       - Gyro: studies/disturbances/base_rate/README.md
+      - Identifying a payload: studies/identification/README.md
   - Reference:
       - Configuration: reference/configuration.md
       - Python API: reference/api.md

@@ -83,6 +83,8 @@ def _type_name(t) -> str:
     if t is np.ndarray:
         return "gain"
     args = typing.get_args(t)
+    if args == (bool, str):  # Payload.known
+        return "bool \\| str"
     if typing.get_origin(t) is typing.Union:
         return " \\| ".join(f"!{a.__name__}" for a in args)
     if args:
@@ -121,6 +123,8 @@ def allowed(f: dataclasses.Field) -> str:
         parts.append(checks.allowed_integer(meta))
     elif f.type is bool:
         parts.append("true or false")
+    elif typing.get_args(f.type) == (bool, str):
+        parts.append(f"true, false or {', '.join(map(repr, meta['choices']))}")
     elif f.type is str:
         choices = meta.get("choices")
         parts.append(f"one of {', '.join(map(repr, choices))}" if choices else "a string")
@@ -198,7 +202,10 @@ def _rows(cls, prefix: str, sections: list[tuple[str, str, list[Row]]]) -> list[
             item := typing.get_args(f.type)[0]
         ):
             _section(item, f"{path}.0", f"{path}.0.", sections)
-        elif typing.get_origin(f.type) is typing.Union:
+        elif (
+            typing.get_origin(f.type) is typing.Union
+            and f.default_factory is not dataclasses.MISSING
+        ):
             default = type(f.default_factory())
             for kind in typing.get_args(f.type):
                 tag = f"!{kind.__name__}" + (" (default)" if kind is default else "")

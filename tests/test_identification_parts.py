@@ -288,3 +288,46 @@ def test_the_issues_scenario_loads(tmp_path):
     s = load_scenarios(path)[90]
     assert s.identification == Momentum(start=0.0, duration=10.0, excitation=0.05)
     assert s.payload.known is False and s.trajectory_start == 0.0
+
+
+def test_study_errors_are_the_central_inertia_and_the_reach():
+    """The study's error measures (``studies/identification/parameters.py``) against their
+    definitions: a known perturbation of the true object gives back its mass, its centre of
+    mass's displacement over the reach, and its principal moments' largest relative change
+    (Drake's own central inertia of the perturbed object, independent of the script's shift)."""
+    from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+    from scripts import load_script
+
+    from ffsat_drake.identification import parameters_of
+
+    study = load_script("studies/identification/parameters.py")
+    moments, c = np.array([0.05, 0.06, 0.07]), np.array([0.05, 0.01, 0.0])
+    M = SpatialInertia.MakeFromCentralInertia(8.75, c, RotationalInertia(*moments))
+    truth = parameters_of(M)
+    moved = parameters_of(
+        SpatialInertia.MakeFromCentralInertia(
+            8.75 * 1.01, c + [0.003, 0, 0], RotationalInertia(*(moments * [1, 1.04, 0.98]))
+        )
+    )
+    e = study.errors(moved, truth, reach=3.0)
+    assert e["mass_error"] == pytest.approx(0.01, rel=1e-9)
+    assert e["com_error_of_reach"] == pytest.approx(0.001, rel=1e-9)
+    assert e["inertia_error"] == pytest.approx(0.04, rel=1e-9)
+    assert np.isnan(study.errors(np.full(10, np.nan), truth, reach=3.0)["mass_error"])
+
+
+@pytest.mark.slow  # a 2 s window, ~10 s
+def test_a_study_row_reproduces(paper):
+    """The first shipped row of scenario 4's noise (2 s window) is simulated again, and its
+    estimate is the stored one to the CSV's 17 digits (the run is deterministic: seeded)."""
+    import csv
+
+    from scripts import ROOT, load_script
+
+    study = load_script("studies/identification/parameters.py")
+    with (ROOT / "studies/identification/parameters.csv").open(encoding="utf-8") as f:
+        row = next(r for r in csv.DictReader(f) if r["scenario"] == "94" and r["window"] == "2.0")
+    scenario = load_scenarios(ROOT / "studies/identification/scenarios.yaml")[94]
+    again = study.run(scenario, 2.0, int(row["seed"]), reach=3.0)
+    for name in study.COLUMNS[7:]:
+        assert float(row[name]) == pytest.approx(again[name], rel=1e-12, abs=1e-15), name
