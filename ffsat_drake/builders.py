@@ -294,10 +294,12 @@ def circle_source(trajectory, delay: float = 0.0) -> CircleTrajectorySource:
     )
 
 
-def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource:
+def trajectory_source(scenario: Scenario) -> DesiredTrajectorySource | ExcitedTrajectorySource:
     """The scenario's desired trajectory, every end effector's and the base's, as one system;
     a pose task's orientation starts from the frame's orientation at the initial joint
-    positions, and the base's attitude (``Scenario.base_task``) is held at its start."""
+    positions, and the base's attitude (``Scenario.base_task``) is held at its start. Held
+    until ``trajectory_start`` and carrying the identification's excitation, if any
+    (``ExcitedTrajectorySource``)."""
     end_effectors = scenario.robot.end_effectors
     plant = context = None
 

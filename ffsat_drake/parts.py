@@ -68,7 +68,7 @@ from ffsat_drake.loop_analysis import (
 )
 from ffsat_drake.noise import make_torque_noise
 from ffsat_drake.plant import add_satellite, joint_state_indices, set_default_joint_positions
-from ffsat_drake.trajectory import DesiredTrajectorySource
+from ffsat_drake.trajectory import DesiredTrajectorySource, ExcitedTrajectorySource
 
 #: How a log becomes results arrays: its samples (K x size) -> {name: array}.
 ToResults = Callable[[np.ndarray], dict[str, np.ndarray]]
@@ -89,7 +89,7 @@ class ScenarioDiagram:
     plant: MultibodyPlant | None = None
     scene_graph: SceneGraph | None = None
     controller: System | None = None  # an InputOutputDecouplingController unless replaced
-    trajectory: DesiredTrajectorySource | None = None
+    trajectory: DesiredTrajectorySource | ExcitedTrajectorySource | None = None
     measured_state: OutputPort | None = None
     actuation: OutputPort | None = None
     payload_model: OutputPort | None = None  # an identified payload (identification_parts)

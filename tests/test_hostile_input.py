@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import tracemalloc
+import typing
 from pathlib import Path
 
 import pytest
@@ -600,7 +601,11 @@ def _with_field(kind, name: str, value) -> Scenario:
         return dataclasses.replace(s, joint_sensor=part)
     if kind is BaseNoise:
         return dataclasses.replace(s, base_sensor=part)
-    field = next(f.name for f in dataclasses.fields(Scenario) if f.type is kind)
+    field = next(
+        f.name
+        for f in dataclasses.fields(Scenario)
+        if f.type is kind or kind in typing.get_args(f.type)  # a part, or an alternative of one
+    )
     return dataclasses.replace(s, **{field: part})
 
 
