@@ -430,10 +430,7 @@ class MomentumPayloadEstimator(LeafSystem):
         # One solve of the normal equations per update, shared by the two outputs.
         self._solution = self.DeclareCacheEntry(
             "the least-squares estimate and its covariance",
-            ValueProducer(
-                allocate=lambda: AbstractValue.Make(None),
-                calc=lambda context, value: value.set_value(self._solve(context)),
-            ),
+            ValueProducer(allocate=lambda: AbstractValue.Make((None, None)), calc=self._resolve),
             {self.discrete_state_ticket(self._sums)},
         )
         tickets = {self._solution.ticket()}
@@ -466,6 +463,13 @@ class MomentumPayloadEstimator(LeafSystem):
         update = np.concatenate([(A + Y.T @ Y).ravel(), b + Y.T @ h, [c + h @ h, count + 1]])
         discrete_state.set_value(self._sums, update)
 
+    def _resolve(self, context: Context, value: AbstractValue) -> None:
+        """The cache's (the sums' bytes, solution): solved again only if the sums changed (the
+        periodic update rewrites the state at every tick, after the window too, unchanged)."""
+        key = context.get_discrete_state(self._sums).value().tobytes()
+        if value.get_value()[0] != key:
+            value.set_value((key, self._solve(context)))
+
     def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray] | None:
         """(π̂, covariance) of the least-squares problem, or None while it is not determined."""
         A, b, c, count = self._unpack(context)
@@ -483,13 +487,13 @@ class MomentumPayloadEstimator(LeafSystem):
         return pi, inverse * residual / (6 * count - n)
 
     def _calc_estimate(self, context: Context, output: BasicVector) -> None:
-        solved = self._solution.Eval(context)
+        solved = self._solution.Eval(context)[1]
         output.SetFromVector(
             np.full(NUM_PARAMETERS, np.nan) if solved is None else project_to_physical(solved[0])
         )
 
     def _calc_covariance(self, context: Context, output: BasicVector) -> None:
-        solved = self._solution.Eval(context)
+        solved = self._solution.Eval(context)[1]
         nan = np.full(NUM_PARAMETERS**2, np.nan)
         output.SetFromVector(nan if solved is None else solved[1].ravel())
 

@@ -331,3 +331,22 @@ def test_a_study_row_reproduces(paper):
     again = study.run(scenario, 2.0, int(row["seed"]), reach=3.0)
     for name in study.COLUMNS[7:]:
         assert float(row[name]) == pytest.approx(again[name], rel=1e-12, abs=1e-15), name
+
+
+def test_the_estimator_solves_no_more_after_the_window(paper):
+    """Its periodic update rewrites the sums at every tick, after the window too: the solution
+    is kept while they are unchanged (it was re-solved at every read, 0.8 ms each, doubling the
+    cost of a 110 s identified run), and the estimate read after the window is the same."""
+    scenario = _scenario(paper, known="identified", window=0.5, duration=1.0)
+    built = build_diagram(scenario)
+    simulator = make_simulator(built, scenario)
+    estimator = built.diagram.GetSubsystemByName("payload_estimator")
+    solves, solve = [], estimator._solve
+    estimator._solve = lambda context: solves.append(context.get_time()) or solve(context)
+    simulator.AdvanceTo(0.6)
+    port = estimator.get_payload_estimate_output_port()
+    context = estimator.GetMyContextFromRoot(simulator.get_context())
+    after_window, estimate = len(solves), port.Eval(context).copy()
+    simulator.AdvanceTo(1.0)  # 400 ticks and 40 logged samples later
+    assert len(solves) == after_window and max(solves) <= 0.5 + 1e-3 + 1e-9  # its last read
+    np.testing.assert_array_equal(port.Eval(context), estimate)
