@@ -94,6 +94,7 @@ nav:
       - Star tracker: studies/disturbances/base_attitude/README.md
       - Gyro: studies/disturbances/base_rate/README.md
       - Identifying a payload: studies/identification/README.md
+      - The identified model on the circle: studies/identification/tracking/README.md
   - Reference:
       - Configuration: reference/configuration.md
       - Python API: reference/api.md

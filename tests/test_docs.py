@@ -86,7 +86,8 @@ def _fields(cls, prefix=""):
             if dataclasses.is_dataclass(item):
                 yield from _fields(item, f"{path}.0.")
         for kind in kinds or ((f.type,) if dataclasses.is_dataclass(f.type) else ()):
-            yield from _fields(kind, path + ".")
+            if dataclasses.is_dataclass(kind):  # not Payload.known's bool | str
+                yield from _fields(kind, path + ".")
 
 
 @pytest.mark.slow

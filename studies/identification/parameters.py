@@ -2,10 +2,13 @@
 true object, per window length and noise class, over seeds. Each run simulates the window only
 (``simulate()`` of the scenario, its duration the window plus 20 ms; the model update is not
 needed for the estimate, so ``payload.known`` is false here), one after the other, and its row
-goes to ``parameters.csv`` as it ends (a re-run skips the rows it has: it resumes).
+goes to ``parameters.csv`` as it ends (a re-run skips the rows it has: it resumes); a run that
+stops at a dynamic singularity is reported and not written.
 
     python studies/identification/parameters.py --out studies/identification/parameters.csv
     python studies/identification/parameters.py --summary studies/identification/parameters.csv
+    python studies/identification/parameters.py --figure studies/identification/parameters.csv \
+        studies/identification/fig_parameter_errors.png
 
 Errors, per run: the mass's relative error; the centre of mass's error as a fraction of the
 arm's reach (``trajectory.arm_reach`` of the end effector, 3.0 m on the paper's robot); the
@@ -28,6 +31,7 @@ from scipy import stats
 from ffsat_drake.builders import make_robot_plant
 from ffsat_drake.campaigns.plan import seed_of
 from ffsat_drake.config import Momentum, load_scenarios
+from ffsat_drake.control import SingularityError
 from ffsat_drake.identification import PARAMETER_NAMES, payload_parameters
 from ffsat_drake.simulation import simulate
 from ffsat_drake.trajectory import arm_reach
@@ -42,6 +46,7 @@ PLAN = ((90, 2.0, 0.05), (90, 5.0, 0.05), (90, 10.0, 0.05), (94, 10.0, 0.05), (9
         (94, 5.0, 0.15), (97, 10.0, 0.05), (94, 5.0, 0.05), (94, 10.0, 0.15), (98, 10.0, 0.05),
         (97, 5.0, 0.05), (97, 2.0, 0.05))  # fmt: skip
 SEEDS = 20
+WINDOWS = (2.0, 5.0, 10.0)
 COLUMNS = ["scenario", "window", "excitation", "seed", "mass_error", "com_error_of_reach",
            "inertia_error",
            *[f"estimate_{n}" for n in PARAMETER_NAMES],
@@ -111,7 +116,11 @@ def measure(out: Path) -> None:
                 seed = seed_of(scenario, k)
                 if (sid, window, excitation, seed) in done:
                     continue
-                writer.writerow(run(scenario, window, seed, reach, excitation))
+                try:
+                    writer.writerow(run(scenario, window, seed, reach, excitation))
+                except SingularityError as e:  # not written: a re-run tries it again
+                    print(f"scenario {sid}, {window:g} s, {excitation:g} rad, seed {seed}: {e}")
+                    continue
                 f.flush()
                 print(f"scenario {sid}, {window:g} s, {excitation:g} rad, seed {seed}", flush=True)
 
@@ -158,15 +167,56 @@ def summary(path: Path) -> str:
     return "\n".join(lines)
 
 
+def figure(path: Path, out: Path) -> None:
+    """The three errors against the window, per noise class at the issue's 0.05 rad (the mean
+    with its 95 % interval; the noiseless run as it is), on log axes."""
+    from matplotlib.figure import Figure
+
+    from ffsat_drake.util import save_figure
+
+    with path.open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    fig = Figure(figsize=(11, 3.6))
+    axes = fig.subplots(1, 3)
+    keys = (("mass_error", "mass, relative"), ("com_error_of_reach", "centre of mass / reach"),
+            ("inertia_error", "principal inertia, relative"))  # fmt: skip
+    for ax, (key, title) in zip(axes, keys, strict=True):
+        for sid, name in SCENARIOS.items():
+            points = sorted(
+                {_group(r) for r in rows if _group(r)[0] == sid and _group(r)[2] == 0.05}
+            )
+            if not points:
+                continue
+            stats_ = [interval(np.array([float(r[key]) for r in rows if _group(r) == g]))
+                      for g in points]  # fmt: skip
+            windows = [g[1] for g in points]
+            means = [m for m, _ in stats_]
+            halves = [0.0 if math.isnan(h) else h for _, h in stats_]
+            ax.errorbar(windows, means, yerr=halves, marker="o", capsize=3, label=name)
+        ax.set_xscale("log")
+        ax.set_xticks(WINDOWS, [f"{w:g}" for w in WINDOWS], minor=False)
+        ax.set_xticks([], minor=True)
+        ax.set_yscale("log")
+        ax.set_xlabel("window [s]")
+        ax.set_title(title)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    save_figure(fig, out)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, help="measure into this CSV (resumes)")
     parser.add_argument("--summary", type=Path, help="print the tables of this CSV")
+    parser.add_argument("--figure", nargs=2, type=Path, metavar=("CSV", "PNG"),
+                        help="draw the errors against the window")  # fmt: skip
     args = parser.parse_args()
     if args.out:
         measure(args.out)
     if args.summary:
         print(summary(args.summary))
+    if args.figure:
+        figure(*args.figure)
 
 
 if __name__ == "__main__":
