@@ -6,12 +6,16 @@ without loading the law's numba kernels)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, LeafSystem
 
-from ffsat_drake.plant import ModelError
-from ffsat_drake.util import brief
+from ffsat_drake.plant import ModelError, check_plant
+from ffsat_drake.tasks import Task, num_outputs
+from ffsat_drake.util import brief, check_number
 
 #: The paper law's modes: its ideal continuous form, or sampled with a zero-order hold.
 MODES = ("continuous", "sampled")
@@ -104,3 +108,39 @@ def check_task_count(num_outputs: int, num_actuators: int) -> None:
             f"the task needs {num_outputs} outputs, the robot has {num_actuators} actuated "
             "joints; input-output decoupling needs at least as many joints as outputs"
         )
+
+
+def check_law_arguments(
+    plant: MultibodyPlant,
+    tasks: Sequence[Task],
+    *,
+    base_actuation: np.ndarray | None,
+    mode: str,
+    null_space: str,
+    control_period: float,
+    max_condition_number: float,
+    min_singular_value: float,
+    null_space_gain: float,
+) -> tuple[Task, ...]:
+    """ValueError naming the argument unless the decoupling controller's arguments (but the
+    gains, which :func:`gain_matrix` checks) are usable; the tasks as a tuple."""
+    check_plant(plant)
+    if plant.time_step() != 0.0:
+        raise ValueError(
+            f"plant has time_step = {plant.time_step()}; expected a continuous plant "
+            "(time_step = 0) as the controller's model"
+        )
+    tasks = tuple(tasks)
+    if not tasks or not all(isinstance(task, Task) for task in tasks):
+        raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
+    extra = check_base_actuation(plant, base_actuation, null_space=null_space)
+    check_task_count(num_outputs(tasks), plant.num_actuators() + extra)
+    if mode not in MODES:
+        raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
+    if null_space not in NULL_SPACE_MODES:
+        raise ValueError(f"null_space = {null_space!r}; expected one of {NULL_SPACE_MODES}")
+    check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
+    check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
+    check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
+    check_number("null_space_gain", null_space_gain, minimum=0.0, inclusive=True, unit=" 1/s")
+    return tasks

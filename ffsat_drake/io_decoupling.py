@@ -35,20 +35,18 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, Value
 from ffsat_drake.control import (
     MODES,
     NULL_SPACE_MODES,
-    check_base_actuation,
-    check_task_count,
+    check_law_arguments,
     gain_matrix,
     singularity_error,
 )
 from ffsat_drake.decoupling_law import general_law, square_law_3
+from ffsat_drake.payload_model import PayloadModelInput
 from ffsat_drake.plant import (
     base_velocity_indices,
-    check_plant,
     joint_position_indices,
     new_model_context,
 )
 from ffsat_drake.tasks import PAPER_TASKS, StackedTasks, Task, desired_size, num_outputs
-from ffsat_drake.util import check_number
 
 _KV = JacobianWrtVariable.kV
 
@@ -117,6 +115,7 @@ class InputOutputDecouplingController(LeafSystem):
         null_space_gain: float,
         plant_context: Context | None = None,
         base_actuation: npt.ArrayLike | None = None,
+        payload_frame: str | None = None,
     ):
         """The settings have no defaults here: ``config.IoDecoupling`` holds them (once), and
         ``builders.io_decoupling_arguments`` gives them from it.
@@ -143,10 +142,12 @@ class InputOutputDecouplingController(LeafSystem):
             (nv x k generalized forces: the base wrench rows a thruster allocation makes,
             ``thrust_allocation``); ``actuation`` is then [u; w] (n + k), and the law's rules
             (square, redundant, under-actuated) count n + k inputs. None: the plant's alone.
+        payload_frame: if given, a ``payload_model`` input port (π, 10) whose payload, held at
+            this frame, the model carries from the tick it changes (``payload_model``).
         """
         super().__init__()
         extra = None if base_actuation is None else np.asarray(base_actuation, dtype=float)
-        tasks = _check_arguments(
+        tasks = check_law_arguments(
             plant,
             tasks,
             base_actuation=extra,
@@ -181,6 +182,9 @@ class InputOutputDecouplingController(LeafSystem):
         self._ticks, self._seconds = 0, 0.0
         self._set_model_terms()
         self._declare_ports()
+        self._payload_model = payload_frame and PayloadModelInput(
+            self, plant=plant, frame=payload_frame, model_context=plant_context
+        )
 
     def _set_model_terms(self) -> None:
         """What the law reads of the model and never changes: B, the task frames, the index
@@ -219,9 +223,7 @@ class InputOutputDecouplingController(LeafSystem):
                 calc=self._calc_result if continuous else lambda context, value: None,
             ),
             prerequisites_of_calc=(
-                {self._estimated_state_input.ticket(), self._desired_trajectory_input.ticket()}
-                if continuous
-                else {self.nothing_ticket()}
+                {self.all_input_ports_ticket()} if continuous else {self.nothing_ticket()}
             ),
         )
 
@@ -362,6 +364,8 @@ class InputOutputDecouplingController(LeafSystem):
         ki_z = None if self._ki is None else self._ki * context.get_discrete_state(self._z).value()
         plant, plant_context = self._plant, workspace.plant_context
         plant.SetPositionsAndVelocities(plant_context, x)
+        if self._payload_model:
+            self._payload_model.apply(context, plant_context)
         if self._paper_shape:
             frame_E, frame_W, p_EoE, kV = self._frames[0], self._frame_W, self._p_EoE, _KV
             checked = square_law_3(
@@ -452,42 +456,6 @@ class InputOutputDecouplingController(LeafSystem):
         if integrate and self._ki is not None:
             z = context.get_discrete_state(self._z).value()
             discrete_state.set_value(self._z, z + self._control_period * workspace.error[: z.size])
-
-
-def _check_arguments(
-    plant: MultibodyPlant,
-    tasks: Sequence[Task],
-    *,
-    base_actuation: np.ndarray | None,
-    mode: str,
-    null_space: str,
-    control_period: float,
-    max_condition_number: float,
-    min_singular_value: float,
-    null_space_gain: float,
-) -> tuple[Task, ...]:
-    """ValueError naming the argument unless the controller's arguments (but the gains, which
-    ``control.gain_matrix`` checks) are usable; the tasks as a tuple."""
-    check_plant(plant)
-    if plant.time_step() != 0.0:
-        raise ValueError(
-            f"plant has time_step = {plant.time_step()}; expected a continuous plant "
-            "(time_step = 0) as the controller's model"
-        )
-    tasks = tuple(tasks)
-    if not tasks or not all(isinstance(task, Task) for task in tasks):
-        raise ValueError(f"tasks = {tasks!r}; expected one or more Task values")
-    extra = check_base_actuation(plant, base_actuation, null_space=null_space)
-    check_task_count(num_outputs(tasks), plant.num_actuators() + extra)
-    if mode not in MODES:
-        raise ValueError(f"mode = {mode!r}; expected one of {MODES}")
-    if null_space not in NULL_SPACE_MODES:
-        raise ValueError(f"null_space = {null_space!r}; expected one of {NULL_SPACE_MODES}")
-    check_number("control_period", control_period, minimum=0.0, inclusive=False, unit=" s")
-    check_number("max_condition_number", max_condition_number, minimum=1.0, inclusive=False)
-    check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
-    check_number("null_space_gain", null_space_gain, minimum=0.0, inclusive=True, unit=" 1/s")
-    return tasks
 
 
 class _Workspace:

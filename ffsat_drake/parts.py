@@ -10,7 +10,8 @@ Each part has the signature ``part(scenario, *, builder, wiring)``. The chains t
 extend, with the systems' names::
 
     plant.state ─► measurement_noise ─► [base_sensor] ─► [measurement_delay] ─► [compensation]
-      ▲            (the joint sensor)                                                  │
+      ▲            (the joint sensor)        │                                         │
+      │                                      └► [payload_estimator] ─► [payload_model] ┤
       │                                                  trajectory ─► controller ◄────┘
       │                                                                    │ u_cmd (also read
       └─ plant ◄─ [wheel_limits] ◄─ [torque_limit] ◄─ torque_noise ◄───────┘ by a Kalman filter)
@@ -72,6 +73,7 @@ from ffsat_drake.config import (
     thrust_rows,
 )
 from ffsat_drake.gjm import GeneralizedJacobian
+from ffsat_drake.identification_parts import add_identification
 from ffsat_drake.loop_analysis import (
     joint_rate_filter_is_stable,
     joint_servo_spectral_radius,
@@ -79,7 +81,7 @@ from ffsat_drake.loop_analysis import (
 )
 from ffsat_drake.noise import make_torque_noise
 from ffsat_drake.plant import add_satellite, joint_state_indices, set_default_joint_positions
-from ffsat_drake.trajectory import DesiredTrajectorySource
+from ffsat_drake.trajectory import DesiredTrajectorySource, ExcitedTrajectorySource
 
 #: How a log becomes results arrays: its samples (K x size) -> {name: array}.
 ToResults = Callable[[np.ndarray], dict[str, np.ndarray]]
@@ -100,9 +102,10 @@ class ScenarioDiagram:
     plant: MultibodyPlant | None = None
     scene_graph: SceneGraph | None = None
     controller: System | None = None  # an InputOutputDecouplingController unless replaced
-    trajectory: DesiredTrajectorySource | None = None
+    trajectory: DesiredTrajectorySource | ExcitedTrajectorySource | None = None
     measured_state: OutputPort | None = None
     actuation: OutputPort | None = None
+    payload_model: OutputPort | None = None  # an identified payload (identification_parts)
     logged: dict[str, OutputPort] = field(default_factory=dict)
     to_results: dict[str, ToResults] = field(default_factory=dict)
     loggers: dict[str, VectorLogSink] = field(default_factory=dict)
@@ -428,9 +431,8 @@ def add_delay(scenario: Scenario, *, builder: DiagramBuilder, wiring: ScenarioDi
 def add_compensation(
     scenario: Scenario, *, builder: DiagramBuilder, wiring: ScenarioDiagram
 ) -> None:
-    """The filter or estimator between the sensors and the controller
-    (``Scenario.compensation``), named "compensation"; the Kalman filter also reads the
-    commanded torque. Nothing for the paper's ``NoCompensation``."""
+    """The filter or estimator between the sensors and the controller ("compensation"); a
+    Kalman filter also reads u_cmd (and ``wiring.payload_model``). None for the paper's."""
     compensation = make_compensation(scenario)
     if compensation is None:
         return
@@ -440,6 +442,8 @@ def add_compensation(
         builder.Connect(
             wiring.controller.GetOutputPort("actuation"), compensation.GetInputPort("actuation")
         )
+    if compensation.HasInputPort("payload_model"):  # its model takes the identified payload
+        builder.Connect(wiring.payload_model, compensation.GetInputPort("payload_model"))
     wiring.measured_state = compensation.GetOutputPort("estimated_state")
 
 
@@ -471,6 +475,7 @@ PARTS: tuple[Part, ...] = (
     add_wheel_limits,
     add_trajectory,
     add_base_sensor,
+    add_identification,
     add_delay,
     add_compensation,
     close_loop,

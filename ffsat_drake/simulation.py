@@ -23,6 +23,7 @@ from ffsat_drake.capture_parts import check_target_reach, for_target
 from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, thrust_rows, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
+from ffsat_drake.identification_parts import check_identification
 from ffsat_drake.noise import seed_context
 from ffsat_drake.parts import (
     PARTS,
@@ -115,6 +116,7 @@ def check_scenario(scenario: Scenario) -> None:
     check_joint_rate_filter(scenario, plant, context)
     check_joint_servo(scenario, plant, context)
     check_target_reach(scenario, margin=REACH_MARGIN)
+    check_identification(scenario, plant, context)
 
 
 #: How often ``simulate``'s ``report`` hears of the simulated time: this fraction of the run.

@@ -156,6 +156,8 @@ def test_off_leaves_the_run_key(paper):
         data.pop(name)
     for name in ("base_sensor", "payload", "model_error", "reaction_wheels", "base_task"):
         data.pop(name)
+    for name in ("thrusters", "target", "capture", "identification", "trajectory_start"):
+        data.pop(name)
     data["controller"].pop("ki")
     data["robot"]["model_file"] = f"sha256:{model_digest(None)}"  # its bytes (test_model_files)
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))

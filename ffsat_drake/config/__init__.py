@@ -23,6 +23,7 @@ from ffsat_drake.config.files import (
     select,
 )
 from ffsat_drake.config.free_flying import thrust_rows
+from ffsat_drake.config.identification import IDENTIFIED, Momentum, NoIdentification
 from ffsat_drake.config.paths import (
     get_path,
     parse_value,
@@ -66,6 +67,9 @@ __all__ = [
     "Target",
     "TargetSensor",
     "Weld",
+    "IDENTIFIED",
+    "Momentum",
+    "NoIdentification",
     "AdditiveNoise",
     "BaseNoise",
     "COMPENSATIONS",

@@ -72,6 +72,7 @@ def _leaf_ok(f: schema.Field, value) -> tuple[bool, str]:
         str: "a string",
         list[float]: "a list of numbers",
         dict[str, float]: "a mapping of joint names to numbers",
+        typing.Union[bool, str]: "true, false or a string",  # noqa: UP007 (Payload.known)
     }
     return fits(kind, value), allowed or words.get(kind, f"of the type {kind}")
 

@@ -20,6 +20,7 @@ from ffsat_drake.config.controllers import (
 )
 from ffsat_drake.config.fields import MIN_PERIOD, _Normalised, _number, plain_data
 from ffsat_drake.config.free_flying import BASE_TASKS, ReactionWheels, ThrusterSet
+from ffsat_drake.config.identification import IDENTIFIED, Momentum, NoIdentification
 from ffsat_drake.config.schema import walk_types
 from ffsat_drake.estimators import DEFAULT_KALMAN_ACCEL_STD, DEFAULT_LOWPASS_CUTOFF
 from ffsat_drake.noise import DISTRIBUTIONS, MAX_SEED
@@ -137,7 +138,8 @@ class Payload(_Normalised):
         inertia: its principal moments of inertia about its centre of mass, along the frame's
             axes [kg m²] (each >= 0, none larger than the sum of the other two).
         offset: its centre of mass in the frame [m].
-        known: whether the controller's model includes it.
+        known: whether the controller's model includes it: true, false, or "identified" (none
+            until ``Scenario.identification``'s window ends, then its estimate).
         frame: the frame it is held at ("": the first end effector's).
     """
 
@@ -148,7 +150,9 @@ class Payload(_Normalised):
     offset: list[float] = field(
         default_factory=lambda: [0.0, 0.0, 0.0], metadata={"length": 3, "unit": "m"}
     )
-    known: bool = False
+    known: typing.Union[bool, str] = field(  # noqa: UP007 (yaml_load_typed)
+        default=False, metadata={"choices": (IDENTIFIED,)}
+    )
     frame: str = ""
 
 
@@ -219,6 +223,7 @@ class Kalman(_Compensation, _Normalised):
     )
 
 
+Identification = typing.Union[NoIdentification, Momentum]  # noqa: UP007 (yaml_load_typed)
 Compensation = typing.Union[NoCompensation, LowPass, Kalman]  # noqa: UP007 (yaml_load_typed)
 
 #: The command line's names of the compensation alternatives (``--compensation NAME``).
@@ -391,6 +396,11 @@ class Scenario(_Normalised):
             model_file "": none, the paper's).
         capture: how it is caught (:class:`~ffsat_drake.config.capture.Capture`: the grasp,
             the contact model, the discrete plant's step); read only with a target.
+        identification: ``!NoIdentification`` (default) or ``!Momentum``: the payload's
+            inertial parameters estimated over a window (``config.identification``).
+        trajectory_start: every task's reference is held at its t = 0 value until this time
+            [s], then runs as y_d(t − trajectory_start) (0: the paper's, at once), e.g. to
+            identify a payload while holding still.
         log_period: period of the logged samples [s] (10 ms); at most 1e6 samples in a run
             (``config.checks.MAX_LOG_SAMPLES``).
         steady_fraction: the steady window is t >= steady_fraction * duration.
@@ -421,6 +431,10 @@ class Scenario(_Normalised):
     thrusters: ThrusterSet = field(default_factory=ThrusterSet, metadata={"neutral": "default"})
     target: Target = field(default_factory=Target, metadata={"neutral": "default"})
     capture: Capture = field(default_factory=Capture, metadata={"neutral": "default"})
+    identification: Identification = field(
+        default_factory=NoIdentification, metadata={"neutral": {}}
+    )
+    trajectory_start: float = _number(0.0, bound=">= 0", unit="s", metadata_extra={"neutral": 0.0})
     log_period: float = _number(1e-2, bound="> 0", unit="s")
     steady_fraction: float = _number(0.6, bound="[0, 1)")
     simulator_config: SimulatorConfig = field(default_factory=default_simulator_config)
