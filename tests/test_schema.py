@@ -215,6 +215,42 @@ def test_a_campaign_file_reads_every_field_and_writes_back(tmp_path):
     assert type(one.kp[0]) is float and type(one.vary["torque_limit"][0]) is int
 
 
+def test_the_effective_campaign_file_names_its_scenarios_file_relative_to_its_folder(tmp_path):
+    """A campaign folder shipped or moved with its scenarios file reads them where they are
+    now: the effective campaign.yaml's ``config`` is relative to the folder it is written in."""
+    import shutil
+
+    from ffsat_drake.campaigns.plan import plan
+
+    study = tmp_path / "study"
+    (study / "out").mkdir(parents=True)
+    (study / "mine.yaml").write_text("scenario_42: {description: mine, duration: 0.5}\n")
+    campaign = _campaign(study, "config: mine.yaml\nscenarios: [42]\nseeds: 2\n")
+    from ffsat_drake.config.campaign import campaign_yaml
+
+    text = campaign_yaml(campaign, folder=study / "out")
+    assert "config: ../mine.yaml\n" in text and str(tmp_path) not in text
+    (study / "out" / "campaign.yaml").write_text(text)
+    keys = [r.key for r in plan(campaign)]
+    shutil.move(study, tmp_path / "moved")
+    again = _campaign_file(tmp_path / "moved" / "out" / "campaign.yaml")
+    assert again.config == str((tmp_path / "moved" / "mine.yaml").resolve())
+    assert [r.key for r in plan(again)] == keys and len(keys) == 2
+
+
+def test_a_campaign_keeps_its_vary_paths_in_the_files_order(tmp_path):
+    """The grid's columns and labels follow the file (pydrake's typed load sorts a map's keys:
+    a folder begun with one order must resume with it)."""
+    text = "scenarios: [4]\nvary: {torque_limit: [1, 2], measurement_delay: [0, 1]}\n"
+    assert list(_campaign(tmp_path, text).vary) == ["torque_limit", "measurement_delay"]
+
+
+def _campaign_file(path):
+    from ffsat_drake.config.campaign import load_campaign
+
+    return load_campaign(path)
+
+
 @pytest.mark.parametrize(
     "text, message",
     [

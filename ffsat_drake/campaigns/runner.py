@@ -95,7 +95,7 @@ class CampaignFiles:
 
     def _write_campaign_yaml(self, out: Path) -> None:
         if self._campaign is not None:
-            text = campaign_yaml(self._campaign)
+            text = campaign_yaml(self._campaign, folder=out)
             write_atomically(out / "campaign.yaml", lambda f: f.write(text), mode="w")
 
 

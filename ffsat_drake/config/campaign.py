@@ -8,6 +8,7 @@ What each field may hold is its metadata: ``allowed`` (the words of its messages
 """
 
 import dataclasses
+import os
 import typing
 from pathlib import Path
 
@@ -170,14 +171,20 @@ def load_campaign(path: Path) -> Campaign:
     campaign = yaml_load_typed(
         schema=Campaign, data=yaml_dump(checked), defaults=Campaign(), retain_map_defaults=False
     )
+    if campaign.vary is not None:  # in the file's order (the typed load sorts a map's keys)
+        campaign.vary = {key: campaign.vary[key] for key in checked["vary"]}
     if campaign.config is not None:
         campaign.config = str((path.parent / Path(campaign.config).expanduser()).resolve())
     return campaign
 
 
-def campaign_yaml(campaign: Campaign) -> str:
-    """The campaign as the YAML text :func:`load_campaign` reads."""
+def campaign_yaml(campaign: Campaign, *, folder: Path | None = None) -> str:
+    """The campaign as the YAML text :func:`load_campaign` reads, for a file in ``folder``: its
+    ``config`` relative to that folder (so a campaign folder moved or shipped with its scenarios
+    file still reads them; None: as it is)."""
     data = {k: v for k, v in dataclasses.asdict(campaign).items() if v is not None}
+    if folder is not None and "config" in data:
+        data["config"] = os.path.relpath(Path(data["config"]).resolve(), Path(folder).resolve())
     return "# the effective campaign: python -m ffsat_drake.sweep --campaign this_file\n" + (
         yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
     )

@@ -2,7 +2,7 @@
 scenarios: [94]
 seeds: 20
 scale_noise: [1.0]
-config: /work/wt/ident/studies/identification/scenarios.yaml
+config: ../scenarios.yaml
 vary:
   payload.mass: [0.875, 8.75]
   payload.known: [true, identified, false]
