@@ -438,6 +438,12 @@ def loop_and_floor(
             _scenario(duration, "sampled", robot=robot),
             _scenario(duration, "continuous", robot=robot),
         )
+        from ffsat_drake.config import ConfigError, validate
+
+        try:
+            validate(continuous_scenario)
+        except ConfigError:  # e.g. paper_flying: the wheels' unloading is sampled only
+            continuous = 0
     else:
         sampled, continuous = law_scenario(duration, robot=robot, law=law), 0
         assert not isinstance(sampled, str), sampled
