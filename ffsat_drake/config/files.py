@@ -30,7 +30,7 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
 
-from ffsat_drake.config import schema
+import ffsat_drake.config.schema as schema
 from ffsat_drake.config.checks import ConfigError, validate
 from ffsat_drake.config.raw import Hints, check_raw
 from ffsat_drake.config.reading import DEFAULTS_KEY, read_yaml

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ffsat_drake.config import schema
+import ffsat_drake.config.schema as schema
 from ffsat_drake.config.checks import ConfigError
 from ffsat_drake.util import brief, clipped, fits_float, is_integer
 
