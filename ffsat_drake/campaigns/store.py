@@ -124,6 +124,10 @@ def row_of(run: Run, report: dict) -> dict:
     return row
 
 
+#: Every metric a row may have (the paper's, the wheels', the capture's), for reading rows.
+_EVERY_METRIC = tuple(metrics_of(wheels=True, target=True))
+
+
 def _parse_row(raw: dict) -> dict | None:
     """A campaign.csv row as values; None if it is not a complete row."""
     if None in raw or any(v is None for v in raw.values()):
@@ -132,8 +136,8 @@ def _parse_row(raw: dict) -> dict | None:
     try:
         for key in ("scenario", "seed_index", "seed"):
             row[key] = int(row[key])
-        extra = [m for m in metrics_of(wheels=True, target=True) if m in row]
-        numbers = ("scale", "delta_q", "delta_v", "delta_u", "duration", *extra)
+        metrics = [m for m in _EVERY_METRIC if m in row]
+        numbers = ("scale", "delta_q", "delta_v", "delta_u", "duration", *metrics)
         for key in (*numbers, "wall_time", "cpu_time"):
             row[key] = float(row[key]) if row[key] != "" else math.nan
     except ValueError:
