@@ -46,6 +46,7 @@ from ffsat_drake.capture import (
 from ffsat_drake.config import Scenario
 from ffsat_drake.parts import (
     Part,
+    _as,
     add_compensation,
     add_loggers,
     add_robot,
@@ -269,10 +270,6 @@ def check_target_reach(scenario: Scenario, *, margin: float) -> None:
             f"the run (at t = {times[nearest]:.3g} s), beyond the reach of {frame!r}, "
             f"{reach:.3f} m minus the margin {margin:.3f} m"
         )
-
-
-def _as(name: str):
-    return lambda samples: {name: samples}
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
