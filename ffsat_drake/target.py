@@ -11,8 +11,9 @@ body, grapple_frame, position, rpy, velocity, angular_velocity}``: the first thr
 In free flight nothing acts on the object, so its centre of mass moves on a straight line and
 its rotation obeys Euler's equations, I ω̇_B + ω_B × I ω_B = 0 (body frame, about the centre of
 mass). :func:`predict_grapple` integrates them (scipy's DOP853, relative tolerance 1e-13) from
-one measured pose and twist; :class:`TargetPredictor` does it in a diagram, from the latest
-measurement latched every ``period``.
+one measured pose and twist; :class:`TargetPredictor` does it in a diagram, once per
+measurement latched every ``period`` (:class:`GrappleTrajectory`, read at each tick from the
+integration's dense output).
 """
 
 from __future__ import annotations
@@ -44,6 +45,9 @@ GRAPPLE_FRAME = "handle"
 STATE_SIZE = 13
 _RTOL = 1e-13
 _ATOL = 1e-15
+#: :class:`TargetPredictor` integrates each latch over its period times (1 + this): the next
+#: latch's time, t0 + period, may exceed it by a rounding.
+HORIZON_MARGIN = 1e-6
 
 
 def default_target_file() -> Path:
@@ -152,59 +156,95 @@ class GrappleMotion:
     A_WG: SpatialAcceleration
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors (numpy's ``cross`` costs ten times more on one pair)."""
+    return np.array([
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ])  # fmt: skip
+
+
+class GrappleTrajectory:
+    """The grapple frame's motion over [0, ``horizon``] seconds after one measurement of a
+    torque-free rigid body: one DOP853 integration (rtol 1e-13, atol 1e-15) with its dense
+    output, read at any time in that span (:meth:`motions`). :func:`predict_grapple` makes one
+    per call; :class:`TargetPredictor` one per latch, over its period, so that a control tick
+    reads a polynomial instead of integrating again.
+
+    The centre of mass keeps its velocity; ω_B follows Euler's equations and R_WT' = R_WT [ω_B]×,
+    integrated together. Then, with r = R_WT (p_TG - p_TTcm): ω_W = R_WT ω_B, α_W = R_WT ω̇_B,
+    v_WG = v_WTcm + ω_W × r and a_WG = α_W × r + ω_W × (ω_W × r).
+    """
+
+    def __init__(
+        self, model: RigidBodyModel, X_WT: RigidTransform, V_WT: SpatialVelocity, horizon: float
+    ):
+        if not (is_finite(horizon) and horizon >= 0):
+            raise ValueError(f"horizon = {horizon!r}; expected a finite time >= 0 [s]")
+        self._model, self.horizon = model, float(horizon)
+        self._I_inv = np.linalg.inv(model.I_Tcm_T)
+        R0 = X_WT.rotation().matrix()
+        self._p_WTcm0 = X_WT @ model.p_TTcm
+        self._v_WTcm = V_WT.translational() + _cross(
+            V_WT.rotational(), self._p_WTcm0 - X_WT.translation()
+        )
+        self._p_TcmG_T = model.X_TG.translation() - model.p_TTcm
+        self._y0 = np.concatenate([R0.ravel(), R0.T @ V_WT.rotational()])
+        self._solution = None
+        if self.horizon > 0:
+            solution = solve_ivp(self._rhs, (0.0, self.horizon), self._y0, method="DOP853",
+                                 dense_output=True, rtol=_RTOL, atol=_ATOL)  # fmt: skip
+            if not solution.success:
+                raise RuntimeError(f"predict_grapple: the integration failed: {solution.message}")
+            self._solution = solution.sol
+
+    def _w_dot(self, w_B: np.ndarray) -> np.ndarray:
+        return -self._I_inv @ _cross(w_B, self._model.I_Tcm_T @ w_B)
+
+    def _rhs(self, _t: float, y: np.ndarray) -> np.ndarray:
+        R, w_B = y[:9].reshape(3, 3), y[9:]
+        w_hat = np.array([[0, -w_B[2], w_B[1]], [w_B[2], 0, -w_B[0]], [-w_B[1], w_B[0], 0]])
+        return np.concatenate([(R @ w_hat).ravel(), self._w_dot(w_B)])
+
+    def motions(self, times: Sequence[float]) -> list[GrappleMotion]:
+        """The motion at ``times`` (seconds after the measurement, each in [0, horizon])."""
+        times = np.asarray(times, dtype=float)
+        if (
+            times.ndim != 1
+            or not np.all(np.isfinite(times))
+            or np.any(times < 0)
+            or np.any(times > self.horizon)
+        ):
+            raise ValueError(f"times = {times!r}; expected finite times in [0, {self.horizon}] s")
+        states = np.repeat(self._y0[:, None], len(times), axis=1)
+        if self._solution is not None:
+            states = self._solution(times)
+        motions = []
+        for t, y in zip(times, states.T, strict=True):
+            R, w_B = y[:9].reshape(3, 3), y[9:]
+            R_WT = RotationMatrix.ProjectToRotationMatrix(R)  # orthonormal to the 1e-13
+            w_W, alpha_W = R @ w_B, R @ self._w_dot(w_B)
+            r = R @ self._p_TcmG_T
+            p_WG = self._p_WTcm0 + self._v_WTcm * t + r
+            X_WG = RigidTransform(R_WT, p_WG) @ RigidTransform(self._model.X_TG.rotation())
+            V_WG = SpatialVelocity(w_W, self._v_WTcm + _cross(w_W, r))
+            A_WG = SpatialAcceleration(alpha_W, _cross(alpha_W, r) + _cross(w_W, _cross(w_W, r)))
+            motions.append(GrappleMotion(X_WG, V_WG, A_WG))
+        return motions
+
+
 def predict_grapple(
     model: RigidBodyModel, X_WT: RigidTransform, V_WT: SpatialVelocity, times: Sequence[float]
 ) -> list[GrappleMotion]:
     """The grapple frame's motion at ``times`` (seconds after the measurement, each >= 0) of a
     torque-free rigid body whose frame T had the pose ``X_WT`` and twist ``V_WT`` (of T's
-    origin, in world) at the measurement.
-
-    The centre of mass keeps its velocity; ω_B follows Euler's equations and R_WT' = R_WT [ω_B]×,
-    integrated together by DOP853 (rtol 1e-13, atol 1e-15; its dense output at ``times``).
-    Then, with r = R_WT (p_TG - p_TTcm): ω_W = R_WT ω_B, α_W = R_WT ω̇_B,
-    v_WG = v_WTcm + ω_W × r and a_WG = α_W × r + ω_W × (ω_W × r).
-    """
+    origin, in world) at the measurement: one :class:`GrappleTrajectory` integrated up to the
+    latest of ``times``, read at each."""
     times = np.asarray(times, dtype=float)
     if times.ndim != 1 or not np.all(np.isfinite(times)) or np.any(times < 0):
         raise ValueError(f"times = {times!r}; expected finite times >= 0 [s]")
-    I_B = model.I_Tcm_T
-    I_inv = np.linalg.inv(I_B)
-    R0 = X_WT.rotation().matrix()
-    p_WTcm0 = X_WT @ model.p_TTcm
-    v_WTcm = V_WT.translational() + np.cross(V_WT.rotational(), p_WTcm0 - X_WT.translation())
-    w_B0 = R0.T @ V_WT.rotational()
-
-    def w_dot(w_B: np.ndarray) -> np.ndarray:
-        return -I_inv @ np.cross(w_B, I_B @ w_B)
-
-    def rhs(_t: float, y: np.ndarray) -> np.ndarray:
-        R, w_B = y[:9].reshape(3, 3), y[9:]
-        w_hat = np.array([[0, -w_B[2], w_B[1]], [w_B[2], 0, -w_B[0]], [-w_B[1], w_B[0], 0]])
-        return np.concatenate([(R @ w_hat).ravel(), w_dot(w_B)])
-
-    y0 = np.concatenate([R0.ravel(), w_B0])
-    t_end = float(times.max(initial=0.0))
-    states = np.repeat(y0[:, None], len(times), axis=1)
-    if t_end > 0:
-        solution = solve_ivp(
-            rhs, (0.0, t_end), y0, method="DOP853", dense_output=True, rtol=_RTOL, atol=_ATOL
-        )
-        if not solution.success:
-            raise RuntimeError(f"predict_grapple: the integration failed: {solution.message}")
-        states = solution.sol(times)
-    motions = []
-    p_TcmG_T = model.X_TG.translation() - model.p_TTcm
-    for t, y in zip(times, states.T, strict=True):
-        R, w_B = y[:9].reshape(3, 3), y[9:]
-        R_WT = RotationMatrix.ProjectToRotationMatrix(R)  # orthonormal to the integration's 1e-13
-        w_W, alpha_W = R @ w_B, R @ w_dot(w_B)
-        r = R @ p_TcmG_T
-        p_WG = p_WTcm0 + v_WTcm * t + r
-        X_WG = RigidTransform(R_WT, p_WG) @ RigidTransform(model.X_TG.rotation())
-        V_WG = SpatialVelocity(w_W, v_WTcm + np.cross(w_W, r))
-        A_WG = SpatialAcceleration(alpha_W, np.cross(alpha_W, r) + np.cross(w_W, np.cross(w_W, r)))
-        motions.append(GrappleMotion(X_WG, V_WG, A_WG))
-    return motions
+    return GrappleTrajectory(model, X_WT, V_WT, float(times.max(initial=0.0))).motions(times)
 
 
 def pose_and_twist_from_state(x: Sequence[float]) -> tuple[RigidTransform, SpatialVelocity]:
@@ -235,9 +275,13 @@ class TargetPredictor(LeafSystem):
     output of the target's model instance, or a noisy one from :func:`make_target_sensor`). At
     t = 0 and every ``period`` after, the system latches it and its time t0 (discrete state);
     at time t the outputs (a RigidTransform X_WG, a SpatialVelocity V_WG and a
-    SpatialAcceleration A_WG, all in world, of G's origin) are :func:`predict_grapple` from the
+    SpatialAcceleration A_WG, all in world, of G's origin) are the torque-free motion from the
     latched measurement over t - t0: the reference a pose task tracks between measurements.
-    The three outputs share one integration (a cache entry) over at most ``period``.
+    One integration per latch (a cache entry that depends on the latched state only: a
+    :class:`GrappleTrajectory` over the ``period``, with :data:`HORIZON_MARGIN`) serves every
+    evaluation until the next latch, read from its dense output; the three outputs share one
+    reading per time (a second cache entry). A time past the horizon (a latch missed: only if
+    the system is driven by hand) integrates again from the latch (:func:`predict_grapple`).
     """
 
     def __init__(self, *, model: RigidBodyModel, period: float):
@@ -252,14 +296,23 @@ class TargetPredictor(LeafSystem):
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._latch)
         self.DeclareInitializationDiscreteUpdateEvent(self._latch)
-        # One integration per time and latch, shared by the three outputs.
+        self._horizon = period * (1 + HORIZON_MARGIN)
+        # One integration per latch; one reading of it per time, shared by the three outputs.
+        self._trajectory = self.DeclareCacheEntry(
+            "the grapple frame's motion over the period after the latch",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(None),
+                calc=lambda context, value: value.set_value(self._integrate(context)),
+            ),
+            {self.discrete_state_ticket(self._latched)},
+        )
         self._prediction = self.DeclareCacheEntry(
             "the grapple frame's predicted motion",
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(None),
                 calc=lambda context, value: value.set_value(self._predict(context)),
             ),
-            {self.time_ticket(), self.discrete_state_ticket(self._latched)},
+            {self.time_ticket(), self._trajectory.ticket()},
         )
         for name, value, field in (
             ("grapple_pose", RigidTransform(), "X_WG"),
@@ -279,13 +332,21 @@ class TargetPredictor(LeafSystem):
         x = self._measured_state.Eval(context)
         discrete_state.set_value(self._latched, np.concatenate([[context.get_time()], x]))
 
-    def _predict(self, context: Context) -> GrappleMotion:
-        latched = context.get_discrete_state(self._latched).value()
-        X_WT, V_WT = pose_and_twist_from_state(latched[1:])
-        (motion,) = predict_grapple(
-            self._model, X_WT, V_WT, [max(context.get_time() - latched[0], 0.0)]
+    def _integrate(self, context: Context) -> GrappleTrajectory:
+        X_WT, V_WT = pose_and_twist_from_state(
+            context.get_discrete_state(self._latched).value()[1:]
         )
-        return motion
+        return GrappleTrajectory(self._model, X_WT, V_WT, self._horizon)
+
+    def _predict(self, context: Context) -> GrappleMotion:
+        tau = max(context.get_time() - context.get_discrete_state(self._latched).value()[0], 0.0)
+        trajectory = self._trajectory.Eval(context)
+        if tau > trajectory.horizon:
+            X_WT, V_WT = pose_and_twist_from_state(
+                context.get_discrete_state(self._latched).value()[1:]
+            )
+            return predict_grapple(self._model, X_WT, V_WT, [tau])[0]
+        return trajectory.motions([tau])[0]
 
 
 class GrappleReference(LeafSystem):
@@ -389,6 +450,7 @@ __all__ = [
     "add_target",
     "set_target_state",
     "predict_grapple",
+    "GrappleTrajectory",
     "TargetPredictor",
     "GrappleReference",
     "make_target_sensor",

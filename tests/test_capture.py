@@ -264,6 +264,78 @@ def test_the_predictor_system_extrapolates_from_its_latched_measurement():
     assert predictor_context.get_discrete_state(0).value()[0] == 1.0
 
 
+def _latched_predictor(period: float, angular_velocity):
+    """A TargetPredictor alone, its input fixed at TUMBLE's pose and ``angular_velocity``,
+    initialised (latched at t = 0); with that pose and twist for the reference."""
+    model = T.RigidBodyModel.from_plant(_target_alone())
+    X_WT = RigidTransform(RollPitchYaw(TUMBLE["rpy"]), TUMBLE["position"])
+    V_WT = SpatialVelocity(np.asarray(angular_velocity), np.asarray(TUMBLE["velocity"]))
+    predictor = T.TargetPredictor(model=model, period=period)
+    context = predictor.CreateDefaultContext()
+    q = X_WT.rotation().ToQuaternion()
+    predictor.get_input_port().FixValue(
+        context, [q.w(), q.x(), q.y(), q.z(), *X_WT.translation(), *angular_velocity,
+                  *TUMBLE["velocity"]]
+    )  # fmt: skip
+    Simulator(predictor, context).Initialize()
+    return predictor, context, model, X_WT, V_WT
+
+
+#: The predictor's reading of its one integration per latch against an integration of its own
+#: up to each time (predict_grapple): both DOP853 at rtol 1e-13 on values of ~2 m (measured
+#: at most 3.3e-14 over a 1 s latch of the fast tumble), so 1e-12.
+FAST_PATH_TOLERANCE = 1e-12
+
+
+@pytest.mark.parametrize("period", [0.1, 1.0])
+@pytest.mark.parametrize("angular_velocity", [[0.3, 0.2, 0.5], [0.0, 0.0, np.radians(10)]])
+def test_the_predictors_one_integration_per_latch_is_predict_grapple_at_every_time(
+    period, angular_velocity
+):
+    """Every time in a latch's period (the next latch's time included): the predictor's pose,
+    twist and acceleration, read from the latch's dense output, against ``predict_grapple``
+    integrating from the same measurement to that time alone."""
+    predictor, context, model, X_WT, V_WT = _latched_predictor(period, angular_velocity)
+    for tau in np.linspace(0.0, period, 23):
+        context.SetTime(tau)
+        (reference,) = T.predict_grapple(model, X_WT, V_WT, [tau])
+        X_WG = predictor.GetOutputPort("grapple_pose").Eval(context)
+        V_WG = predictor.GetOutputPort("grapple_twist").Eval(context)
+        A_WG = predictor.GetOutputPort("grapple_acceleration").Eval(context)
+        np.testing.assert_allclose(
+            X_WG.GetAsMatrix4(), reference.X_WG.GetAsMatrix4(), rtol=0, atol=FAST_PATH_TOLERANCE
+        )
+        for got, want in ((V_WG, reference.V_WG), (A_WG, reference.A_WG)):
+            np.testing.assert_allclose(
+                got.get_coeffs(), want.get_coeffs(), rtol=0, atol=FAST_PATH_TOLERANCE
+            )
+
+
+def test_the_predictor_integrates_once_per_latch(monkeypatch):
+    """Over 0.35 s at 1 ms ticks with a 0.1 s latch: four latches (0, 0.1, 0.2, 0.3 s), four
+    integrations, however many times the outputs are read; past the horizon (a latch missed,
+    driven by hand) it integrates from the latch again and still gives predict_grapple."""
+    predictor, context, model, X_WT, V_WT = _latched_predictor(0.1, [0.3, 0.2, 0.5])
+    calls = []
+    real = T.solve_ivp
+    monkeypatch.setattr(T, "solve_ivp", lambda *a, **k: calls.append(1) or real(*a, **k))
+    simulator = Simulator(predictor, context)
+    simulator.Initialize()  # latches again at t = 0: one integration
+    for k in range(351):
+        simulator.AdvanceTo(k * 1e-3)
+        predictor.GetOutputPort("grapple_pose").Eval(context)
+        predictor.GetOutputPort("grapple_acceleration").Eval(context)
+    assert len(calls) == 4
+    context.SetTime(context.get_time() + 0.5)  # 0.55 s after the last latch, at 0.3 s
+    X_WG = predictor.GetOutputPort("grapple_pose").Eval(context)
+    # The input never changed: the latch at 0.3 s holds the same state, 0.55 s before.
+    (reference,) = T.predict_grapple(model, X_WT, V_WT, [0.55])
+    assert len(calls) == 6  # the fallback's integration and the reference's
+    np.testing.assert_allclose(
+        X_WG.GetAsMatrix4(), reference.X_WG.GetAsMatrix4(), atol=FAST_PATH_TOLERANCE
+    )
+
+
 def test_the_target_sensor_noise_has_its_stated_levels():
     """2000 seeded draws of the sensor on a constant state: each channel's standard deviation
     within 10 % of its σ (the sample σ's error is ~1.6 %), mean near 0, and the attitude error
