@@ -158,7 +158,10 @@ class WeldGrasp:
 
     def ready(self, context: Context) -> bool:
         """The grasp condition holds in the plant ``context``."""
-        position_error, velocity_error = self.errors(context)
+        return self.within(*self.errors(context))
+
+    def within(self, position_error: float, velocity_error: float) -> bool:
+        """Whether these errors (:meth:`errors`) meet the grasp condition."""
         return (
             position_error <= self.position_tolerance and velocity_error <= self.velocity_tolerance
         )
@@ -287,6 +290,11 @@ class ContactForce(LeafSystem):
         output.SetFromVector(sum_contact_forces(self._plant, results, self._body, self._inspector))
 
 
+#: The status of a run with a target that ends without holding it (``simulation.run_one``;
+#: the campaigns count it done and measured): its results and metrics are kept (``captured``
+#: 0), its error says how near it came (``capture_parts.missed_grasp``).
+MISSED = "missed"
+
 #: The capture's phases, logged as ``phase``: approaching (the weld off), grasping (the weld
 #: switched on, its transient), holding (:data:`HOLD_STEPS` plant steps after the switch).
 APPROACH, GRASP, HOLD = 0.0, 1.0, 2.0
@@ -315,6 +323,26 @@ class CapturePhase(LeafSystem):
         context.SetDiscreteState(self._phase, [phase])
 
 
+class ClosestApproach:
+    """How near the end effector came to a grasp before it (or by the end of a run without
+    one), from the grasp errors seen at each step: ``t``, ``gap`` [m] and ``speed`` [m/s] at
+    the smallest gap |p_EH|, and ``slowest`` [m/s], the smallest |v_EH| at a step where the
+    gap was within the position tolerance (NaN if it never was). All NaN before any step."""
+
+    def __init__(self):
+        self.t = self.gap = self.speed = self.slowest = float("nan")
+
+    def update(self, t: float, gap: float, speed: float, *, position_tolerance: float) -> None:
+        if not gap >= self.gap:  # the first step (NaN) too
+            self.t, self.gap, self.speed = t, gap, speed
+        if gap <= position_tolerance and not speed >= self.slowest:
+            self.slowest = speed
+
+    def as_array(self) -> np.ndarray:
+        """(t, gap, speed, slowest), as logged (``capture_closest``)."""
+        return np.array([self.t, self.gap, self.speed, self.slowest])
+
+
 class GraspSwitch:
     """A Simulator monitor (``simulator.set_monitor``, or one of ``simulate``'s) that switches
     the weld on after the first step at which the grasp condition holds
@@ -322,20 +350,27 @@ class GraspSwitch:
     :data:`HOLD_STEPS` plant steps later. The weld's status is a parameter of the plant's
     context that no system may write, so the monitor writes it between two steps, where
     :func:`run_with_grasp` writes it between two advances: the same state at the same time.
-    It records the switch: ``event`` = (t, |p_EH|, |v_EH|) then, None before."""
+    It records the switch: ``event`` = (t, |p_EH|, |v_EH|) then, None before; and, for a run
+    that ends without it, how near it came (:class:`ClosestApproach`, updated at every step
+    before the switch)."""
 
     def __init__(self, *, grasp: WeldGrasp, phase: CapturePhase, time_step: float):
         self._grasp, self._phase, self._hold_after = grasp, phase, HOLD_STEPS * time_step
         self.event: tuple[float, float, float] | None = None
+        self.closest = ClosestApproach()
 
     def __call__(self, root: Context) -> EventStatus:
         plant = self._grasp.plant
         t = root.get_time()
         if self.event is None:
             plant_context = plant.GetMyContextFromRoot(root)
-            if self._grasp.is_active(plant_context) or not self._grasp.ready(plant_context):
+            if self._grasp.is_active(plant_context):
                 return EventStatus.DidNothing()
-            self.event = (t, *self._grasp.errors(plant_context))
+            errors = self._grasp.errors(plant_context)
+            self.closest.update(t, *errors, position_tolerance=self._grasp.position_tolerance)
+            if not self._grasp.within(*errors):
+                return EventStatus.DidNothing()
+            self.event = (t, *errors)
             self._grasp.activate(plant.GetMyMutableContextFromRoot(root))
             self._set(root, GRASP)
         elif t >= self.event[0] + self._hold_after * (1 - 1e-9):
@@ -359,5 +394,6 @@ __all__ = [
     "ContactForce",
     "CapturePhase",
     "GraspSwitch",
+    "ClosestApproach",
     "net_spatial_force_on",
 ]

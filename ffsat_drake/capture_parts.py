@@ -17,8 +17,11 @@
 - :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
   ``simulation.simulate`` runs the parts' monitors) and the logs ``phase`` (K; 0 approach,
   1 grasp, 2 hold: ``capture.APPROACH``, ``GRASP``, ``HOLD``), ``contact_force`` (K x 3, world
-  [N], on the object) and ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
-  NaN if there was none).
+  [N], on the object), ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
+  NaN if there was none) and ``capture_closest`` ((t, |p_EH|, |v_EH|) at the smallest gap
+  before the switch, and the slowest |v_EH| within the position tolerance:
+  ``capture.ClosestApproach``). A run that ends without holding the object has the status
+  ``capture.MISSED`` and says why (:func:`missed_grasp`).
 
 ``parts.PARTS`` stays the paper's sequence: a scenario without a target builds the diagram it
 always did, and a caller's own parts list keeps working (its ``add_robot`` is found and
@@ -38,6 +41,8 @@ from pydrake.systems.primitives import MatrixGain
 
 from ffsat_drake.builders import apply_payload, make_robot_plant
 from ffsat_drake.capture import (
+    HOLD,
+    HOLD_STEPS,
     CapturePhase,
     ContactForce,
     GraspSwitch,
@@ -224,10 +229,45 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
 
     def phases(samples: np.ndarray) -> dict[str, np.ndarray]:
         event = np.full(3, np.nan) if switch.event is None else np.array(switch.event)
-        return {"phase": samples[:, 0], "capture_event": event}
+        return {
+            "phase": samples[:, 0],
+            "capture_event": event,
+            "capture_closest": switch.closest.as_array(),
+        }
 
     wiring.log("phase", phase.GetOutputPort("phase"), phases)
     wiring.log("contact_force", force.GetOutputPort("contact_force"), _as("contact_force"))
+
+
+def missed_grasp(scenario: Scenario, results: dict) -> str | None:
+    """Why a run with a target ended without holding the object (None if it holds it, or
+    has no target): no weld switch by the end (the closest gap, the relative speed then, and
+    the slowest relative speed within the position tolerance, from ``capture_closest``), or a
+    switch too late for the hold (``phase`` not ``capture.HOLD`` at the end). Drake's weld
+    never breaks once on (no force limits it), so a grasp is never lost after the hold."""
+    if "capture_event" not in results:
+        return None
+    t_end = scenario.duration
+    t_grasp = float(results["capture_event"][0])
+    weld = scenario.capture.grasp
+    if np.isfinite(t_grasp):
+        if results["phase"][-1] == HOLD:
+            return None
+        return (
+            f"the weld was switched on at t = {t_grasp:.4g} s, less than {HOLD_STEPS} plant "
+            f"steps before the run's end at {t_end:.4g} s: not held yet"
+        )
+    t, gap, speed, slowest = (float(x) for x in results["capture_closest"])
+    within = (
+        f"the slowest within {weld.position_tolerance:g} m was {slowest:.3g} m/s"
+        if np.isfinite(slowest)
+        else f"never within {weld.position_tolerance:g} m"
+    )
+    return (
+        f"no grasp by t = {t_end:.4g} s: closest gap {gap:.3g} m (at t = {t:.4g} s), relative "
+        f"speed {speed:.3g} m/s there; {within} (tolerances {weld.position_tolerance:g} m, "
+        f"{weld.velocity_tolerance:g} m/s)"
+    )
 
 
 #: How often :func:`check_target_reach` looks at the predicted grapple frame [s] (the slowest
@@ -281,5 +321,6 @@ __all__ = [
     "add_grasp",
     "robot_state_selection",
     "check_target_reach",
+    "missed_grasp",
     "LoggedTrajectory",
 ]

@@ -19,7 +19,8 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorS
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
-from ffsat_drake.capture_parts import check_target_reach, for_target
+from ffsat_drake.capture import MISSED
+from ffsat_drake.capture_parts import check_target_reach, for_target, missed_grasp
 from ffsat_drake.config import Scenario, is_validated, scenario_to_dict, thrust_rows, validate
 from ffsat_drake.control import check_task_count
 from ffsat_drake.gjm import GeneralizedJacobian, manipulability
@@ -252,9 +253,10 @@ def run_one(
     max_wall_time: float = 0.0,
 ) -> dict:
     """Simulates one scenario; never raises for a failed simulation (the error is returned), so
-    a worker's failure is recorded and the others go on: {"id", "status" ("ok", "failed", or
-    "stopped" by ``max_wall_time`` [s] > 0, ``simulate``'s), "results" (if ok), "error" (if
-    not), "wall_time"}. With ``times`` (a mapping shared with the caller, e.g. a
+    a worker's failure is recorded and the others go on: {"id", "status" ("ok", "failed",
+    "stopped" by ``max_wall_time`` [s] > 0, ``simulate``'s, or ``capture.MISSED``: a
+    run with a target that ended without holding it), "results" (if ok or missed), "error"
+    (if not ok), "wall_time"}. With ``times`` (a mapping shared with the caller, e.g. a
     ``multiprocessing.Manager().dict()``), ``times[key]`` follows the simulated time (``key``
     defaults to the scenario id), for a progress display. A run that crawls says so once on
     stderr while it goes on (:func:`crawl_note`), so that a log shows why it takes long."""
@@ -275,12 +277,11 @@ def run_one(
             "error": f"{type(e).__name__}: {e}",
             "wall_time": time.perf_counter() - start,
         }
-    return {
-        "id": scenario.id,
-        "status": "ok",
-        "results": results,
-        "wall_time": time.perf_counter() - start,
-    }
+    missed = missed_grasp(scenario, results)
+    outcome = {"id": scenario.id, "status": MISSED if missed else "ok", "results": results}
+    if missed:
+        outcome["error"] = missed
+    return {**outcome, "wall_time": time.perf_counter() - start}
 
 
 def _post_process(built: ScenarioDiagram, logs, scenario: Scenario) -> dict[str, np.ndarray]:

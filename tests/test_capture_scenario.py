@@ -12,8 +12,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.analysis.metrics import CAPTURE_METRICS, METRICS, capture_summary, summarize
 from ffsat_drake.builders import make_robot_plant
-from ffsat_drake.capture import add_capture_plant
-from ffsat_drake.capture_parts import check_target_reach, robot_state_selection
+from ffsat_drake.capture import MISSED, add_capture_plant
+from ffsat_drake.capture_parts import check_target_reach, missed_grasp, robot_state_selection
 from ffsat_drake.config import (
     Capture,
     ConfigError,
@@ -21,6 +21,7 @@ from ffsat_drake.config import (
     Scenario,
     Target,
     TargetSensor,
+    Weld,
     load_scenarios,
     scenario_to_dict,
     without_neutral,
@@ -288,6 +289,80 @@ def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_moment
     assert summary["capture_speed"] == speed and summary["peak_contact_force"] == 0.0
     omega_end = results["v"][-1, :3]  # the base's ω_WB: the first free body's velocities
     assert summary["final_stack_rate"] == pytest.approx(np.degrees(np.linalg.norm(omega_end)))
+
+
+def test_a_missed_grasp_says_so_in_status_and_error_and_its_columns_stay_honest():
+    """The slow tumble of the test above with a velocity tolerance (0.1 mm/s) the approach does
+    not meet in 0.7 s: the campaign's evaluation gives status ``missed``, an error that says
+    how near it came (the closest gap and the slowest relative speed within the position
+    tolerance, both against the gap and speed recomputed from the logged state), and the
+    metrics ``captured`` 0, ``capture_time`` and ``capture_speed`` NaN."""
+    from ffsat_drake.campaigns.executors import evaluate
+
+    h = 1e-3
+    scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.7,
+                                  angular_velocity=[0.0, 0.0, 0.02])  # fmt: skip
+    weld = Weld(position_tolerance=2e-3, velocity_tolerance=1e-4)
+    scenario = dataclasses.replace(scenario, capture=Capture(grasp=weld, time_step=h))
+    scenario.log_period = h  # every step logged: the monitor's view, one step late
+    report = evaluate(scenario, 7, keep_results=True)
+    assert report["status"] == MISSED
+    metrics = report["metrics"]
+    assert metrics["captured"] == 0.0
+    assert np.isnan(metrics["capture_time"]) and np.isnan(metrics["capture_speed"])
+    t, gap, speed, slowest = report["results"]["capture_closest"]
+    errors = _grapple_errors(report["results"])
+    # The monitor also sees the last step's state, which the log does not: the gap can only be
+    # smaller, by at most one step's relative motion.
+    assert 0 <= errors[:, 0].min() - gap <= h * errors[:, 1].max()
+    within = errors[:, 0] <= weld.position_tolerance
+    assert within.any() and weld.velocity_tolerance < slowest <= errors[within, 1].min()
+    assert report["error"] == (
+        f"no grasp by t = 0.7 s: closest gap {gap:.3g} m (at t = {t:.4g} s), relative speed "
+        f"{speed:.3g} m/s there; the slowest within 0.002 m was {slowest:.3g} m/s (tolerances "
+        "0.002 m, 0.0001 m/s)"
+    )
+
+
+def test_a_weld_switched_on_too_late_to_hold_is_missed_and_a_held_one_is_not():
+    """``missed_grasp`` on hand-made logs: a switch whose hold (ten steps later) the run's end
+    cuts off is missed; the same switch held at the end is not; a run without a target is
+    never missed."""
+    scenario = _near_end_effector([0.0, 0.0, 0.0], duration=0.5)
+    results = {"t": np.array([0.0, 0.5]), "capture_event": np.array([0.495, 1e-3, 1e-3]),
+               "phase": np.array([0.0, 1.0]), "capture_closest": np.full(4, np.nan)}  # fmt: skip
+    assert missed_grasp(scenario, results) == (
+        "the weld was switched on at t = 0.495 s, less than 10 plant steps before the run's "
+        "end at 0.5 s: not held yet"
+    )
+    assert missed_grasp(scenario, {**results, "phase": np.array([0.0, 2.0])}) is None
+    assert missed_grasp(Scenario(), {"t": np.array([0.0, 1.0])}) is None
+
+
+def test_the_statistics_count_a_missed_grasp_as_measured():
+    """A campaign's statistics read a missed run's metrics (``captured`` 0) beside the held
+    runs' (1): the success rate is the mean over both, not over the held ones alone; the
+    ``failed`` column counts the missed run (not ok), and a resumed folder does not redo it."""
+    from ffsat_drake.analysis.metrics import metrics_of
+    from ffsat_drake.campaigns.plan import Run
+    from ffsat_drake.campaigns.report import campaign_statistics
+    from ffsat_drake.campaigns.store import DONE_STATUSES, row_of
+
+    scenario = _near_end_effector([0.0, 0.0, 0.0], duration=0.5)
+    runs = [
+        Run(key=f"k{i}", scenario=dataclasses.replace(scenario, seed=s), seed_index=i,
+            scale=1.0, kp="100", kd="20")
+        for i, s in enumerate((5, 6, 7))
+    ]  # fmt: skip
+    metrics = metrics_of(wheels=False, target=True)
+    reports = [{"status": status, "metrics": {**dict.fromkeys(metrics, 1.0), "captured": held},
+                "error": "", "wall_time": 1.0, "cpu_time": 1.0, "worker": "fake:1"}
+               for status, held in (("ok", 1.0), ("ok", 1.0), (MISSED, 0.0))]  # fmt: skip
+    rows = [row_of(run, report) for run, report in zip(runs, reports, strict=True)]
+    (captured,) = [s for s in campaign_statistics(runs, rows) if s["metric"] == "captured"]
+    assert captured["count"] == 3 and captured["mean"] == pytest.approx(2 / 3)
+    assert captured["ok"] == 2 and captured["failed"] == 1
+    assert MISSED in DONE_STATUSES
 
 
 # --- The summary columns --------------------------------------------------------------------

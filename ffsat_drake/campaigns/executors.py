@@ -245,12 +245,12 @@ def evaluate(
     max_wall_time: float = 0.0,
 ) -> dict:
     """Simulates ``scenario`` with noise seed ``seed`` and returns plain data: ``status``
-    ("ok", "failed", or "stopped" by ``max_wall_time`` [s] > 0), ``metrics``
-    (metrics.METRICS; empty if not ok), ``error``, ``wall_time`` and ``cpu_time`` [s] (their
-    ratio shows how much of a core the run had), ``worker`` (host:pid) and, with
-    ``keep_results``, the results arrays. Never raises for a failed simulation. Builds its
-    own diagram: a worker needs only this function and the values. ``times[key]`` follows
-    the simulated time if ``times`` is given (``simulation.run_one``).
+    ("ok", "failed", "stopped" by ``max_wall_time`` [s] > 0, or ``capture.MISSED``),
+    ``metrics`` (metrics.METRICS; empty unless ok or missed), ``error``, ``wall_time`` and
+    ``cpu_time`` [s] (their ratio shows how much of a core the run had), ``worker``
+    (host:pid) and, with ``keep_results``, the results arrays. Never raises for a failed
+    simulation. Builds its own diagram: a worker needs only this function and the values.
+    ``times[key]`` follows the simulated time if ``times`` is given (``simulation.run_one``).
     """
     from ffsat_drake.simulation import run_one  # here: a command refuses bad input first
 
@@ -265,7 +265,7 @@ def evaluate(
         "cpu_time": time.process_time() - cpu_start,
         "worker": f"{platform.node()}:{os.getpid()}",
     }
-    if outcome["status"] == "ok":
+    if "results" in outcome:  # ok, or a missed grasp: measured
         try:
             report["metrics"] = summarize(
                 outcome["results"], steady_fraction=scenario.steady_fraction

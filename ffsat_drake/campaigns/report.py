@@ -31,6 +31,7 @@ from ffsat_drake.campaigns import comparison, grid
 from ffsat_drake.campaigns.plan import Run, varied_paths
 from ffsat_drake.campaigns.store import (
     GRID_COLUMNS,
+    MEASURED_STATUSES,
     format_value,
     has_target,
     has_wheels,
@@ -84,13 +85,14 @@ def _ok_values(group_runs: Sequence[Run], latest: dict[str, dict], metric: str) 
     return [
         latest[r.key][metric]
         for r in group_runs
-        if r.key in latest and latest[r.key]["status"] == "ok"
+        if r.key in latest and latest[r.key]["status"] in MEASURED_STATUSES
     ]
 
 
 def campaign_statistics(runs: Sequence[Run], rows: Iterable[dict]) -> list[dict]:
     """The statistics.csv rows: per group (scenario, law, scale, kp, kd, varied values) and
-    metric, the :func:`statistics.describe` of the successful runs of this campaign."""
+    metric, the :func:`statistics.describe` of the measured runs of this campaign (ok, or a
+    missed grasp: ``store.MEASURED_STATUSES``; ``failed`` counts every run not ok)."""
     latest = latest_rows(runs, rows)
     table = []
     for group_runs in _groups(runs).values():

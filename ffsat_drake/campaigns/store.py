@@ -18,11 +18,15 @@ from pathlib import Path
 
 from ffsat_drake.analysis.metrics import METRICS, metrics_of
 from ffsat_drake.campaigns.plan import Run, varied_paths
+from ffsat_drake.capture import MISSED
 from ffsat_drake.config import ConfigError
 
 CAMPAIGN_FILE = "campaign.csv"
 #: Run statuses that count as done (not redone on resume).
-DONE_STATUSES = ("ok", "failed")
+DONE_STATUSES = ("ok", "failed", MISSED)
+#: Run statuses whose metrics were measured (the statistics read them): a run with a target
+#: that missed its grasp (``capture.MISSED``) is one, with ``captured`` 0.
+MEASURED_STATUSES = ("ok", MISSED)
 
 #: A run's grid point and noise, columns of campaign.csv and statistics.csv alike.
 GRID_COLUMNS = ["law", "scale", "kp", "kd", "delta_q", "delta_v", "delta_u", "duration"]
