@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Context, DiagramBuilder
+from pydrake.systems.framework import Context, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import MatrixGain
 
 from ffsat_drake.builders import apply_payload, make_robot_plant
@@ -226,6 +226,12 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
     )
     switch = GraspSwitch(grasp=built.grasp, phase=phase, time_step=scenario.capture.time_step)
     wiring.monitors.append(switch)
+    if scenario.capture.end == "grasp":
+        wiring.monitors.append(
+            end_once_held(
+                switch, time_step=scenario.capture.time_step, log_period=scenario.log_period
+            )
+        )
 
     def phases(samples: np.ndarray) -> dict[str, np.ndarray]:
         event = np.full(3, np.nan) if switch.event is None else np.array(switch.event)
@@ -237,6 +243,23 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
 
     wiring.log("phase", phase.GetOutputPort("phase"), phases)
     wiring.log("contact_force", force.GetOutputPort("contact_force"), _as("contact_force"))
+
+
+def end_once_held(switch: GraspSwitch, *, time_step: float, log_period: float):
+    """A Simulator monitor (after ``switch`` among ``simulate``'s) that ends the run one
+    ``log_period`` after the weld holds (:data:`capture.HOLD_STEPS` plant steps of
+    ``time_step`` after ``switch``'s switch), so that the logs' last sample has the phase
+    ``capture.HOLD`` (``capture.end: grasp``); ``simulate`` returns the results up to there."""
+    hold_after = HOLD_STEPS * time_step + log_period
+
+    def monitor(root: Context) -> EventStatus:
+        if switch.event is not None and root.get_time() >= switch.event[0] + hold_after * (
+            1 - 1e-9
+        ):
+            return EventStatus.ReachedTermination(None, "the grasp holds (capture.end: grasp)")
+        return EventStatus.DidNothing()
+
+    return monitor
 
 
 def missed_grasp(scenario: Scenario, results: dict) -> str | None:
@@ -322,5 +345,6 @@ __all__ = [
     "robot_state_selection",
     "check_target_reach",
     "missed_grasp",
+    "end_once_held",
     "LoggedTrajectory",
 ]

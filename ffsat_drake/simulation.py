@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, MutableMapping, Sequence
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus, System
 
 from ffsat_drake.builders import apply_payload, circle_source, make_robot_plant, payload_frame
@@ -167,7 +167,8 @@ def simulate(
     ``note(text)``, if given, hears once, early, of a run that crawls (:func:`crawl_note`).
     All three are a Simulator monitor: it changes no step. The parts' own monitors
     (``ScenarioDiagram.monitors``: a target's weld switch, which does change the run) run
-    first, after every step; Drake takes one monitor, so one calls them all. ``parts``: the
+    first, after every step; Drake takes one monitor, so one calls them all. A part's monitor
+    may end the run early (``capture.end: grasp``): the results then end there. ``parts``: the
     diagram's parts (``build_diagram``).
 
     Validation: a scenario made from a file, ``--vary`` paths or the command line was validated
@@ -184,6 +185,7 @@ def simulate(
     simulator = make_simulator(built, scenario)
     context = simulator.get_context()
     monitors = list(built.monitors)  # the parts' (a grasp's switch), then the run's own
+    out_of_time = [False]  # a part's monitor may end the run too (capture.end: grasp)
     if report is not None or max_wall_time > 0 or note is not None:
         step = REPORT_FRACTION * scenario.duration
         due, noted = [0.0], [note is None]
@@ -200,6 +202,7 @@ def simulate(
                     noted[0] = True
                     note(text)
             if max_wall_time > 0 and wall > max_wall_time:
+                out_of_time[0] = True
                 return EventStatus.ReachedTermination(None, "the wall-time limit")
             return EventStatus.Succeeded()
 
@@ -207,8 +210,8 @@ def simulate(
     if monitors:
         simulator.set_monitor(functools.partial(_all_monitors, monitors))
     simulator.Initialize()
-    status = simulator.AdvanceTo(scenario.duration)
-    if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+    simulator.AdvanceTo(scenario.duration)
+    if out_of_time[0]:
         raise _wall_time_limit(simulator, scenario, max_wall_time)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
     timer = getattr(built.controller, "compute_time", None)  # a stand-in may have none

@@ -12,7 +12,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.analysis.metrics import CAPTURE_METRICS, METRICS, capture_summary, summarize
 from ffsat_drake.builders import make_robot_plant
-from ffsat_drake.capture import MISSED, add_capture_plant
+from ffsat_drake.capture import HOLD, HOLD_STEPS, MISSED, add_capture_plant
 from ffsat_drake.capture_parts import check_target_reach, missed_grasp, robot_state_selection
 from ffsat_drake.config import (
     Capture,
@@ -89,6 +89,7 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
         (TARGET + "  capture: {time_step: 0}\n", "capture.time_step = 0.0: must be"),
         (TARGET + "  capture: {time_step: 0.5}\n", "capture.time_step = 0.5: must be"),
         (TARGET + "  capture: {contact: soft}\n", "capture.contact = 'soft': must be one of"),
+        (TARGET + "  capture: {end: hold}\n", "capture.end = 'hold': must be one of"),
         (
             TARGET + "  capture: {grasp: !Weld {position_tolerance: -1}}\n",
             "capture.grasp.position_tolerance = -1.0: must be a finite number > 0 [m]",
@@ -119,6 +120,7 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
         "step 0",
         "step large",
         "contact",
+        "end",
         "tolerance",
         "gripper",
         "wheels",
@@ -322,6 +324,51 @@ def test_a_missed_grasp_says_so_in_status_and_error_and_its_columns_stay_honest(
         f"{speed:.3g} m/s there; the slowest within 0.002 m was {slowest:.3g} m/s (tolerances "
         "0.002 m, 0.0001 m/s)"
     )
+
+
+def test_a_run_may_end_once_the_grasp_holds():
+    """``capture.end: grasp``: the slow tumble's run ends one log period after the hold; its
+    arrays are the full run's up to there, sample for sample, the last phase is the hold and
+    the summary says captured. Without a grasp (an unmeetable tolerance) it runs to its
+    duration and is missed."""
+    full = _near_end_effector([0.0, 0.01, 0.0], duration=0.75, angular_velocity=[0.0, 0.0, 0.02])
+    short = dataclasses.replace(full, capture=dataclasses.replace(full.capture, end="grasp"))
+    a, b = simulate(full), simulate(short)
+    t_grasp = b["capture_event"][0]
+    assert np.array_equal(a["capture_event"], b["capture_event"]) and t_grasp < 0.7
+    hold = t_grasp + HOLD_STEPS * full.capture.time_step
+    assert hold <= b["t"][-1] <= hold + full.log_period + 1e-9  # ended at hold + log_period
+    n = len(b["t"])
+    assert n < len(a["t"]) and b["phase"][-1] == HOLD
+    for key in ("t", "q", "v", "phase", "y_d"):
+        assert np.array_equal(a[key][:n], b[key]), key
+    assert summarize(b, steady_fraction=full.steady_fraction)["captured"] == 1.0
+    never = dataclasses.replace(
+        short, duration=0.2, capture=dataclasses.replace(short.capture, grasp=Weld(1e-6, 1e-6))
+    )
+    results = simulate(never)
+    assert results["t"][-1] == pytest.approx(0.2) and missed_grasp(never, results)
+
+
+def test_a_targets_run_key_holds_its_models_content_not_its_path(tmp_path):
+    """Two copies of the box in two folders give one run key (a study's folder resumes
+    wherever the repository lies); a changed model gives another; ``capture.end`` at its
+    neutral "duration" is left out of the key."""
+    from ffsat_drake.campaigns.plan import run_key
+
+    text = Path(BOX).read_text(encoding="utf-8")
+    keys = []
+    for name, content in (("a", text), ("b", text), ("c", text.replace("<mass>20<", "<mass>21<"))):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "box.sdf").write_text(content, encoding="utf-8")
+        scenario = _near_end_effector([0.0, 0.0, 0.0], duration=0.5)
+        scenario.target.model_file = str(tmp_path / name / "box.sdf")
+        keys.append(run_key(scenario))
+    assert keys[0] == keys[1] != keys[2]
+    finer = dataclasses.replace(scenario, capture=Capture(time_step=5e-4))
+    assert "end" not in without_neutral(scenario_to_dict(finer))["capture"]
+    ending = dataclasses.replace(scenario, capture=Capture(time_step=5e-4, end="grasp"))
+    assert without_neutral(scenario_to_dict(ending))["capture"]["end"] == "grasp"
 
 
 def test_a_weld_switched_on_too_late_to_hold_is_missed_and_a_held_one_is_not():

@@ -110,9 +110,9 @@ def run_key(scenario: Scenario) -> str:
     description, which is only a label) and of its model's content: ``robot.model_file``
     stands there as the digest of the bytes of the model file and of every file it pulls in
     (``model_files.model_digest``), so editing the model or a mesh makes a new run and moving
-    it does not. A field added to ``Scenario`` later is left out while it holds its neutral
-    value (``config.without_neutral``: its feature is off), so a campaign begun before it
-    still resumes."""
+    it does not; ``target.model_file`` too. A field added to ``Scenario`` later is left out
+    while it holds its neutral value (``config.without_neutral``: its feature is off), so a
+    campaign begun before it still resumes."""
     return _key(scenario_to_dict(scenario), scenario.robot.model_file)
 
 
@@ -121,6 +121,9 @@ def _key(data: dict, model_file: str) -> str:
     data = without_neutral(data)
     data.pop("description", None)
     data["robot"] = {**data["robot"], "model_file": f"sha256:{model_digest(model_file)}"}
+    target = data.get("target")  # present only with a target (neutral otherwise)
+    if target and target.get("model_file"):  # its content too, not where it lies
+        data["target"] = {**target, "model_file": f"sha256:{model_digest(target['model_file'])}"}
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

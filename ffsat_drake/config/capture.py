@@ -17,6 +17,9 @@ from ffsat_drake.target import DEFAULT_SENSOR_PERIOD, GRAPPLE_FRAME, TARGET_BODY
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types.
 
+#: ``capture.end``: the run ends at its duration, or once the grasp holds.
+CAPTURE_ENDS = ("duration", "grasp")
+
 #: The largest capture step [s]: SAP's weld halves a gap every step, and the grasp condition is
 #: checked once per step, so a step much above the control period (1 ms) misses the grasp.
 MAX_TIME_STEP = 1e-2
@@ -128,12 +131,17 @@ class Capture(_Normalised):
             properties).
         time_step: the discrete plant's step [s] (SAP; 1 ms, the control period: the grasp
             condition is checked once per step), at least 1 µs and at most 10 ms.
+        end: when the run ends: "duration" (default: at ``duration``) or "grasp" (one
+            ``log_period`` after the weld holds, ``capture.HOLD_STEPS`` plant steps after its
+            switch, or at ``duration`` if it never does): a campaign that measures the
+            capture alone need not simulate what follows it.
     """
 
     grasp: Grasp = field(default_factory=Weld)
     contact: str = field(default="point", metadata={"choices": tuple(CONTACT_MODELS)})
     time_step: float = _number(DEFAULT_TIME_STEP, bound="> 0", unit="s", min=MIN_PERIOD,
                                max=MAX_TIME_STEP)  # fmt: skip
+    end: str = field(default="duration", metadata={"choices": CAPTURE_ENDS, "neutral": "duration"})
 
 
 def check_capture(scenario, fail: Callable[[str, str, object], None]) -> None:
