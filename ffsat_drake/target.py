@@ -218,7 +218,9 @@ class GrappleTrajectory:
         ):
             raise ValueError(f"times = {times!r}; expected finite times in [0, {self.horizon}] s")
         states = np.repeat(self._y0[:, None], len(times), axis=1)
-        if self._solution is not None:
+        if self._solution is not None and len(times) == 1:  # a tick's: scipy's scalar path
+            states = self._solution(float(times[0]))[:, None]
+        elif self._solution is not None:
             states = self._solution(times)
         motions = []
         for t, y in zip(times, states.T, strict=True):
