@@ -95,6 +95,8 @@ def make_controller(scenario: Scenario) -> System:
         model["base_actuation"] = base_actuation(scenario, plant)
     if scenario.payload.known == IDENTIFIED:  # its model takes the estimate on a port
         model["payload_frame"] = payload_frame(scenario)
+    elif scenario.target.present and c.takes_payload_model:  # the held object, from the grasp
+        model["payload_frame"] = scenario.robot.end_effectors[0].frame
     return CONTROLLERS[type(c)](c, scenario, **model)
 
 

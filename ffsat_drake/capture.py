@@ -288,16 +288,19 @@ class ContactForce(LeafSystem):
 
 
 #: The capture's phases, logged as ``phase``: approaching (the weld off), grasping (the weld
-#: switched on, its transient), holding (:data:`HOLD_STEPS` plant steps after the switch).
-APPROACH, GRASP, HOLD = 0.0, 1.0, 2.0
-#: Plant steps after the weld's switch to "hold": SAP halves a residual gap every step, so ten
-#: steps leave 1e-3 of it.
+#: switched on, its transient), detumbling (:data:`HOLD_STEPS` plant steps after the switch:
+#: ``detumble.DetumbleLaw``), holding (the arm and, with wheels, the stack at rest:
+#: ``detumble.RestMonitor``).
+APPROACH, GRASP, DETUMBLE, HOLD = 0.0, 1.0, 2.0, 3.0
+#: Plant steps after the weld's switch to "detumble": SAP halves a residual gap every step, so
+#: ten steps leave 1e-3 of it.
 HOLD_STEPS = 10
 
 
 class CapturePhase(LeafSystem):
-    """The capture's phase (:data:`APPROACH`, :data:`GRASP`, :data:`HOLD`), a discrete state
-    that :class:`GraspSwitch` writes between two steps, as an output for a logger.
+    """The capture's phase (:data:`APPROACH`, :data:`GRASP`, :data:`DETUMBLE`, :data:`HOLD`), a
+    discrete state that :class:`GraspSwitch` (and ``detumble.RestMonitor``) write between two
+    steps, as an output for a logger.
 
     .. pydrake_system::
 
@@ -318,7 +321,7 @@ class CapturePhase(LeafSystem):
 class GraspSwitch:
     """A Simulator monitor (``simulator.set_monitor``, or one of ``simulate``'s) that switches
     the weld on after the first step at which the grasp condition holds
-    (:meth:`WeldGrasp.ready`) and moves ``phase`` from approach to grasp, then to hold
+    (:meth:`WeldGrasp.ready`) and moves ``phase`` from approach to grasp, then to detumble
     :data:`HOLD_STEPS` plant steps later. The weld's status is a parameter of the plant's
     context that no system may write, so the monitor writes it between two steps, where
     :func:`run_with_grasp` writes it between two advances: the same state at the same time.
@@ -339,12 +342,12 @@ class GraspSwitch:
             self._grasp.activate(plant.GetMyMutableContextFromRoot(root))
             self._set(root, GRASP)
         elif t >= self.event[0] + self._hold_after * (1 - 1e-9):
-            self._set(root, HOLD)
+            self._set(root, DETUMBLE)
         return EventStatus.Succeeded()
 
     def _set(self, root: Context, phase: float) -> None:
         context = self._phase.GetMyMutableContextFromRoot(root)
-        if context.get_discrete_state(0).GetAtIndex(0) != phase:
+        if context.get_discrete_state(0).GetAtIndex(0) < phase:  # phases only move on
             self._phase.set_phase(context, phase)
 
 

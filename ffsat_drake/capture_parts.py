@@ -16,9 +16,14 @@
   state, which the controller's own model (the robot alone) reads.
 - :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
   ``simulation.simulate`` runs the parts' monitors) and the logs ``phase`` (K; 0 approach,
-  1 grasp, 2 hold: ``capture.APPROACH``, ``GRASP``, ``HOLD``), ``contact_force`` (K x 3, world
+  1 grasp, 2 detumble, 3 hold: ``capture.APPROACH``, ``GRASP``, ``DETUMBLE``, ``HOLD``;
+  ``detumble_parts``), ``contact_force`` (K x 3, world
   [N], on the object) and ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
   NaN if there was none).
+
+- after the grasp (``detumble_parts``): the hold law after ``parts.add_controller``
+  (``add_detumble_law``) and the held object's model, the hold law's inputs and the phase's
+  last change after :func:`add_grasp` (``add_held_object``).
 
 ``parts.PARTS`` stays the paper's sequence: a scenario without a target builds the diagram it
 always did, and a caller's own parts list keeps working (its ``add_robot`` is found and
@@ -44,10 +49,12 @@ from ffsat_drake.capture import (
     add_capture_plant,
 )
 from ffsat_drake.config import Scenario
+from ffsat_drake.detumble_parts import add_detumble_law, add_held_object
 from ffsat_drake.parts import (
     Part,
     _as,
     add_compensation,
+    add_controller,
     add_loggers,
     add_robot,
     add_trajectory,
@@ -74,8 +81,9 @@ def for_target(scenario: Scenario, parts: Sequence[Part]) -> list[Part]:
     if not scenario.target.present:
         return list(parts)
     replaced = {add_robot: [add_capture_robot], add_trajectory: [add_grapple_task],
+                add_controller: [add_controller, add_detumble_law],
                 add_compensation: [select_robot_state, add_compensation],
-                add_loggers: [add_grasp, add_loggers]}  # fmt: skip
+                add_loggers: [add_grasp, add_held_object, add_loggers]}  # fmt: skip
     return [new for part in parts for new in replaced.get(part, [part])]
 
 

@@ -60,8 +60,8 @@ def metrics_of(*, wheels: bool, target: bool = False) -> dict[str, tuple[str, st
     return {**METRICS, **(WHEEL_METRICS if wheels else {}), **(CAPTURE_METRICS if target else {})}
 
 
-#: ``phase``'s value once the weld holds (``capture.HOLD``).
-HOLD_PHASE = 2.0
+#: ``phase``'s value from which the weld holds (``capture.DETUMBLE``; then ``capture.HOLD``).
+HELD_PHASE = 2.0
 
 
 def capture_summary(results: Mapping[str, np.ndarray]) -> dict[str, float]:
@@ -73,7 +73,7 @@ def capture_summary(results: Mapping[str, np.ndarray]) -> dict[str, float]:
     if not all(n.endswith(f"_w{axis}") for n, axis in zip(names, "xyz", strict=True)):
         raise ValueError(f"v_names starts with {names}; expected the base's ω (…_wx, _wy, _wz)")
     return {
-        "captured": float(math.isfinite(t_grasp) and results["phase"][-1] == HOLD_PHASE),
+        "captured": float(math.isfinite(t_grasp) and results["phase"][-1] >= HELD_PHASE),
         "capture_time": t_grasp,
         "capture_speed": speed,
         "peak_contact_force": _max_norm(results["contact_force"]),

@@ -17,6 +17,13 @@ from ffsat_drake.target import DEFAULT_SENSOR_PERIOD, GRAPPLE_FRAME, TARGET_BODY
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the field types.
 
+#: The hold law's default bandwidth [rad/s] (``Capture.hold_bandwidth``): the arm's joints
+#: settle to 1e-4 of their rate at the grasp in about 6 s.
+DEFAULT_HOLD_BANDWIDTH = 2.0
+#: The default rate below which the stack counts as detumbled [deg/s] (issue #31: an object
+#: much lighter than the robot, once held, already turns the stack slower than 0.1 deg/s).
+DEFAULT_DETUMBLE_THRESHOLD = 0.01
+
 #: The largest capture step [s]: SAP's weld halves a gap every step, and the grasp condition is
 #: checked once per step, so a step much above the control period (1 ms) misses the grasp.
 MAX_TIME_STEP = 1e-2
@@ -128,12 +135,30 @@ class Capture(_Normalised):
             properties).
         time_step: the discrete plant's step [s] (SAP; 1 ms, the control period: the grasp
             condition is checked once per step), at least 1 µs and at most 10 ms.
+        inertia_error: the relative error of the held object's rotational inertia (about its
+            centre of mass) in the controller's model after the grasp: the model holds
+            1 + ``inertia_error`` times the true one (mass and centre of mass exact; 0, the
+            default: known exactly), more than -1 and at most 1.
+        hold_bandwidth: ω_n [rad/s] of the hold law after the grasp (``detumble.DetumbleLaw``:
+            Kp = ω_n², Kd = 2 ω_n on the arm's joints, Kd on the base's rate with reaction
+            wheels), more than 0 and at most 100.
+        detumble_threshold: the rate [deg/s] below which the stack counts as detumbled
+            (``detumble_time``) and the arm and, with wheels, the base as at rest (the phase
+            "hold"), more than 0 and at most 10.
     """
 
     grasp: Grasp = field(default_factory=Weld)
     contact: str = field(default="point", metadata={"choices": tuple(CONTACT_MODELS)})
     time_step: float = _number(DEFAULT_TIME_STEP, bound="> 0", unit="s", min=MIN_PERIOD,
                                max=MAX_TIME_STEP)  # fmt: skip
+    inertia_error: float = _number(0.0, bound="> -1", unit="1", max=1.0,
+                                   metadata_extra={"neutral": 0.0})  # fmt: skip
+    hold_bandwidth: float = _number(DEFAULT_HOLD_BANDWIDTH, bound="> 0", unit="rad/s", max=100.0,
+                                    metadata_extra={"neutral": DEFAULT_HOLD_BANDWIDTH})  # fmt: skip
+    detumble_threshold: float = _number(
+        DEFAULT_DETUMBLE_THRESHOLD, bound="> 0", unit="deg/s", max=10.0,
+        metadata_extra={"neutral": DEFAULT_DETUMBLE_THRESHOLD},
+    )  # fmt: skip
 
 
 def check_capture(scenario, fail: Callable[[str, str, object], None]) -> None:
