@@ -21,6 +21,7 @@ contact: point | hydroelastic}``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def add_capture_plant(
     grapple_frame: str = GRAPPLE_FRAME,
     position_tolerance: float = 0.005,
     velocity_tolerance: float = 0.005,
+    robot_before_finalize: Callable[[MultibodyPlant], object] | None = None,
 ) -> CapturePlant:
     """Adds to ``builder`` a discrete plant (step ``time_step`` [s], SAP, zero gravity) with the
     robot of ``robot_model_file`` (default the paper's; its free body ``base_body``) and the
@@ -83,8 +85,9 @@ def add_capture_plant(
     ``grapple_frame``. Drake makes a constraint active in every new context: switch it off at
     the start of a run with ``grasp.activate(plant_context, False)`` (after seeding, which
     resets parameters).
-    ``contact`` is a key of :data:`CONTACT_MODELS`. ValueError for a bad setting, before
-    anything is built."""
+    ``contact`` is a key of :data:`CONTACT_MODELS`. ``robot_before_finalize`` adds the
+    robot's own parts first (``builders.robot_args``: its reaction wheels). ValueError for a
+    bad setting, before anything is built."""
     time_step = check_number("time_step", time_step, minimum=0.0, inclusive=False)
     if contact not in CONTACT_MODELS:
         raise ValueError(f"contact = {contact!r}; expected one of {sorted(CONTACT_MODELS)}")
@@ -97,6 +100,8 @@ def add_capture_plant(
     added = {}
 
     def before_finalize(plant: MultibodyPlant) -> None:
+        if robot_before_finalize is not None:
+            robot_before_finalize(plant)
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
         plant.set_contact_model(CONTACT_MODELS[contact])
         added["instance"] = add_target(

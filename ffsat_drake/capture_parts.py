@@ -11,7 +11,8 @@
   position task follows the grapple frame as ``target.TargetPredictor`` predicts it from the
   object's measured state (``target.make_target_sensor``, "target_sensor", ``target.sensor``'s
   noise, default none; its noise logged as ``noise_target``, K x 13), latched every
-  ``target.sensor.period``.
+  ``target.sensor.period``; with ``base_task: attitude``, the base's held attitude after it
+  (:func:`with_base_task`).
 - :func:`select_robot_state` (before the compensation): the robot's share of the measured
   state, which the controller's own model (the robot alone) reads.
 - :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
@@ -39,9 +40,9 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, DiagramBuilder
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer
 
-from ffsat_drake.builders import apply_payload, make_robot_plant
+from ffsat_drake.builders import apply_payload, make_robot_plant, robot_args, trajectory_source
 from ffsat_drake.capture import (
     CapturePhase,
     ContactForce,
@@ -69,6 +70,7 @@ from ffsat_drake.target import (
     predict_grapple,
     set_target_state,
 )
+from ffsat_drake.tasks import rotation_vector
 from ffsat_drake.trajectory import UnreachableTrajectoryError, arm_reach
 
 
@@ -103,6 +105,7 @@ def add_capture_robot(scenario: Scenario, *, builder: DiagramBuilder, wiring) ->
         grapple_frame=target.grapple_frame,
         position_tolerance=capture.grasp.position_tolerance,
         velocity_tolerance=capture.grasp.velocity_tolerance,
+        robot_before_finalize=robot_args(scenario).get("before_finalize"),
     )
     plant = built.plant
     set_default_joint_positions(plant, robot.initial_joint_positions)
@@ -180,11 +183,31 @@ def add_grapple_task(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> 
     reference = builder.AddNamedSystem("trajectory", GrappleReference())
     for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):
         builder.Connect(predictor.GetOutputPort(name), reference.GetInputPort(name))
-    port = reference.GetOutputPort("desired_trajectory")
+    port = with_base_task(
+        scenario, builder=builder, port=reference.GetOutputPort("desired_trajectory")
+    )
     builder.Connect(port, wiring.controller.GetInputPort("desired_trajectory"))
     wiring.trajectory = LoggedTrajectory(wiring)
     wiring.initializers.append(wiring.trajectory.initialize)
     wiring.log("desired_trajectory", port)
+
+
+def with_base_task(scenario: Scenario, *, builder: DiagramBuilder, port) -> object:
+    """The end effector's desired trajectory ``port`` followed by the base's held attitude
+    (``Scenario.base_task``: "attitude", held at its start as ``builders.trajectory_source``
+    holds it; a constant, "base_reference"), stacked ("grapple_and_base"): the tasks' order.
+    ``port`` itself without a base task."""
+    if scenario.base_task == "none":
+        return port
+    source = trajectory_source(scenario)
+    desired = source.GetOutputPort("desired_trajectory").Eval(source.CreateDefaultContext())
+    held = builder.AddNamedSystem("base_reference", ConstantVectorSource(desired[port.size() :]))
+    stack = builder.AddNamedSystem(
+        "grapple_and_base", Multiplexer([port.size(), held.get_output_port().size()])
+    )
+    builder.Connect(port, stack.get_input_port(0))
+    builder.Connect(held.get_output_port(), stack.get_input_port(1))
+    return stack.get_output_port()
 
 
 class LoggedTrajectory:
@@ -208,7 +231,11 @@ class LoggedTrajectory:
 
     def outputs(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         samples = self.evaluate(t)
-        return samples[:, :3], samples[:, 3:6]
+        if samples.shape[1] == 9:
+            return samples[:, :3], samples[:, 3:6]
+        # The base's held attitude after the position (with_base_task): R_d, ω_d, α_d.
+        r_d = np.array([rotation_vector(R.reshape(3, 3)) for R in samples[:, 9:18]])
+        return np.hstack([samples[:, :3], r_d]), np.hstack([samples[:, 3:6], samples[:, 18:21]])
 
 
 def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
@@ -290,4 +317,5 @@ __all__ = [
     "robot_state_selection",
     "check_target_reach",
     "LoggedTrajectory",
+    "with_base_task",
 ]

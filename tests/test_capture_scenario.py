@@ -96,11 +96,6 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
             TARGET + "  capture: {grasp: !JawedGripper {}}\n",
             "capture.grasp = '!JawedGripper': the jawed gripper is not built yet; use !Weld",
         ),
-        (
-            TARGET + "  reaction_wheels: {axes: [[1, 0, 0]]}\n",
-            "reaction_wheels.axes = [[1.0, 0.0, 0.0]]: detumbling with reaction wheels with a "
-            "target is not built yet",
-        ),
         (TARGET + "  measurement_delay: 2\n", "measurement_delay = 2: a measurement delay"),
         (
             TARGET + "  thrusters: {positions: [[-0.25, 0.2, 0], [-0.25, -0.2, 0], [0.25, 0.2, 0],"
@@ -120,7 +115,6 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
         "contact",
         "tolerance",
         "gripper",
-        "wheels",
         "delay",
         "thrusters",
     ],  # fmt: skip

@@ -18,6 +18,7 @@ from ffsat_drake.config import (
     Capture,
     ConfigError,
     IoDecoupling,
+    ReactionWheels,
     Scenario,
     Target,
     load_scenarios,
@@ -260,3 +261,68 @@ def test_a_bad_detumble_field_is_one_error_naming_it(tmp_path, field, value, exp
     with pytest.raises(ConfigError) as info:
         load_scenarios(path)
     assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+#: The paper_wheels robot's wheels (models/paper_wheels_scenarios.yaml) with a lower torque
+#: limit, which the hold law's first demand (about 13 N m) passes: the limit acts.
+WHEELS = ReactionWheels(
+    axes=[[1, 0, 0], [0, 1, 0], [0, 0, 1]], inertia=0.05, max_torque=5.0, max_speed=600.0
+)
+
+
+def _initial_momentum(scenario) -> np.ndarray:
+    """The stack's angular momentum about the system's centre of mass at t = 0, in numpy from
+    the target's initial state (the robot at rest): I_W ω + m (p_cm − p_c) × v_cm."""
+    plant = make_robot_plant(scenario)
+    context = plant.CreateDefaultContext()
+    robot_mass = plant.CalcTotalMass(context)
+    p_robot = plant.CalcCenterOfMassPositionInWorld(context)
+    target = scenario.target
+    R_WT = RollPitchYaw(target.rpy).ToRotationMatrix().matrix()
+    w, v_T = np.asarray(target.angular_velocity), np.asarray(target.velocity)
+    p_cm = np.asarray(target.position)  # the box's origin is its centre of mass
+    p_c = (robot_mass * p_robot + BOX_MASS * p_cm) / (robot_mass + BOX_MASS)
+    return R_WT @ BOX_INERTIA @ R_WT.T @ w + BOX_MASS * np.cross(p_cm - p_c, v_T)
+
+
+@pytest.mark.parametrize("base_task", ["none", pytest.param("attitude", marks=pytest.mark.slow)])
+def test_with_wheels_the_stack_stops_and_the_wheels_take_its_momentum(base_task):
+    """The box at 5 deg/s caught at once by the robot with three wheels (the base free, or its
+    attitude held by the approach law): after the grasp the hold law damps the base's rate
+    through the wheels (and holds the joints), the stack's angular velocity falls from
+    0.27 deg/s to below 1e-6 deg/s within 1 s, the wheels'
+    torque never passes its 5 N m limit though the law asks more at first (the limit acts),
+    and the wheels' spin, Σ J a_i ω_i in world, is then the stack's angular momentum at t = 0,
+    computed in numpy from the box's initial state (to 1e-5 of itself: measured 2.1e-6, the
+    joints' last motion, 1.5e-8 rad/s, and the SAP plant's drift)."""
+    scenario = spinning_box(5.0, duration=1.0, bandwidth=20.0, reaction_wheels=WHEELS,
+                            base_task=base_task)  # fmt: skip
+    results = simulate(scenario)
+    rate = np.degrees(np.linalg.norm(results["v"][:, :3], axis=1))
+    assert rate[1] > 0.1 and rate[-1] < 1e-6
+    wheel_torque = results["u"][:, -3:]
+    assert np.abs(wheel_torque).max() <= WHEELS.max_torque
+    assert results["wheel_at_limit"][1:].any()  # the hold law's demand was cut
+    plant = make_robot_plant(scenario)
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, results["q"][-1, : plant.num_positions()])
+    R_WB = plant.GetBodyByName("base").EvalPoseInWorld(context).rotation().matrix()
+    h_wheels = WHEELS.inertia * R_WB @ np.asarray(WHEELS.axes).T @ results["wheel_speed"][-1]
+    L0 = _initial_momentum(scenario)
+    np.testing.assert_allclose(results["momentum"][0, :3], L0, rtol=1e-12)
+    np.testing.assert_allclose(h_wheels, L0, rtol=0, atol=1e-5 * np.linalg.norm(L0))
+
+
+def test_with_wheels_the_controller_reads_the_robots_share_of_the_state_in_its_order():
+    """The capture plant carries the wheels (``builders.robot_args``' hook): the robot's share
+    of its state has the names of a plant of the robot with its wheels alone, in that order."""
+    from ffsat_drake.capture_parts import robot_state_selection  # noqa: PLC0415
+    from ffsat_drake.simulation import build_diagram  # noqa: PLC0415
+
+    scenario = spinning_box(5.0, duration=0.1, reaction_wheels=WHEELS, base_task="attitude")
+    built = build_diagram(scenario)
+    names = np.array(built.plant.GetStateNames(add_model_instance_prefix=False))
+    D = robot_state_selection(built.plant, built.capture.target_body)
+    robot = make_robot_plant(scenario).GetStateNames(add_model_instance_prefix=False)
+    assert [names[np.flatnonzero(row)[0]] for row in D] == robot
+    assert built.plant.num_actuators() == 6

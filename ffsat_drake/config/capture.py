@@ -4,8 +4,8 @@ unchanged: a scenario with a target runs on a discrete SAP plant (``capture.time
 without on its continuous plant as before.
 
 What is not built yet is refused before anything runs, in one line that names it
-(:func:`check_capture`): the jawed gripper, detumbling with reaction wheels, a measurement
-delay and a base task with a target, and more than one end effector.
+(:func:`check_capture`): the jawed gripper, detumbling with thrusters (so a base pose task,
+which needs them), a measurement delay with a target, and more than one end effector.
 """
 
 from collections.abc import Callable
@@ -170,10 +170,8 @@ def check_capture(scenario, fail: Callable[[str, str, object], None]) -> None:
     if grasp.missing:
         fail(grasp.missing.split(": ", 1)[1], "capture.grasp", f"!{type(grasp).__name__}")
     for key, neutral, what in (
-        ("reaction_wheels.axes", [], "detumbling with reaction wheels"),
         ("thrusters.positions", [], "detumbling with thrusters"),
         ("measurement_delay", 0, "a measurement delay"),
-        ("base_task", "none", "a base task"),
     ):
         value = scenario
         for name in key.split("."):
