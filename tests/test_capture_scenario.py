@@ -295,6 +295,8 @@ def _capture_results(event, phase_end: float) -> dict:
         "contact_force": np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [1.0, 0.0, 0.0]]),
         "v": np.array([[0.0] * 9, [0.0] * 9, [0.0, 0.0, 0.01, *[0.5] * 6]]),
         "v_names": np.array(["base_wx", "base_wy", "base_wz"] + [f"other_{i}" for i in range(6)]),
+        "t": np.array([0.0, 0.5, 1.0]),
+        "detumble_threshold": np.array(0.01),
     }
 
 
@@ -306,6 +308,8 @@ def test_the_capture_columns_read_the_event_the_phase_and_the_force():
         "capture_speed": 2e-3,
         "peak_contact_force": 5.0,  # |(3, 4, 0)|
         "final_stack_rate": pytest.approx(0.01 * 180 / np.pi),  # 0.01 rad/s in deg/s
+        "detumble_time": pytest.approx(np.nan, nan_ok=True),  # 0.57 deg/s: not detumbled
+        "peak_base_rate": pytest.approx(0.01 * 180 / np.pi),
     }
     assert capture_summary(_capture_results([0.5, 1e-3, 2e-3], 1.0))["captured"] == 0.0
     missed = capture_summary(_capture_results([np.nan] * 3, 0.0))

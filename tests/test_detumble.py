@@ -12,6 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import DiagramBuilder
 
+from ffsat_drake.analysis.metrics import detumble_time, summarize
 from ffsat_drake.builders import make_robot_plant
 from ffsat_drake.capture import APPROACH, DETUMBLE, GRASP, HOLD, add_capture_plant
 from ffsat_drake.config import (
@@ -326,3 +327,37 @@ def test_with_wheels_the_controller_reads_the_robots_share_of_the_state_in_its_o
     robot = make_robot_plant(scenario).GetStateNames(add_model_instance_prefix=False)
     assert [names[np.flatnonzero(row)[0]] for row in D] == robot
     assert built.plant.num_actuators() == 6
+
+
+@pytest.mark.parametrize(
+    "rate, t_grasp, expected",
+    [
+        ([5.0, 5.0, 0.002, 0.001, 0.0], 0.1, 0.1),  # below from t = 0.2 s on
+        ([5.0, 0.001, 0.02, 0.001, 0.0], 0.1, 0.2),  # back above at 0.3 s: from 0.4 s on
+        ([0.0, 0.0, 0.0, 0.0, 0.0], 0.2, 0.0),  # below at the grasp already
+        ([0.0, 0.0, 0.0, 0.0, 0.5], 0.1, np.nan),  # above at the end
+        ([5.0, 0.0, 0.0, 0.0, 0.0], np.nan, np.nan),  # no grasp
+    ],
+)
+def test_the_detumble_time_is_when_the_rate_stays_below_the_threshold(rate, t_grasp, expected):
+    t = np.arange(5) * 0.1
+    got = detumble_time(t, np.array(rate), t_grasp, 0.01)
+    assert got == pytest.approx(expected, abs=1e-15, nan_ok=True)
+
+
+def test_a_wheel_run_summary_has_the_detumble_time_and_the_peaks():
+    """summarize on a short wheel run: detumble_time is the logged rate's last crossing of the
+    threshold after the grasp, recomputed here from v and t; the base's peak rate and the
+    wheels' peaks (WHEEL_METRICS) are the logs' maxima."""
+    scenario = spinning_box(5.0, duration=0.4, bandwidth=20.0, reaction_wheels=WHEELS)
+    results = simulate(scenario)
+    summary = summarize(results, steady_fraction=scenario.steady_fraction)
+    rate = np.degrees(np.linalg.norm(results["v"][:, :3], axis=1))
+    below = rate < scenario.capture.detumble_threshold
+    last_above = np.flatnonzero(~below)[-1]
+    assert below[-1] and 0 < last_above < len(rate) - 1
+    t_grasp = results["capture_event"][0]
+    assert summary["detumble_time"] == results["t"][last_above + 1] - t_grasp
+    assert summary["peak_base_rate"] == rate.max() > 0.1
+    assert summary["max_wheel_torque"] == np.abs(results["u"][:, -3:]).max() == WHEELS.max_torque
+    assert summary["captured"] == 1.0 and results["phase"][-1] >= DETUMBLE

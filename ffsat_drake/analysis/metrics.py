@@ -10,6 +10,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ffsat_drake.config.capture import DEFAULT_DETUMBLE_THRESHOLD
+
 #: Metric name -> (description, unit), in the order of the summary table. |e| is over every
 #: end effector's position (a pose task's orientation rows are left out: other units).
 METRICS = {
@@ -51,6 +53,12 @@ CAPTURE_METRICS = {
     "capture_speed": ("|v_EH| at the switch: the grapple frame's speed relative to E", "m/s"),
     "peak_contact_force": ("max |contact force| on the object", "N"),
     "final_stack_rate": ("|ω_WB| of the base at the end (the stack's rate once held)", "deg/s"),
+    "detumble_time": (
+        "time after the grasp from which |ω_WB| stays below capture.detumble_threshold "
+        "(NaN: not by the end, or no grasp)",
+        "s",
+    ),
+    "peak_base_rate": ("max |ω_WB| of the base over the run", "deg/s"),
 }
 
 
@@ -66,19 +74,36 @@ HELD_PHASE = 2.0
 
 def capture_summary(results: Mapping[str, np.ndarray]) -> dict[str, float]:
     """The :data:`CAPTURE_METRICS` of a run with a target, from its logs ``capture_event``
-    ((t, |p_EH|, |v_EH|) at the switch, NaN if none), ``phase``, ``contact_force`` and the
-    base's angular velocity (the first free body's ω, ``v``'s first three columns)."""
+    ((t, |p_EH|, |v_EH|) at the switch, NaN if none), ``phase``, ``contact_force``,
+    ``detumble_threshold`` (deg/s) and the base's angular velocity (the first free body's ω,
+    ``v``'s first three columns: the stack's once the arm is at rest)."""
     t_grasp, _, speed = (float(x) for x in results["capture_event"])
     names = [str(n) for n in results["v_names"][:3]]
     if not all(n.endswith(f"_w{axis}") for n, axis in zip(names, "xyz", strict=True)):
         raise ValueError(f"v_names starts with {names}; expected the base's ω (…_wx, _wy, _wz)")
+    rate = np.degrees(np.linalg.norm(results["v"][:, :3], axis=1))
+    # Results saved before the field existed ran at its default.
+    threshold = float(results.get("detumble_threshold", DEFAULT_DETUMBLE_THRESHOLD))
     return {
         "captured": float(math.isfinite(t_grasp) and results["phase"][-1] >= HELD_PHASE),
         "capture_time": t_grasp,
         "capture_speed": speed,
         "peak_contact_force": _max_norm(results["contact_force"]),
-        "final_stack_rate": float(np.degrees(np.linalg.norm(results["v"][-1, :3]))),
+        "final_stack_rate": float(rate[-1]),
+        "detumble_time": detumble_time(results["t"], rate, t_grasp, threshold),
+        "peak_base_rate": float(np.max(rate)),
     }
+
+
+def detumble_time(t: np.ndarray, rate: np.ndarray, t_grasp: float, threshold: float) -> float:
+    """The time after ``t_grasp`` from which ``rate`` (sampled at ``t``) stays below
+    ``threshold``: the first sample after the grasp with every later one below it, less
+    ``t_grasp``; NaN without a grasp or if the last sample is not below."""
+    if not math.isfinite(t_grasp) or rate[-1] >= threshold:
+        return math.nan
+    above = np.flatnonzero((rate >= threshold) | (t < t_grasp))
+    first = above[-1] + 1 if len(above) else 0
+    return float(t[first] - t_grasp)
 
 
 #: The metrics that are wall time on the machine that ran the run, not functions of the
