@@ -3,6 +3,7 @@ the hold law stops the object's motion relative to the base, and the stack then 
 rigid body with the momentum it had (``detumble``, ``detumble_parts``)."""
 
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -361,3 +362,51 @@ def test_a_wheel_run_summary_has_the_detumble_time_and_the_peaks():
     assert summary["peak_base_rate"] == rate.max() > 0.1
     assert summary["max_wheel_torque"] == np.abs(results["u"][:, -3:]).max() == WHEELS.max_torque
     assert summary["captured"] == 1.0 and results["phase"][-1] >= DETUMBLE
+
+
+def _run_to(scenario, t: float):
+    """The built diagram and its simulator advanced to ``t`` with the parts' monitors (as
+    ``simulate`` runs them), for reading the systems' contexts."""
+    from ffsat_drake.simulation import _all_monitors, build_diagram, make_simulator  # noqa: PLC0415
+
+    built = build_diagram(scenario)
+    simulator = make_simulator(built, scenario)
+    simulator.set_monitor(functools.partial(_all_monitors, built.monitors))
+    simulator.Initialize()
+    simulator.AdvanceTo(t)
+    return built, simulator.get_context()
+
+
+def test_the_controllers_models_hold_the_welded_stack_after_the_grasp():
+    """After the grasp the approach law's and the hold law's models of the end effector's body
+    are the simulated stack's: the body with the box about the body's origin, from Drake's
+    CalcSpatialInertia over both bodies of the welded capture plant (the weld holds H on E to
+    < 1e-6 m: relative 1e-5). With ``inertia_error`` 0.1 the model's box inertia is 1.1 times
+    the true one (mass exact): the logged ``held_object`` is that π."""
+    scenario = spinning_box(5.0, duration=0.05)
+    built, root = _run_to(scenario, 0.05)
+    plant = built.plant
+    context = plant.GetMyContextFromRoot(root)
+    link = plant.GetFrameByName("end_effector").body()
+    true = plant.CalcSpatialInertia(
+        context, link.body_frame(), [link.index(), built.capture.target_body.index()]
+    )
+    controller = built.diagram.GetSubsystemByName("controller")
+    law = built.diagram.GetSubsystemByName("detumble_law")
+    models = [
+        controller._workspace_cache.Eval(controller.GetMyContextFromRoot(root)).plant_context,
+        law._model.Eval(law.GetMyContextFromRoot(root)).context,
+    ]
+    law.GetOutputPort("actuation").Eval(law.GetMyContextFromRoot(root))  # applies its model
+    for model, system in zip(models, (controller, law), strict=True):
+        model_plant = system._plant
+        M = model_plant.GetFrameByName("end_effector").body().CalcSpatialInertiaInBodyFrame(model)
+        np.testing.assert_allclose(M.get_mass(), true.get_mass(), rtol=1e-14)
+        np.testing.assert_allclose(M.CopyToFullMatrix6(), true.CopyToFullMatrix6(), rtol=0,
+                                   atol=1e-5 * np.abs(true.CopyToFullMatrix6()).max())  # fmt: skip
+    erred = dataclasses.replace(scenario, capture=Capture(hold_bandwidth=40.0, inertia_error=0.1))
+    results = simulate(erred)
+    held = results["held_object"][-1]
+    exact = held_object_parameters(*_box())
+    np.testing.assert_array_equal(held[:4], exact[:4])
+    np.testing.assert_allclose(held, held_object_parameters(*_box(), inertia_error=0.1), rtol=1e-15)
