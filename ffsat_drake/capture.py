@@ -21,6 +21,7 @@ contact: point | hydroelastic}``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,6 +76,7 @@ def add_capture_plant(
     grapple_frame: str = GRAPPLE_FRAME,
     position_tolerance: float = 0.005,
     velocity_tolerance: float = 0.005,
+    robot_before_finalize: Callable[[MultibodyPlant], object] | None = None,
 ) -> CapturePlant:
     """Adds to ``builder`` a discrete plant (step ``time_step`` [s], SAP, zero gravity) with the
     robot of ``robot_model_file`` (default the paper's; its free body ``base_body``) and the
@@ -83,8 +85,9 @@ def add_capture_plant(
     ``grapple_frame``. Drake makes a constraint active in every new context: switch it off at
     the start of a run with ``grasp.activate(plant_context, False)`` (after seeding, which
     resets parameters).
-    ``contact`` is a key of :data:`CONTACT_MODELS`. ValueError for a bad setting, before
-    anything is built."""
+    ``contact`` is a key of :data:`CONTACT_MODELS`. ``robot_before_finalize`` adds the
+    robot's own parts first (``builders.robot_args``: its reaction wheels). ValueError for a
+    bad setting, before anything is built."""
     time_step = check_number("time_step", time_step, minimum=0.0, inclusive=False)
     if contact not in CONTACT_MODELS:
         raise ValueError(f"contact = {contact!r}; expected one of {sorted(CONTACT_MODELS)}")
@@ -97,6 +100,8 @@ def add_capture_plant(
     added = {}
 
     def before_finalize(plant: MultibodyPlant) -> None:
+        if robot_before_finalize is not None:
+            robot_before_finalize(plant)
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
         plant.set_contact_model(CONTACT_MODELS[contact])
         added["instance"] = add_target(
@@ -296,16 +301,19 @@ class ContactForce(LeafSystem):
 MISSED = "missed"
 
 #: The capture's phases, logged as ``phase``: approaching (the weld off), grasping (the weld
-#: switched on, its transient), holding (:data:`HOLD_STEPS` plant steps after the switch).
-APPROACH, GRASP, HOLD = 0.0, 1.0, 2.0
-#: Plant steps after the weld's switch to "hold": SAP halves a residual gap every step, so ten
-#: steps leave 1e-3 of it.
+#: switched on, its transient), detumbling (:data:`HOLD_STEPS` plant steps after the switch:
+#: ``detumble.DetumbleLaw``), holding (the arm and, with wheels, the stack at rest:
+#: ``detumble.RestMonitor``).
+APPROACH, GRASP, DETUMBLE, HOLD = 0.0, 1.0, 2.0, 3.0
+#: Plant steps after the weld's switch to "detumble": SAP halves a residual gap every step, so
+#: ten steps leave 1e-3 of it.
 HOLD_STEPS = 10
 
 
 class CapturePhase(LeafSystem):
-    """The capture's phase (:data:`APPROACH`, :data:`GRASP`, :data:`HOLD`), a discrete state
-    that :class:`GraspSwitch` writes between two steps, as an output for a logger.
+    """The capture's phase (:data:`APPROACH`, :data:`GRASP`, :data:`DETUMBLE`, :data:`HOLD`), a
+    discrete state that :class:`GraspSwitch` (and ``detumble.RestMonitor``) write between two
+    steps, as an output for a logger.
 
     .. pydrake_system::
 
@@ -346,7 +354,7 @@ class ClosestApproach:
 class GraspSwitch:
     """A Simulator monitor (``simulator.set_monitor``, or one of ``simulate``'s) that switches
     the weld on after the first step at which the grasp condition holds
-    (:meth:`WeldGrasp.ready`) and moves ``phase`` from approach to grasp, then to hold
+    (:meth:`WeldGrasp.ready`) and moves ``phase`` from approach to grasp, then to detumble
     :data:`HOLD_STEPS` plant steps later. The weld's status is a parameter of the plant's
     context that no system may write, so the monitor writes it between two steps, where
     :func:`run_with_grasp` writes it between two advances: the same state at the same time.
@@ -374,12 +382,12 @@ class GraspSwitch:
             self._grasp.activate(plant.GetMyMutableContextFromRoot(root))
             self._set(root, GRASP)
         elif t >= self.event[0] + self._hold_after * (1 - 1e-9):
-            self._set(root, HOLD)
+            self._set(root, DETUMBLE)
         return EventStatus.Succeeded()
 
     def _set(self, root: Context, phase: float) -> None:
         context = self._phase.GetMyMutableContextFromRoot(root)
-        if context.get_discrete_state(0).GetAtIndex(0) != phase:
+        if context.get_discrete_state(0).GetAtIndex(0) < phase:  # phases only move on
             self._phase.set_phase(context, phase)
 
 

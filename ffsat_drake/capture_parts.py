@@ -11,17 +11,23 @@
   position task follows the grapple frame as ``target.TargetPredictor`` predicts it from the
   object's measured state (``target.make_target_sensor``, "target_sensor", ``target.sensor``'s
   noise, default none; its noise logged as ``noise_target``, K x 13), latched every
-  ``target.sensor.period``.
+  ``target.sensor.period``; with ``base_task: attitude``, the base's held attitude after it
+  (:func:`with_base_task`).
 - :func:`select_robot_state` (before the compensation): the robot's share of the measured
   state, which the controller's own model (the robot alone) reads.
 - :func:`add_grasp`: the weld switched on by a Simulator monitor (``capture.GraspSwitch``;
   ``simulation.simulate`` runs the parts' monitors) and the logs ``phase`` (K; 0 approach,
-  1 grasp, 2 hold: ``capture.APPROACH``, ``GRASP``, ``HOLD``), ``contact_force`` (K x 3, world
-  [N], on the object), ``capture_event`` ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch,
-  NaN if there was none) and ``capture_closest`` ((t, |p_EH|, |v_EH|) at the smallest gap
-  before the switch, and the slowest |v_EH| within the position tolerance:
-  ``capture.ClosestApproach``). A run that ends without holding the object has the status
-  ``capture.MISSED`` and says why (:func:`missed_grasp`).
+  1 grasp, 2 detumble, 3 hold: ``capture.APPROACH``, ``GRASP``, ``DETUMBLE``, ``HOLD``;
+  ``detumble_parts``), ``contact_force`` (K x 3, world [N], on the object), ``capture_event``
+  ((t [s], |p_EH| [m], |v_EH| [m/s]) at the switch, NaN if there was none) and
+  ``capture_closest`` ((t, |p_EH|, |v_EH|) at the smallest gap before the switch, and the
+  slowest |v_EH| within the position tolerance: ``capture.ClosestApproach``). A run that ends
+  without holding the object has the status ``capture.MISSED`` and says why
+  (:func:`missed_grasp`).
+
+- after the grasp (``detumble_parts``): the hold law after ``parts.add_controller``
+  (``add_detumble_law``) and the held object's model, the hold law's inputs and the phase's
+  last change after :func:`add_grasp` (``add_held_object``).
 
 ``parts.PARTS`` stays the paper's sequence: a scenario without a target builds the diagram it
 always did, and a caller's own parts list keeps working (its ``add_robot`` is found and
@@ -37,11 +43,11 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context, DiagramBuilder, EventStatus
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, Multiplexer
 
-from ffsat_drake.builders import apply_payload, make_robot_plant
+from ffsat_drake.builders import apply_payload, make_robot_plant, robot_args, trajectory_source
 from ffsat_drake.capture import (
-    HOLD,
+    DETUMBLE,
     HOLD_STEPS,
     CapturePhase,
     ContactForce,
@@ -49,10 +55,12 @@ from ffsat_drake.capture import (
     add_capture_plant,
 )
 from ffsat_drake.config import Scenario
+from ffsat_drake.detumble_parts import add_detumble_law, add_held_object
 from ffsat_drake.parts import (
     Part,
     _as,
     add_compensation,
+    add_controller,
     add_loggers,
     add_robot,
     add_trajectory,
@@ -67,6 +75,7 @@ from ffsat_drake.target import (
     predict_grapple,
     set_target_state,
 )
+from ffsat_drake.tasks import rotation_vector
 from ffsat_drake.trajectory import UnreachableTrajectoryError, arm_reach
 
 
@@ -79,8 +88,9 @@ def for_target(scenario: Scenario, parts: Sequence[Part]) -> list[Part]:
     if not scenario.target.present:
         return list(parts)
     replaced = {add_robot: [add_capture_robot], add_trajectory: [add_grapple_task],
+                add_controller: [add_controller, add_detumble_law],
                 add_compensation: [select_robot_state, add_compensation],
-                add_loggers: [add_grasp, add_loggers]}  # fmt: skip
+                add_loggers: [add_grasp, add_held_object, add_loggers]}  # fmt: skip
     return [new for part in parts for new in replaced.get(part, [part])]
 
 
@@ -100,6 +110,7 @@ def add_capture_robot(scenario: Scenario, *, builder: DiagramBuilder, wiring) ->
         grapple_frame=target.grapple_frame,
         position_tolerance=capture.grasp.position_tolerance,
         velocity_tolerance=capture.grasp.velocity_tolerance,
+        robot_before_finalize=robot_args(scenario).get("before_finalize"),
     )
     plant = built.plant
     set_default_joint_positions(plant, robot.initial_joint_positions)
@@ -177,11 +188,31 @@ def add_grapple_task(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> 
     reference = builder.AddNamedSystem("trajectory", GrappleReference())
     for name in ("grapple_pose", "grapple_twist", "grapple_acceleration"):
         builder.Connect(predictor.GetOutputPort(name), reference.GetInputPort(name))
-    port = reference.GetOutputPort("desired_trajectory")
+    port = with_base_task(
+        scenario, builder=builder, port=reference.GetOutputPort("desired_trajectory")
+    )
     builder.Connect(port, wiring.controller.GetInputPort("desired_trajectory"))
     wiring.trajectory = LoggedTrajectory(wiring)
     wiring.initializers.append(wiring.trajectory.initialize)
     wiring.log("desired_trajectory", port)
+
+
+def with_base_task(scenario: Scenario, *, builder: DiagramBuilder, port) -> object:
+    """The end effector's desired trajectory ``port`` followed by the base's held attitude
+    (``Scenario.base_task``: "attitude", held at its start as ``builders.trajectory_source``
+    holds it; a constant, "base_reference"), stacked ("grapple_and_base"): the tasks' order.
+    ``port`` itself without a base task."""
+    if scenario.base_task == "none":
+        return port
+    source = trajectory_source(scenario)
+    desired = source.GetOutputPort("desired_trajectory").Eval(source.CreateDefaultContext())
+    held = builder.AddNamedSystem("base_reference", ConstantVectorSource(desired[port.size() :]))
+    stack = builder.AddNamedSystem(
+        "grapple_and_base", Multiplexer([port.size(), held.get_output_port().size()])
+    )
+    builder.Connect(port, stack.get_input_port(0))
+    builder.Connect(held.get_output_port(), stack.get_input_port(1))
+    return stack.get_output_port()
 
 
 class LoggedTrajectory:
@@ -205,7 +236,11 @@ class LoggedTrajectory:
 
     def outputs(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         samples = self.evaluate(t)
-        return samples[:, :3], samples[:, 3:6]
+        if samples.shape[1] == 9:
+            return samples[:, :3], samples[:, 3:6]
+        # The base's held attitude after the position (with_base_task): R_d, ω_d, α_d.
+        r_d = np.array([rotation_vector(R.reshape(3, 3)) for R in samples[:, 9:18]])
+        return np.hstack([samples[:, :3], r_d]), np.hstack([samples[:, 3:6], samples[:, 18:21]])
 
 
 def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
@@ -249,7 +284,7 @@ def end_once_held(switch: GraspSwitch, *, time_step: float, log_period: float):
     """A Simulator monitor (after ``switch`` among ``simulate``'s) that ends the run one
     ``log_period`` after the weld holds (:data:`capture.HOLD_STEPS` plant steps of
     ``time_step`` after ``switch``'s switch), so that the logs' last sample has the phase
-    ``capture.HOLD`` (``capture.end: grasp``); ``simulate`` returns the results up to there."""
+    ``capture.DETUMBLE`` (``capture.end: grasp``); ``simulate`` returns the results up to there."""
     hold_after = HOLD_STEPS * time_step + log_period
 
     def monitor(root: Context) -> EventStatus:
@@ -266,7 +301,7 @@ def missed_grasp(scenario: Scenario, results: dict) -> str | None:
     """Why a run with a target ended without holding the object (None if it holds it, or
     has no target): no weld switch by the end (the closest gap, the relative speed then, and
     the slowest relative speed within the position tolerance, from ``capture_closest``), or a
-    switch too late for the hold (``phase`` not ``capture.HOLD`` at the end). Drake's weld
+    switch too late for the hold (``phase`` not yet ``capture.DETUMBLE`` at the end). Drake's weld
     never breaks once on (no force limits it), so a grasp is never lost after the hold."""
     if "capture_event" not in results:
         return None
@@ -274,7 +309,7 @@ def missed_grasp(scenario: Scenario, results: dict) -> str | None:
     t_grasp = float(results["capture_event"][0])
     weld = scenario.capture.grasp
     if np.isfinite(t_grasp):
-        if results["phase"][-1] == HOLD:
+        if results["phase"][-1] >= DETUMBLE:
             return None
         return (
             f"the weld was switched on at t = {t_grasp:.4g} s, less than {HOLD_STEPS} plant "
@@ -347,4 +382,5 @@ __all__ = [
     "missed_grasp",
     "end_once_held",
     "LoggedTrajectory",
+    "with_base_task",
 ]

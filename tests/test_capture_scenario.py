@@ -12,7 +12,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ffsat_drake.analysis.metrics import CAPTURE_METRICS, METRICS, capture_summary, summarize
 from ffsat_drake.builders import make_robot_plant
-from ffsat_drake.capture import HOLD, HOLD_STEPS, MISSED, add_capture_plant
+from ffsat_drake.capture import DETUMBLE, HOLD_STEPS, MISSED, add_capture_plant
 from ffsat_drake.capture_parts import check_target_reach, missed_grasp, robot_state_selection
 from ffsat_drake.config import (
     Capture,
@@ -98,11 +98,6 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
             TARGET + "  capture: {grasp: !JawedGripper {}}\n",
             "capture.grasp = '!JawedGripper': the jawed gripper is not built yet; use !Weld",
         ),
-        (
-            TARGET + "  reaction_wheels: {axes: [[1, 0, 0]]}\n",
-            "reaction_wheels.axes = [[1.0, 0.0, 0.0]]: detumbling with reaction wheels with a "
-            "target is not built yet",
-        ),
         (TARGET + "  measurement_delay: 2\n", "measurement_delay = 2: a measurement delay"),
         (
             TARGET + "  thrusters: {positions: [[-0.25, 0.2, 0], [-0.25, -0.2, 0], [0.25, 0.2, 0],"
@@ -123,7 +118,6 @@ TARGET = f"  target: {{model_file: {BOX}}}\n"
         "end",
         "tolerance",
         "gripper",
-        "wheels",
         "delay",
         "thrusters",
     ],  # fmt: skip
@@ -328,7 +322,7 @@ def test_a_missed_grasp_says_so_in_status_and_error_and_its_columns_stay_honest(
 
 def test_a_run_may_end_once_the_grasp_holds():
     """``capture.end: grasp``: the slow tumble's run ends one log period after the hold; its
-    arrays are the full run's up to there, sample for sample, the last phase is the hold and
+    arrays are the full run's up to there, sample for sample, the last phase is detumbling and
     the summary says captured. Without a grasp (an unmeetable tolerance) it runs to its
     duration and is missed."""
     full = _near_end_effector([0.0, 0.01, 0.0], duration=0.75, angular_velocity=[0.0, 0.0, 0.02])
@@ -339,7 +333,7 @@ def test_a_run_may_end_once_the_grasp_holds():
     hold = t_grasp + HOLD_STEPS * full.capture.time_step
     assert hold <= b["t"][-1] <= hold + full.log_period + 1e-9  # ended at hold + log_period
     n = len(b["t"])
-    assert n < len(a["t"]) and b["phase"][-1] == HOLD
+    assert n < len(a["t"]) and b["phase"][-1] == DETUMBLE
     for key in ("t", "q", "v", "phase", "y_d"):
         assert np.array_equal(a[key][:n], b[key]), key
     assert summarize(b, steady_fraction=full.steady_fraction)["captured"] == 1.0
@@ -423,6 +417,8 @@ def _capture_results(event, phase_end: float) -> dict:
         "contact_force": np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 0.0], [1.0, 0.0, 0.0]]),
         "v": np.array([[0.0] * 9, [0.0] * 9, [0.0, 0.0, 0.01, *[0.5] * 6]]),
         "v_names": np.array(["base_wx", "base_wy", "base_wz"] + [f"other_{i}" for i in range(6)]),
+        "t": np.array([0.0, 0.5, 1.0]),
+        "detumble_threshold": np.array(0.01),
     }
 
 
@@ -434,6 +430,8 @@ def test_the_capture_columns_read_the_event_the_phase_and_the_force():
         "capture_speed": 2e-3,
         "peak_contact_force": 5.0,  # |(3, 4, 0)|
         "final_stack_rate": pytest.approx(0.01 * 180 / np.pi),  # 0.01 rad/s in deg/s
+        "detumble_time": pytest.approx(np.nan, nan_ok=True),  # 0.57 deg/s: not detumbled
+        "peak_base_rate": pytest.approx(0.01 * 180 / np.pi),
     }
     assert capture_summary(_capture_results([0.5, 1e-3, 2e-3], 1.0))["captured"] == 0.0
     missed = capture_summary(_capture_results([np.nan] * 3, 0.0))
