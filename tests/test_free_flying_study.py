@@ -96,6 +96,32 @@ def test_held_against_free_on_known_rows(tmp_path):
     assert "| 4 | 20/21 |" in text and "| 8 ÷ 7 |" in text
 
 
+def test_independent_noises_add_in_mean_square_on_known_rows(tmp_path):
+    """Made-up rows: scenario 2's base error has, seed by seed, the noise part
+    sqrt(part(1)² + part(7)²) over the noiseless floor of scenario 0, so its measured noise part
+    is exactly the one predicted from scenarios 1 and 7; scenario 3's is twice that, so
+    measured / predicted is 2; a triple with a scenario missing (5: 4 did not run) is left
+    out."""
+    rng = np.random.default_rng(32)
+    floor = 2e-7
+    state, torque = _lognormal(rng, 5e-8), _lognormal(rng, 5e-5)
+    parts = {0: np.zeros(SEEDS), 1: state, 7: torque, 8: 10 * torque,
+             2: np.hypot(state, torque), 3: 2 * np.hypot(state, 10 * torque)}  # fmt: skip
+    rows = [{"scenario": s, "law": "io_decoupling", "rms_e_steady": 1e-4, "max_e_steady": 3e-4,
+             "max_base_attitude": 1e-3, "rms_base_attitude_steady": math.hypot(floor, p),
+             "max_wheel_speed": 4.0, "max_wheel_torque": 11.0, "wheel_limit_time": 0.0}
+            for s, values in parts.items() for p in values]  # fmt: skip
+    _write(tmp_path / "held", rows, wheels=True)
+    combined = {r["scenario"]: r for r in held_vs_free.combinations(tmp_path / "held")}
+    assert sorted(combined) == [2, 3]
+    for s, factor in ((2, 1.0), (3, 2.0)):
+        measured, predicted = combined[s]["measured"], combined[s]["predicted"]
+        assert measured[0] == pytest.approx(factor * predicted[0], rel=1e-9)
+        assert predicted[1] < predicted[0] < predicted[2]
+    text = held_vs_free.markdown([], [], list(combined.values()))
+    assert "| 3 | 1 | 8 |" in text and text.rstrip().endswith("| 2 |")
+
+
 def test_the_closed_form_variance_matches_a_monte_carlo_of_the_held_noise():
     """e'' + K_d e' + K_p e = w, w a uniform draw in [-δ, δ] held for h = 1 ms (the paper's
     gains): the stationary variance of e is (δ²/3) h / (2 K_p K_d) (the formula of

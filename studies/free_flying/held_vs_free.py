@@ -42,6 +42,10 @@ SCALINGS = (
     (8, 7, "δu 1e-3 → 1e-2, no state noise", 10.0),
     (4, 1, "δ0, δ1 (1e-4, 1e-5) → (1e-2, 1e-3), no torque noise", 100.0),
 )
+#: (C, state noise alone, torque noise alone): Table 1's scenarios with both noises and the two
+#: with one of them each; independent noises add in mean square, so the noise's part of C's
+#: error is predicted as sqrt(part(state)² + part(torque)²).
+COMBINED = ((2, 1, 7), (3, 1, 8), (5, 4, 7), (6, 4, 8))
 NOISELESS = 0
 
 
@@ -55,9 +59,8 @@ def ok_values(folder: Path, metric: str, *, law: str | None = None) -> dict[int,
 
 
 def _counts(folder: Path) -> dict[int, tuple[int, int]]:
-    rows = read_campaign(folder / CAMPAIGN_FILE, columns=None)
     counts: dict[int, list[int]] = {}
-    for row in rows:
+    for row in read_campaign(folder / CAMPAIGN_FILE, columns=None):
         c = counts.setdefault(row["scenario"], [0, 0])
         c[0] += row["status"] == "ok"
         c[1] += 1
@@ -120,6 +123,23 @@ def scalings(held: Path) -> list[dict]:
     return out
 
 
+def combinations(held: Path) -> list[dict]:
+    """Per triple of :data:`COMBINED` whose scenarios all ran (two runs each at least): the
+    noise's part of the base's error measured with both noises against its prediction from the
+    two runs with one noise each, sqrt(a² + b²), with that prediction's interval from the ends
+    of the two (conservative), and the measured part's own interval."""
+    base = ok_values(held, _BASE)
+    floor = _floor(base)
+    out = []
+    for c, state, torque in COMBINED:
+        if min(len(base.get(s, [])) for s in (c, state, torque)) >= 2:
+            parts = [noise_part(base[s], floor) for s in (c, state, torque)]
+            predicted = [float(np.hypot(parts[1][k], parts[2][k])) for k in range(3)]
+            out.append({"scenario": c, "state": state, "torque": torque,
+                        "measured": parts[0], "predicted": tuple(predicted)})  # fmt: skip
+    return out
+
+
 def _ci(r: dict | None) -> str:
     return "-" if r is None else f"{r['ratio']:.3g} ({r['ci_low']:.3g}-{r['ci_high']:.3g})"
 
@@ -131,7 +151,7 @@ def _g(values: tuple[float, float, float]) -> str:
     )
 
 
-def markdown(rows: list[dict], scaled: list[dict]) -> str:
+def markdown(rows: list[dict], scaled: list[dict], combined: list[dict] = ()) -> str:
     lines = [
         "| scenario | ok/runs | max base attitude held: mean (max) [deg] | free [deg] "
         "| rms_e_steady held / free | max_e_steady held / free | max wheel speed [rad/s] "
@@ -154,6 +174,19 @@ def markdown(rows: list[dict], scaled: list[dict]) -> str:
         for s in scaled:
             lines.append(f"| {s['a']} ÷ {s['b']} | {s['what']} | {s['factor']:g} | "
                          f"{s['factor'] ** 2:g} | {_ci(s)} |")  # fmt: skip
+    if combined:
+        lines += [
+            "",
+            "| scenario | = state noise of | + torque noise of | noise part measured [deg] "
+            "| sqrt(a² + b²) [deg] | measured / predicted |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in combined:
+            ratio = r["measured"][0] / r["predicted"][0]
+            lines.append(
+                f"| {r['scenario']} | {r['state']} | {r['torque']} | {_g(r['measured'])} "
+                f"| {_g(r['predicted'])} | {ratio:.3g} |"
+            )
     return "\n".join(lines)
 
 
@@ -205,7 +238,7 @@ def main(argv=None) -> int:
         if not (folder / CAMPAIGN_FILE).is_file():
             parser.error(f"{folder}: no {CAMPAIGN_FILE} there")
     rows = comparison(args.held, args.laws)
-    print(markdown(rows, scalings(args.held)))
+    print(markdown(rows, scalings(args.held), combinations(args.held)))
     if args.figure:
         plot(rows, args.figure)
     return 0
