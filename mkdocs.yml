@@ -10,6 +10,8 @@ exclude_docs: |
 not_in_nav: |
   /studies/**/conclusion.md
   /studies/**/vs_*.md
+  /studies/**/summary.md
+  /studies/capture/grasp_momentum.md
 
 theme:
   name: material
@@ -97,6 +99,8 @@ nav:
       - Gyro: studies/disturbances/base_rate/README.md
       - Identifying a payload: studies/identification/README.md
       - The identified model on the circle: studies/identification/tracking/README.md
+      - Catching a tumbling box: studies/capture/README.md
+      - Capture, the noise scaled: studies/capture/noise_scale/README.md
   - Reference:
       - Configuration: reference/configuration.md
       - Python API: reference/api.md

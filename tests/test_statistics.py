@@ -198,3 +198,27 @@ def test_geometric_interval_is_the_t_interval_of_the_logs():
     assert all(math.isnan(x) for x in st.geometric_interval([]))
     with pytest.raises(ValueError, match="positive"):
         st.geometric_interval([1.0, 0.0])
+
+
+@pytest.mark.parametrize("k, n", [(0, 20), (1, 20), (13, 20), (20, 20), (3, 7), (1, 1)])
+def test_wilson_interval_is_scipys(k, n):
+    """Against scipy's own Wilson interval (``binomtest(...).proportion_ci``), and the
+    tabulated 20 of 20 at 95 %: [0.8389, 1]."""
+    from scipy.stats import binomtest
+
+    from ffsat_drake.analysis.statistics import wilson_interval
+
+    reference = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    low, high = wilson_interval(k, n)
+    assert low == pytest.approx(reference.low, abs=1e-12)
+    assert high == pytest.approx(reference.high, abs=1e-12)
+    if (k, n) == (20, 20):
+        assert low == pytest.approx(0.8389, abs=1e-4) and high == 1.0
+
+
+def test_wilson_interval_refuses_impossible_counts():
+    from ffsat_drake.analysis.statistics import wilson_interval
+
+    for k, n in ((3, 2), (-1, 5), (0, 0), (1.5, 3)):
+        with pytest.raises(ValueError, match="need 0 <= k <= n"):
+            wilson_interval(k, n)

@@ -150,3 +150,31 @@ def ratio_of_geometric_means(
         "n_a": len(x),
         "n_b": len(y),
     }
+
+
+def wilson_interval(
+    successes: int, trials: int, *, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
+    """The Wilson score interval of a success rate: ``successes`` of ``trials`` (integers,
+    0 <= successes <= trials, trials >= 1). With z the normal quantile at (1 + confidence) / 2
+    and p = successes / trials, the centre (p + z²/2n) / (1 + z²/n) ± z sqrt(p(1-p)/n +
+    z²/4n²) / (1 + z²/n): unlike the normal approximation it stays in [0, 1] and is not empty
+    at 0 or n successes (20 of 20 at 95 %: [0.839, 1])."""
+    _check_confidence(confidence)
+    if not (
+        isinstance(successes, int | np.integer)
+        and isinstance(trials, int | np.integer)
+        and 0 <= successes <= trials
+        and trials >= 1
+    ):
+        raise ValueError(f"successes, trials = {successes!r}, {trials!r}: need 0 <= k <= n, n >= 1")
+    from scipy import stats  # here: see describe
+
+    z = float(stats.norm.ppf(0.5 + 0.5 * confidence))
+    n, p = float(trials), successes / trials
+    scale = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / scale
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / scale
+    low, high = centre - half, centre + half
+    # At 0 or n successes one end is exactly 0 or 1 (the formula's rounding aside).
+    return (0.0 if successes == 0 else low), (1.0 if successes == trials else high)
