@@ -1,6 +1,7 @@
 """A tumbling target in a scenario (issue #31): the ``target:`` and ``capture:`` fields, their
 one-line refusals before anything runs, and the paper's scenarios untouched by them."""
 
+import csv
 import dataclasses
 import subprocess
 import sys
@@ -369,6 +370,31 @@ def test_a_targets_run_key_holds_its_models_content_not_its_path(tmp_path):
     assert "end" not in without_neutral(scenario_to_dict(finer))["capture"]
     ending = dataclasses.replace(scenario, capture=Capture(time_step=5e-4, end="grasp"))
     assert without_neutral(scenario_to_dict(ending))["capture"]["end"] == "grasp"
+
+
+def test_run_reports_a_missed_grasp_in_its_summary_and_exits_1(tmp_path):
+    """``run`` on a box 5 cm off for 0.3 s (too short to close the gap): the progress line and
+    summary.csv say ``missed`` with the error, the arrays are saved, and the command exits 1
+    (not every run ok), as for a failed run."""
+    scenario = _near_end_effector([0.0, 0.05, 0.0], duration=0.3)
+    path = _scenario_file(
+        tmp_path,
+        "  controller: !IoDecoupling {kp: 100.0, kd: 20.0}\n"
+        f"  target: {{model_file: {BOX}, position: {scenario.target.position}, "
+        f"rpy: {scenario.target.rpy}}}\n",
+    )
+    path.write_text(path.read_text(encoding="utf-8").replace("duration: 1", "duration: 0.3"))
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert "scenario 80: missed" in done.stdout and "no grasp by t = 0.3 s" in done.stdout
+    (row,) = list(csv.DictReader((out / "summary.csv").open(encoding="utf-8")))
+    assert row["status"] == MISSED and row["error"].startswith("no grasp by t = 0.3 s")
+    assert (out / "scenario_80.npz").is_file()
 
 
 def test_a_weld_switched_on_too_late_to_hold_is_missed_and_a_held_one_is_not():
