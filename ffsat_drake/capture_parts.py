@@ -21,7 +21,8 @@
   NaN if there was none) and ``capture_closest`` ((t, |p_EH|, |v_EH|) at the smallest gap
   before the switch, and the slowest |v_EH| within the position tolerance:
   ``capture.ClosestApproach``). A run that ends without holding the object has the status
-  ``capture.MISSED`` and says why (:func:`missed_grasp`).
+  ``capture.MISSED`` and says why (:func:`missed_grasp`); with ``capture.end: grasp`` it ends
+  one log period after the weld holds (:func:`end_once_held`).
 
 ``parts.PARTS`` stays the paper's sequence: a scenario without a target builds the diagram it
 always did, and a caller's own parts list keeps working (its ``add_robot`` is found and
