@@ -105,7 +105,7 @@ def test_the_shipped_campaign_says_what_its_page_says():
     5 °/s under scenario 4's noise: 20 of 20); the capture speed is within the tolerance,
     and the noiseless runs at one rate are one run (the same time in every seed)."""
     rows = {r["scenario"]: r for r in summary.summary(STUDY)}
-    assert len(rows) == 16
+    assert len(rows) == 20
     for r in rows.values():
         assert r["captured"] == r["runs"] == 20, r["scenario"]
         assert r["capture_speed"]["mean"] <= 5e-3

@@ -40,7 +40,7 @@ from ffsat_drake.simulation import simulate
 
 HERE = Path(__file__).parent
 #: The noiseless runs at each tumble rate, and scenario 4's noise at each (one seed).
-DEFAULT_SCENARIOS = (100, 101, 102, 103, 140, 141, 142, 143)
+DEFAULT_SCENARIOS = (100, 101, 102, 103, 104, 105, 140, 141, 142, 143, 144, 145)
 
 
 def grasp_row(scenario) -> dict:

@@ -6,7 +6,9 @@
 # kp = 100, kd = 20 (critically damped at 10 rad/s). Each run ends one log period after the
 # weld holds (capture.end: grasp) or at 3 s without a grasp. Ids: 1<class><rate>, the class
 # 0 (no noise), 1 (the target sensor's noise alone), 2 (Table 1's scenario 1 and it), 4
-# (Table 1's scenario 4 and it); the rate 0, 1, 2, 3 for 0, 2, 5, 10 deg/s. The vision
+# (Table 1's scenario 4 and it); the rate 0, 1, 2, 3 for 0, 2, 5, 10 deg/s, and 4, 5 for 20
+# and 40 deg/s (classes 0 and 4 only: past the field's 10 deg/s, to see whether the rate
+# tells). The vision
 # tracker's levels are target.DEFAULT_*_NOISE: 1 mm, 1 mrad, 0.5 mrad/s, 1 mm/s (sigma),
 # at 10 Hz. The end effector at t = 0: p_WE = [2.826319785194, 0.003198579144, -0.045520206661], rpy [1.570796326795, 0.3, -0.4].
 defaults:
@@ -135,5 +137,33 @@ scenario_143:
   noise: {delta_q: 0.01, delta_v: 0.001, delta_u: 0}
   target:
     angular_velocity: [0.064819901136, 0.0, 0.16204975284]
+    sensor: {position_noise: 1.0e-3, attitude_noise: 1.0e-3, angular_velocity_noise: 5.0e-4,
+             velocity_noise: 1.0e-3}
+
+scenario_104:
+  description: 20 deg/s, no noise (Table 1's 0), exact target sensor
+  noise: {delta_q: 0, delta_v: 0, delta_u: 0}
+  target:
+    angular_velocity: [0.129639802272, 0.0, 0.324099505679]
+
+scenario_105:
+  description: 40 deg/s, no noise (Table 1's 0), exact target sensor
+  noise: {delta_q: 0, delta_v: 0, delta_u: 0}
+  target:
+    angular_velocity: [0.259279604544, 0.0, 0.648199011359]
+
+scenario_144:
+  description: 20 deg/s, Table 1's 4 (large state noise) and the vision tracker's noise
+  noise: {delta_q: 0.01, delta_v: 0.001, delta_u: 0}
+  target:
+    angular_velocity: [0.129639802272, 0.0, 0.324099505679]
+    sensor: {position_noise: 1.0e-3, attitude_noise: 1.0e-3, angular_velocity_noise: 5.0e-4,
+             velocity_noise: 1.0e-3}
+
+scenario_145:
+  description: 40 deg/s, Table 1's 4 (large state noise) and the vision tracker's noise
+  noise: {delta_q: 0.01, delta_v: 0.001, delta_u: 0}
+  target:
+    angular_velocity: [0.259279604544, 0.0, 0.648199011359]
     sensor: {position_noise: 1.0e-3, attitude_noise: 1.0e-3, angular_velocity_noise: 5.0e-4,
              velocity_noise: 1.0e-3}
