@@ -23,7 +23,8 @@
   ``capture_closest`` ((t, |p_EH|, |v_EH|) at the smallest gap before the switch, and the
   slowest |v_EH| within the position tolerance: ``capture.ClosestApproach``). A run that ends
   without holding the object has the status ``capture.MISSED`` and says why
-  (:func:`missed_grasp`).
+  (:func:`missed_grasp`); with ``capture.end: grasp`` it ends one log period after
+  the weld holds (:func:`end_once_held`).
 
 - after the grasp (``detumble_parts``): the hold law after ``parts.add_controller``
   (``add_detumble_law``) and the held object's model, the hold law's inputs and the phase's
