@@ -88,6 +88,7 @@ nav:
   - Studies:
       - The laws compared: studies/laws/README.md
       - The base held by wheels: studies/free_flying/README.md
+      - Detumbling a held box: studies/detumble/README.md
       - Disturbance studies: studies/disturbances/README.md
       - Encoders: studies/disturbances/encoders/README.md
       - Measurement delay: studies/disturbances/delay/README.md

@@ -1,7 +1,8 @@
 """The shipped studies' numbers are this code's: one row of the laws comparison, one of a
-disturbance study and one of the base held by reaction wheels, simulated again at their full
-duration, give every metric of the shipped row exactly (bit for bit: the CSV stores floats as
-their repr), but the timings; the wheeled run its wheels' metrics too."""
+disturbance study, one of the base held by reaction wheels and one of a held box detumbled,
+simulated again at their full duration, give every metric of the shipped row exactly (bit for
+bit: the CSV stores floats as their repr), but the timings; the wheeled runs their wheels'
+metrics too, the box's the capture's."""
 
 from __future__ import annotations
 
@@ -26,6 +27,8 @@ STUDIES = Path(__file__).parents[1] / "studies"
          {"scenario": 61, "seed": 16061, "measurement_delay": "10"}),
         # the base held by the wheels under Table 1's large torque noise: the wheels' metrics too
         ("free_flying/campaign.yaml", "free_flying", {"scenario": 8, "seed": 1008}),
+        # a tumbling box held and detumbled by the wheels: the capture's metrics too
+        ("detumble/campaign.yaml", "detumble", {"scenario": 90, "seed": 1090}),
     ],
 )  # fmt: skip
 def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
