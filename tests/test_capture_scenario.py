@@ -253,7 +253,7 @@ GRASP_MOMENTUM_RESIDUAL = 5e-4
 def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_momentum():
     """The box 1 cm from the end effector, tumbling at 0.02 rad/s: the arm closes the gap on
     the predicted grapple frame, the monitor switches the weld on within the tolerances, the
-    phase goes approach -> grasp -> hold, the weld holds the handle, no contact force acts
+    phase goes approach -> grasp -> detumble, the weld holds the handle, no contact force acts
     (the weld is no contact), and the stack's angular momentum (logged ``momentum``: robot
     and object, about their centre of mass) changes through the grasp by less than
     :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 2.7e-4)."""

@@ -410,3 +410,18 @@ def test_the_controllers_models_hold_the_welded_stack_after_the_grasp():
     exact = held_object_parameters(*_box())
     np.testing.assert_array_equal(held[:4], exact[:4])
     np.testing.assert_allclose(held, held_object_parameters(*_box(), inertia_error=0.1), rtol=1e-15)
+
+
+def test_a_kalman_filter_with_a_target_is_refused_in_one_line(tmp_path):
+    """Its model is the robot alone and it reads the approach law's torque: after the grasp it
+    would estimate with neither the object nor the torque applied."""
+    path = tmp_path / "capture.yaml"
+    path.write_text(
+        f"scenario_80:\n  target: {{model_file: {BOX}}}\n  compensation: !Kalman {{}}\n",
+        encoding="utf-8",
+    )
+    with pytest.raises(ConfigError) as info:
+        load_scenarios(path)
+    message = str(info.value)
+    assert "compensation = '!Kalman': with a target is not built yet: its model" in message
+    assert "\n" not in message

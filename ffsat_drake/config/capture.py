@@ -5,7 +5,8 @@ without on its continuous plant as before.
 
 What is not built yet is refused before anything runs, in one line that names it
 (:func:`check_capture`): the jawed gripper, detumbling with thrusters (so a base pose task,
-which needs them), a measurement delay with a target, and more than one end effector.
+which needs them), a measurement delay and a Kalman filter with a target, and more than one
+end effector.
 """
 
 from collections.abc import Callable
@@ -178,6 +179,10 @@ def check_capture(scenario, fail: Callable[[str, str, object], None]) -> None:
             value = getattr(value, name)
         if value != neutral:
             fail(f"{what} with a target is not built yet (issue #31)", key, value)
+    reason = scenario.compensation.target_refusal
+    if reason:
+        fail(f"with a target is not built yet: {reason}", "compensation",
+             f"!{type(scenario.compensation).__name__}")  # fmt: skip
     if len(scenario.robot.end_effectors) != 1:
         fail("a target is caught by one end effector (not built for more)",
              "robot.end_effectors", len(scenario.robot.end_effectors))  # fmt: skip

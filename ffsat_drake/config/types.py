@@ -178,6 +178,8 @@ class _Compensation:
 
     #: Why it cannot run with thrusters ("": it can).
     thrust_refusal: typing.ClassVar[str] = ""
+    #: Why it cannot run with a target to catch ("": it can).
+    target_refusal: typing.ClassVar[str] = ""
 
     @property
     def loop_cutoff(self) -> float | None:
@@ -220,6 +222,9 @@ class Kalman(_Compensation, _Normalised):
 
     thrust_refusal: typing.ClassVar[str] = (
         "its model predicts the joints from their torques alone, without the thrusters' forces"
+    )
+    target_refusal: typing.ClassVar[str] = (
+        "its model lacks the held object and reads the approach law's torque, not the hold law's"
     )
 
 
