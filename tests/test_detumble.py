@@ -425,3 +425,17 @@ def test_a_kalman_filter_with_a_target_is_refused_in_one_line(tmp_path):
     message = str(info.value)
     assert "compensation = '!Kalman': with a target is not built yet: its model" in message
     assert "\n" not in message
+
+
+@pytest.mark.slow  # 1 s simulated with wheels
+def test_an_object_known_to_ten_percent_is_still_held_and_detumbled():
+    """The controller's model with the box's inertia 10 % high (``capture.inertia_error``): the
+    hold law is no longer exact, but its Kp term holds the joints against the model's error,
+    so the joints still stop (measured 9.9e-9 rad/s after 1 s; 2.5e-9 without wheels) and the
+    wheels still stop the stack (1.2e-7 deg/s) and the phase reaches hold."""
+    scenario = spinning_box(5.0, duration=1.0, bandwidth=20.0, reaction_wheels=WHEELS)
+    scenario.capture = Capture(hold_bandwidth=20.0, inertia_error=0.1)
+    results = simulate(scenario)
+    assert np.abs(results["v"][-1, 6:9]).max() < 1e-7
+    assert np.degrees(np.linalg.norm(results["v"][-1, :3])) < 1e-5
+    assert results["phase"][-1] == HOLD
