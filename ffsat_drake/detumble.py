@@ -129,7 +129,9 @@ class DetumbleLaw(LeafSystem):
         self._arm_q = np.array([j.position_start() for j in arm])
         self._arm_v = np.array([j.velocity_start() for j in arm])
         self._base_w = base_velocity_indices(plant)[:3]
-        self._rows = np.concatenate([self._arm_v, self._base_w if wheels else []]).astype(int)
+        self._rows = np.concatenate(
+            [self._arm_v, self._base_w if wheels is not None else []]
+        ).astype(int)
         nq = plant.num_positions()
         self._state = self.DeclareVectorInputPort("estimated_state", plant.num_multibody_states())
         self._approach = self.DeclareVectorInputPort("approach_actuation", plant.num_actuators())
@@ -208,7 +210,7 @@ class RestMonitor:
         wheels = wheels_instance(plant)
         arm = [j for j in actuated_joints(plant) if j.model_instance() != wheels]
         self._arm_v = np.array([j.velocity_start() for j in arm])
-        self._base_w = base_velocity_indices(plant)[:3] if wheels else None
+        self._base_w = base_velocity_indices(plant)[:3] if wheels is not None else None
 
     def __call__(self, root: Context) -> EventStatus:
         context = self._phase.GetMyMutableContextFromRoot(root)
