@@ -1,8 +1,8 @@
 """The shipped studies' numbers are this code's: one row of the laws comparison, one of a
-disturbance study, one of the base held by reaction wheels and one of the capture study,
-simulated again at their full duration, give every metric of the shipped row exactly (bit for
-bit: the CSV stores floats as their repr), but the timings; the wheeled run its wheels' metrics
-too, the capture its capture's."""
+disturbance study, one of the base held by reaction wheels, one of the capture study and one of
+a held box detumbled, simulated again at their full duration, give every metric of the shipped
+row exactly (bit for bit: the CSV stores floats as their repr), but the timings; the wheeled
+runs their wheels' metrics too, the boxes' the capture's."""
 
 from __future__ import annotations
 
@@ -29,6 +29,8 @@ STUDIES = Path(__file__).parents[1] / "studies"
         ("free_flying/campaign.yaml", "free_flying", {"scenario": 8, "seed": 1008}),
         # the box caught at 5 deg/s under scenario 4's noise: the capture's metrics too
         ("capture/campaign.yaml", "capture", {"scenario": 142, "seed": 1142}),
+        # a tumbling box held and detumbled by the wheels: the capture's metrics too
+        ("detumble/campaign.yaml", "detumble", {"scenario": 90, "seed": 1090}),
     ],
 )  # fmt: skip
 def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
