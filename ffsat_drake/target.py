@@ -282,8 +282,11 @@ class TargetPredictor(LeafSystem):
     One integration per latch (a cache entry that depends on the latched state only: a
     :class:`GrappleTrajectory` over the ``period``, with :data:`HORIZON_MARGIN`) serves every
     evaluation until the next latch, read from its dense output; the three outputs share one
-    reading per time (a second cache entry). A time past the horizon (a latch missed: only if
-    the system is driven by hand) integrates again from the latch (:func:`predict_grapple`).
+    reading per time (a second cache entry). Before the first latch (a context not yet
+    initialized, or another system's initialization event reading it, such as a sampled
+    controller's first tick) the outputs are the measurement's own. A time past the horizon (a
+    latch missed: only if the system is driven by hand) integrates again from the latch
+    (:func:`predict_grapple`).
     """
 
     def __init__(self, *, model: RigidBodyModel, period: float):
@@ -292,9 +295,11 @@ class TargetPredictor(LeafSystem):
             raise ValueError(f"period = {period!r}; expected a finite number > 0 [s]")
         self._model = model
         self._measured_state = self.DeclareVectorInputPort("measured_state", STATE_SIZE)
-        # [t0, x(t0)]; a valid (identity) pose until the first latch.
+        # [t0, x(t0)]; t0 NaN until the first latch, when the outputs are the measurement's own
+        # (initialization events run together: another system's initialization, a sampled
+        # controller's first tick, reads this one's outputs before its latch).
         initial = np.zeros(1 + STATE_SIZE)
-        initial[1] = 1.0
+        initial[0], initial[1] = np.nan, 1.0
         self._latched = self.DeclareDiscreteState(BasicVector(initial))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._latch)
         self.DeclareInitializationDiscreteUpdateEvent(self._latch)
@@ -314,7 +319,7 @@ class TargetPredictor(LeafSystem):
                 allocate=lambda: AbstractValue.Make(None),
                 calc=lambda context, value: value.set_value(self._predict(context)),
             ),
-            {self.time_ticket(), self._trajectory.ticket()},
+            {self.time_ticket(), self._trajectory.ticket(), self._measured_state.ticket()},
         )
         for name, value, field in (
             ("grapple_pose", RigidTransform(), "X_WG"),
@@ -341,7 +346,11 @@ class TargetPredictor(LeafSystem):
         return GrappleTrajectory(self._model, X_WT, V_WT, self._horizon)
 
     def _predict(self, context: Context) -> GrappleMotion:
-        tau = max(context.get_time() - context.get_discrete_state(self._latched).value()[0], 0.0)
+        t0 = context.get_discrete_state(self._latched).value()[0]
+        if np.isnan(t0):  # not latched yet: the measurement now
+            X_WT, V_WT = pose_and_twist_from_state(self._measured_state.Eval(context))
+            return predict_grapple(self._model, X_WT, V_WT, [0.0])[0]
+        tau = max(context.get_time() - t0, 0.0)
         trajectory = self._trajectory.Eval(context)
         if tau > trajectory.horizon:
             X_WT, V_WT = pose_and_twist_from_state(

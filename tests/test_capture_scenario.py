@@ -274,7 +274,10 @@ def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_moment
     errors = _grapple_errors(results)
     before, held = np.flatnonzero(phase == 0)[-1], np.flatnonzero(phase == 2)
     assert (errors[: before + 1, 0] > weld.position_tolerance / 10).all()  # it was apart
-    assert errors[held, 0].max() < 1e-6 and errors[held, 1].max() < 1e-5  # then held
+    # then held: SAP halves the weld's residual every step, so 2 x HOLD_STEPS steps after the
+    # switch the closing speed (~0.04 m/s: the 0.6 mm gap over a few steps) is down ~1e-6
+    late = held[t[held] >= t_grasp + 2 * HOLD_STEPS * scenario.capture.time_step]
+    assert errors[held, 0].max() < 1e-6 and errors[late, 1].max() < 1e-6
     assert results["contact_force"].shape == (len(t), 3)
     assert (results["contact_force"] == 0).all()
     L = results["momentum"][:, :3]
@@ -572,3 +575,15 @@ def test_only_a_campaign_with_a_target_has_the_capture_columns():
     assert all(list(row) == columns for row in rows)
     stats = [s for s in campaign_statistics(runs, rows) if s["metric"] in CAPTURE_METRICS]
     assert len(stats) == len(CAPTURE_METRICS) and all(s["mean"] == 1.5 for s in stats)
+
+
+def test_the_first_command_reads_the_object_as_measured_at_t0():
+    """The controller's first tick (its initialization update, which the discrete plant's first
+    step applies) sees the grapple frame where it is: the tracking error it computes at t = 0
+    equals the logged y - y_d there (the end effector against the handle, 1 cm apart), not a
+    distance to a predictor state not yet latched (3.08 m: the world's origin)."""
+    scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.01)
+    results = simulate(scenario)
+    first = results["e_controller"][0, :3]
+    assert np.linalg.norm(first) == pytest.approx(0.01, rel=1e-9)
+    np.testing.assert_allclose(first, results["e"][0, :3], rtol=0, atol=1e-12)
