@@ -32,7 +32,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem, Value
 from pydrake.trajectories import PiecewisePolynomial
 
 from ffsat_drake.control import SingularityError, check_task_count, singularity_error
-from ffsat_drake.decoupling_law import generalized_jacobian
+from ffsat_drake.decoupling_law import generalized_jacobian, stack_desired_into
 from ffsat_drake.plant import (
     base_body_of,
     base_velocity_indices,
@@ -60,12 +60,16 @@ def damped_pseudo_inverse(J: np.ndarray, s_min: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _gjm_terms_into(v, y, J, d, M, B, base_v, result):
+def _gjm_terms_into(x, y, J, desired, desired_index, M, B, base_v, result):
     """The part of a tick every law shares, compiled: writes [e; ė] (2m), cond(J*) and
     σ_min(J*) into their places in result = [u, e, ė, cond, σ_min] (e = y - y_d,
-    ė = J v - ẏ_d with d = [y_d; ẏ_d; ÿ_d]) and returns J* and σ_min(J*). cond is inf
-    where σ_min = 0."""
+    ė = J v - ẏ_d with d = [y_d; ẏ_d; ÿ_d] gathered from the desired-trajectory vector,
+    ``tasks.StackedTasks.desired_index``) and returns J*, σ_min(J*), d and v (x = [q; v]). cond
+    is inf where σ_min = 0."""
     m, nu = y.shape[0], B.shape[1]
+    v = x[x.shape[0] - M.shape[0] :]
+    d = np.empty(3 * m)
+    stack_desired_into(desired, desired_index, d)
     e = result[nu : nu + 2 * m]
     e[:m] = y - d[:m]
     e[m:] = J @ v - d[m : 2 * m]
@@ -74,7 +78,7 @@ def _gjm_terms_into(v, y, J, d, M, B, base_v, result):
     s_min = s[s.shape[0] - 1]
     result[nu + 2 * m] = s[0] / s_min if s_min != 0.0 else np.inf
     result[nu + 2 * m + 1] = s_min
-    return J_star, s_min
+    return J_star, s_min, d, v
 
 
 @numba.njit(cache=True)
@@ -86,11 +90,11 @@ def _finite(u) -> bool:
 
 
 @numba.njit(cache=True)
-def _rmrc_tick(v, y, J, d, M, B, base_v, k, kv, min_singular_value, result) -> int:
+def _rmrc_tick(x, y, J, desired, index, M, B, base_v, k, kv, min_singular_value, result) -> int:
     """One RMRC tick into result = [u, e, ė, cond(J*), σ_min(J*)]:
     u = K_v (J*⁺(ẏ_d - K e) - q̇_r), q̇_r = Bᵀv. Returns 0, 1 if σ_min(J*) is below
     ``min_singular_value`` (u not computed), 2 if u is not finite."""
-    J_star, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    J_star, s_min, d, v = _gjm_terms_into(x, y, J, desired, index, M, B, base_v, result)
     if not s_min >= min_singular_value:
         return 1
     m, nu = y.shape[0], B.shape[1]
@@ -101,10 +105,12 @@ def _rmrc_tick(v, y, J, d, M, B, base_v, k, kv, min_singular_value, result) -> i
 
 
 @numba.njit(cache=True)
-def _transpose_tick(v, y, J, d, M, B, base_v, kp, kd, kv, min_singular_value, result) -> int:
+def _transpose_tick(
+    x, y, J, desired, index, M, B, base_v, kp, kd, kv, min_singular_value, result
+) -> int:
     """One transposed-J* PD tick into result (as :func:`_rmrc_tick`):
     u = -J*ᵀ(K_p e + K_d ė) - K_v q̇_r."""
-    J_star, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    J_star, s_min, _, v = _gjm_terms_into(x, y, J, desired, index, M, B, base_v, result)
     if not s_min >= min_singular_value:
         return 1
     m, nu = y.shape[0], B.shape[1]
@@ -116,14 +122,16 @@ def _transpose_tick(v, y, J, d, M, B, base_v, kp, kd, kv, min_singular_value, re
 
 @numba.njit(cache=True)
 def _joint_pd_tick(
-    v, y, J, d, M, B, base_v, kp, kd, q_r, q_d, qd_d, min_singular_value, result
+    x, y, J, desired, index, M, B, base_v, kp, kd, q_r_index, path, min_singular_value, result
 ) -> int:
     """One joint PD tick into result (as :func:`_rmrc_tick`):
-    u = K_p (q_d - q_r) + K_d (q̇_d - q̇_r); the guard on J* at the estimated state."""
-    _, s_min = _gjm_terms_into(v, y, J, d, M, B, base_v, result)
+    u = K_p (q_d - q_r) + K_d (q̇_d - q̇_r), q_r = x[q_r_index] and path = [q_d; q̇_d] (2n x 1);
+    the guard on J* at the estimated state."""
+    _, s_min, _, v = _gjm_terms_into(x, y, J, desired, index, M, B, base_v, result)
     if not s_min >= min_singular_value:
         return 1
     nu = B.shape[1]
+    q_d, qd_d, q_r = path[:nu, 0], path[nu:, 0], x[q_r_index]
     u = kp * (q_d - q_r) + kd * (qd_d - B.T @ v)
     result[:nu] = u
     return 0 if _finite(u) else 2
@@ -138,18 +146,19 @@ def _gain(value, name: str, size: int) -> np.ndarray:
 
 
 class _Scratch:
-    """A controller's per-context cache value: its own plant context, work arrays and the
-    tick's result [u, e, ė, cond, σ_min] with a view of each of the four held parts."""
+    """A controller's per-context cache value: its own plant context, y and J with the stacked
+    tasks' writer into them (its views made once), and the tick's result [u, e, ė, cond, σ_min]
+    with a view of each of the four held parts."""
 
-    def __init__(self, plant_context: Context, m: int, nv: int, nu: int):
-        self.plant_context = plant_context
-        self.y, self.stacked_desired = np.zeros(m), np.zeros(3 * m)
-        self.J = np.zeros((m, nv))
+    def __init__(self, plant_context: Context, stacked: StackedTasks, m: int, nv: int, nu: int):
+        self.plant_context, self.stacked = plant_context, stacked
+        self.y, self.J = np.zeros(m), np.zeros((m, nv))
+        self.write_tasks = stacked.writer(self.y, self.J)  # (plant context, desired): y, J
         self.result = np.zeros(nu + 2 * m + 2)
         self.parts = np.split(self.result, np.cumsum((nu, 2 * m, 1))[:3])
 
     def __deepcopy__(self, memo):
-        return _Scratch(self.plant_context.Clone(), *self.J.shape, self.parts[0].size)
+        return _Scratch(self.plant_context.Clone(), self.stacked, *self.J.shape, self.parts[0].size)
 
 
 class _GjmController(LeafSystem):
@@ -186,11 +195,11 @@ class _GjmController(LeafSystem):
         check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
         check_number("min_singular_value", min_singular_value, minimum=0.0, inclusive=True)
         self._plant, self._tasks = plant, tasks
-        self._stacked = StackedTasks(plant, tasks)
+        stacked = StackedTasks(plant, tasks)
+        self._desired_index = stacked.desired_index
         self._B = plant.MakeActuationMatrix()
         self._base_v = base_velocity_indices(plant)
         self._q_r = joint_position_indices(plant)
-        self._nq = plant.num_positions()
         self._period = float(period)
         self._min_singular_value = float(min_singular_value)
         self._ticks, self._seconds = 0, 0.0
@@ -202,7 +211,7 @@ class _GjmController(LeafSystem):
         self._scratch = self.DeclareCacheEntry(
             "the controller's plant context and work arrays",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Scratch(model(), m, nv, nu)),
+                allocate=lambda: AbstractValue.Make(_Scratch(model(), stacked, m, nv, nu)),
                 calc=lambda context, value: None,
             ),
             prerequisites_of_calc={self.nothing_ticket()},
@@ -235,7 +244,7 @@ class _GjmController(LeafSystem):
         """(ticks, seconds): the control updates so far and the wall time they took."""
         return self._ticks, self._seconds
 
-    def _tick(self, context: Context, x, v, y, J, d, M, result) -> int:
+    def _tick(self, context: Context, x, desired, y, J, M, result) -> int:
         """The law's compiled tick (``_rmrc_tick``, ...) into ``result``; its status."""
         raise NotImplementedError
 
@@ -252,10 +261,9 @@ class _GjmController(LeafSystem):
         scratch = self._scratch.Eval(context)
         plant, plant_context = self._plant, scratch.plant_context
         plant.SetPositionsAndVelocities(plant_context, x)
-        y, J, d = scratch.y, scratch.J, scratch.stacked_desired
-        self._stacked.fill(plant_context, desired, y, J, d)
+        scratch.write_tasks(plant_context, desired)
         M = plant.CalcMassMatrix(plant_context)
-        status = self._tick(context, x, x[self._nq :], y, J, d, M, scratch.result)
+        status = self._tick(context, x, desired, scratch.y, scratch.J, M, scratch.result)
         if status:
             u, _, _, s_min = scratch.parts
             if status == 1:
@@ -304,12 +312,13 @@ class GjmRmrcController(_GjmController):
         self._k = _gain(k, "k", self._m)
         self._kv = _gain(kv, "kv", plant.num_actuators())
 
-    def _tick(self, context, x, v, y, J, d, M, result) -> int:
+    def _tick(self, context, x, desired, y, J, M, result) -> int:
         return _rmrc_tick(
-            v,
+            x,
             y,
             J,
-            d,
+            desired,
+            self._desired_index,
             M,
             self._B,
             self._base_v,
@@ -348,12 +357,13 @@ class GjmTransposeController(_GjmController):
         self._kp, self._kd = _gain(kp, "kp", self._m), _gain(kd, "kd", self._m)
         self._kv = _gain(kv, "kv", plant.num_actuators())
 
-    def _tick(self, context, x, v, y, J, d, M, result) -> int:
+    def _tick(self, context, x, desired, y, J, M, result) -> int:
         return _transpose_tick(
-            v,
+            x,
             y,
             J,
-            d,
+            desired,
+            self._desired_index,
             M,
             self._B,
             self._base_v,
@@ -427,6 +437,18 @@ def resolve_joint_path(
     return PiecewisePolynomial.CubicHermite(times, q_r.T, qd_r.T)
 
 
+def _with_rate(path: PiecewisePolynomial) -> PiecewisePolynomial:
+    """[q; q̇] (2n rows) of the path q(t): per segment, q's polynomials above those of its
+    derivative (the same Polynomial objects ``path.derivative(1)`` has, so each row evaluates
+    exactly as that row of the path or of its derivative does)."""
+    rate = path.derivative(1)
+    segments = [
+        np.vstack([path.getPolynomialMatrix(k), rate.getPolynomialMatrix(k)])
+        for k in range(path.get_number_of_segments())
+    ]
+    return PiecewisePolynomial(segments, path.get_segment_times())
+
+
 class JointPdController(_GjmController):
     """Joint-space PD on a joint path resolved offline (:func:`resolve_joint_path`):
     u = K_p (q_d(t) - q_r) + K_d (q̇_d(t) - q̇_r). Its tracking error is still the end effectors'
@@ -457,25 +479,25 @@ class JointPdController(_GjmController):
         n = plant.num_actuators()
         if joint_path.rows() != n:
             raise ValueError(f"joint_path has {joint_path.rows()} rows; expected {n} joints")
-        self._path, self._path_rate = joint_path, joint_path.derivative(1)
+        self._path = joint_path
+        self._path_and_rate = _with_rate(joint_path)  # [q_d; q̇_d]: one evaluation a tick
         self._path_end = joint_path.end_time()
         self._kp, self._kd = _gain(kp, "kp", n), _gain(kd, "kd", n)
 
-    def _tick(self, context, x, v, y, J, d, M, result) -> int:
-        t = min(context.get_time(), self._path_end)
+    def _tick(self, context, x, desired, y, J, M, result) -> int:
         return _joint_pd_tick(
-            v,
+            x,
             y,
             J,
-            d,
+            desired,
+            self._desired_index,
             M,
             self._B,
             self._base_v,
             self._kp,
             self._kd,
-            x[self._q_r],
-            self._path.value(t)[:, 0],
-            self._path_rate.value(t)[:, 0],
+            self._q_r,
+            self._path_and_rate.value(min(context.get_time(), self._path_end)),
             self._min_singular_value,
             result,
         )

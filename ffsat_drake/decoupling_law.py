@@ -189,6 +189,14 @@ def rotation_error_into(R_WE, R_WEd_rows, out) -> None:
     out[0], out[1], out[2] = scale * x, scale * y, scale * z
 
 
+@numba.njit(cache=True)
+def stack_desired_into(desired, index, out) -> None:
+    """out[i] = desired[index[i]], 0 where index[i] < 0: the stacked [y_d; ẏ_d; ÿ_d] of the
+    tasks from a desired-trajectory vector (``tasks.StackedTasks.desired_index``)."""
+    for i in range(out.shape[0]):
+        out[i] = desired[index[i]] if index[i] >= 0 else 0.0
+
+
 #: μ of the damped least squares in the "base_rate" reference (rad/s per rad/s: J_bω is
 #: dimensionless for revolute joints): beyond σ ~ μ the internal motion is not asked to cancel
 #: a base rate it barely reaches.
@@ -268,11 +276,15 @@ def generalized_jacobian(M, J, B, base_v):
 
 
 @numba.njit(cache=True)
-def general_law(x, y, desired, J, Jdot_v, M, Cv, K, B, base_v, null_gains, result, G) -> float:
+def general_law(
+    x, y, desired_vector, desired_index, ki_z, J, Jdot_v, M, Cv, K, B, base_v, null_gains, result, G
+) -> float:
     """Any shape n >= m: writes result = [u, e, ė, cond₂(Ḡ), σ_min(Ḡ)] and G = Ḡ (m x n), from
-    the estimated state x = [q; v], the stacked outputs y (m) and desired [y_d; ẏ_d; ÿ_d] (3m),
-    J (m x nv), J̇v (m), M, C v, B, K = [Kp, Kd], the base's velocity indices ``base_v`` (6) and
-    the null-space settings [k, base_rate (0 or 1)]:
+    the estimated state x = [q; v], the stacked outputs y (m), the desired [y_d; ẏ_d; ÿ_d] (3m:
+    gathered from the desired-trajectory vector by ``desired_index``,
+    :func:`stack_desired_into`, and Ki z taken off ÿ_d; ``ki_z`` zeros without an integral
+    term), J (m x nv), J̇v (m), M, C v, B, K = [Kp, Kd], the base's velocity indices ``base_v``
+    (6) and the null-space settings [k, base_rate (0 or 1)]:
 
         e = [y - y_d; J v - ẏ_d],   w = ÿ_d - K e - J̇v + J M⁻¹ C v,   Ḡ = J M⁻¹ B;
         n = m: u = Ḡ⁻¹ w;
@@ -292,6 +304,9 @@ def general_law(x, y, desired, J, Jdot_v, M, Cv, K, B, base_v, null_gains, resul
     nq = x.shape[0] - nv
     m, nu = J.shape[0], B.shape[1]
     v = x[nq:]
+    desired = np.empty(3 * m)
+    stack_desired_into(desired_vector, desired_index, desired)
+    desired[2 * m :] -= ki_z  # [y_d; ẏ_d; ÿ_d - Ki z]
     L = _cholesky(M)
     if L is None:
         result[:] = np.nan

@@ -198,6 +198,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._base_v = base_velocity_indices(plant)
         self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
         self._stacked = StackedTasks(plant, tasks)
+        self._desired_index, self._no_ki_z = self._stacked.desired_index, np.zeros(m)
         self._sizes = (nu, 2 * m, 1, 1)
 
     def _declare_ports(self) -> None:
@@ -219,7 +220,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._workspace_cache = self.DeclareCacheEntry(
             "the plant context at the estimated state and u, e, edot, cond, sigma_min of Gbar",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Workspace(self._model(), self._sizes, m)),
+                allocate=lambda: AbstractValue.Make(self._new_workspace()),
                 calc=self._calc_result if continuous else lambda context, value: None,
             ),
             prerequisites_of_calc=(
@@ -319,9 +320,10 @@ class InputOutputDecouplingController(LeafSystem):
         and the wall time they took."""
         return self._ticks, self._seconds
 
-    def _model(self) -> Context:
-        """A new plant context with the model's mass properties."""
-        return new_model_context(self._plant, self._plant_context)
+    def _new_workspace(self) -> _Workspace:
+        """A new plant context with the model's mass properties, in its workspace."""
+        plant_context = new_model_context(self._plant, self._plant_context)
+        return _Workspace(plant_context, self._sizes, self._Kp.shape[0], self._stacked)
 
     def calc_law(self, estimated_state: npt.ArrayLike, desired_trajectory: npt.ArrayLike) -> dict:
         """The law at one input pair, outside a simulation (for analysis and tests):
@@ -332,7 +334,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._desired_trajectory_input.FixValue(
             context, np.asarray(desired_trajectory, dtype=float)
         )
-        workspace = _Workspace(self._model(), self._sizes, self._Kp.shape[0])
+        workspace = self._new_workspace()
         self._compute(context, workspace)
         m = self._Kp.shape[0]
         return {
@@ -386,20 +388,13 @@ class InputOutputDecouplingController(LeafSystem):
                 workspace.G,
             )
         else:
-            self._stacked.fill(
-                plant_context,
-                desired,
-                workspace.y,
-                workspace.J,
-                workspace.stacked_desired,
-                workspace.Jdot_v,
-            )
-            if ki_z is not None:  # [y_d; ẏ_d; ÿ_d - Ki z]
-                workspace.stacked_desired[-ki_z.size :] -= ki_z
+            workspace.write_tasks(plant_context, desired)  # y, J, J̇v
             checked = general_law(
                 x,
                 workspace.y,
-                workspace.stacked_desired,
+                desired,
+                self._desired_index,
+                self._no_ki_z if ki_z is None else ki_z,
                 workspace.J,
                 workspace.Jdot_v,
                 plant.CalcMassMatrix(plant_context),
@@ -460,21 +455,22 @@ class InputOutputDecouplingController(LeafSystem):
 
 class _Workspace:
     """A controller's per-context cache value: its plant context, the result
-    [u, e, ė, cond, σ_min] with a view of each part, and Ḡ (for the error message)."""
+    [u, e, ė, cond, σ_min] with a view of each part, Ḡ (for the error message), and the general
+    law's y, J, J̇v with the stacked tasks' writer into them (``write_tasks(plant_context,
+    desired)``, its views made once)."""
 
-    def __init__(self, plant_context: Context, sizes: tuple[int, ...], m: int):
-        self.plant_context = plant_context
-        self.sizes = sizes
+    def __init__(self, plant_context: Context, sizes: tuple[int, ...], m: int, stacked):
+        self.plant_context, self.sizes, self.stacked = plant_context, sizes, stacked
         self.result = np.zeros(sum(sizes))
         self.parts = np.split(self.result, np.cumsum(sizes)[:-1])
         self.u, self.error, self.cond, self.sigma_min = self.parts
         self.G = np.zeros((m, sizes[0]))
         nv = plant_context.get_continuous_state().num_v()
-        self.y, self.Jdot_v, self.stacked_desired = np.zeros(m), np.zeros(m), np.zeros(3 * m)
-        self.J = np.zeros((m, nv))
+        self.y, self.Jdot_v, self.J = np.zeros(m), np.zeros(m), np.zeros((m, nv))
+        self.write_tasks = stacked.writer(self.y, self.J, self.Jdot_v)
 
     def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
-        clone = _Workspace(self.plant_context.Clone(), self.sizes, self.G.shape[0])
+        clone = _Workspace(self.plant_context.Clone(), self.sizes, self.G.shape[0], self.stacked)
         clone.result[:] = self.result
         clone.G[:] = self.G
         return clone

@@ -12,7 +12,7 @@ in all.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,23 +85,77 @@ def desired_starts(tasks: Sequence[Task]) -> list[int]:
 
 
 _P_EoE = np.zeros(3)
+_P_EoE_column = np.zeros((3, 1))
+
+
+def _task_writer(
+    plant,
+    frame: Frame,
+    kind: str,
+    J_rows: np.ndarray,
+    y_rows: np.ndarray | None = None,
+    Jdot_v_rows: np.ndarray | None = None,
+    R_d_start: int = 0,
+) -> Callable[[Context, np.ndarray | None], None]:
+    """The one definition of a task's rows: a function (context, desired) that writes, at the
+    context, the task's Jacobian rows into ``J_rows`` (ẏ = J v, Drake's generalized velocities,
+    world frame: 3 rows ∂ṗ_WE/∂v for a position task, 6 for a pose task (then ∂ω_WE/∂v), 3
+    ∂ω_WE/∂v for an orientation task) and, if given, its outputs y into ``y_rows`` (the
+    orientation's e_R against R_WEd, row by row at ``desired[R_d_start:]``) and J̇v into
+    ``Jdot_v_rows``. The views into the caller's arrays are made here, once (a controller keeps
+    one writer per context: no slicing per tick); each tick makes the plant queries and one copy
+    of each result."""
+    W, kV, p, p3 = plant.world_frame(), JacobianWrtVariable.kV, _P_EoE_column, _P_EoE
+    if kind == "position":
+        y_column = None if y_rows is None else y_rows[:, np.newaxis]  # (3, 1), as Drake's
+        bias = None if Jdot_v_rows is None else Jdot_v_rows[:, np.newaxis]
+
+        def write(context: Context, desired: np.ndarray | None) -> None:
+            J_rows[...] = plant.CalcJacobianTranslationalVelocity(context, kV, frame, p, W, W)
+            if y_column is not None:
+                y_column[...] = plant.CalcPointsPositions(context, frame, p, W)
+            if bias is not None:
+                bias[...] = plant.CalcBiasTranslationalAcceleration(context, kV, frame, p, W, W)
+
+        return write
+    from ffsat_drake.decoupling_law import rotation_error_into  # see rotation_error
+
+    pose = kind == "pose"
+    J_rotation = J_rows[3:] if pose else J_rows  # the spatial Jacobian's rows: [ω; v]
+    J_translation = J_rows[:3] if pose else None
+    rotation = translation = bias_rotation = bias_translation = None
+    if y_rows is not None:
+        rotation, translation = (y_rows[3:], y_rows[:3]) if pose else (y_rows, None)
+    if Jdot_v_rows is not None:
+        bias_rotation = Jdot_v_rows[3:] if pose else Jdot_v_rows
+        bias_translation = Jdot_v_rows[:3] if pose else None
+    R_d = slice(R_d_start, R_d_start + 9)
+
+    def write(context: Context, desired: np.ndarray | None) -> None:
+        J_s = plant.CalcJacobianSpatialVelocity(context, kV, frame, p3, W, W)
+        J_rotation[...] = J_s[:3]
+        if J_translation is not None:
+            J_translation[...] = J_s[3:]
+        if rotation is not None:
+            X_WE = plant.CalcRelativeTransform(context, W, frame).GetAsMatrix34()  # [R | p]
+            if translation is not None:
+                translation[...] = X_WE[:, 3]
+            rotation_error_into(X_WE[:, :3], desired[R_d], rotation)
+        if bias_rotation is not None:
+            A = plant.CalcBiasSpatialAcceleration(context, kV, frame, p3, W, W).get_coeffs()
+            bias_rotation[...] = A[:3]  # [α; a]
+            if bias_translation is not None:
+                bias_translation[...] = A[3:]
+
+    return write
 
 
 def jacobian_rows_into(plant, context: Context, frame: Frame, kind: str, out: np.ndarray) -> None:
     """Writes one task's rows of the stacked Jacobian (ẏ = J v, Drake's generalized
     velocities, world frame) into ``out``: 3 rows (∂ṗ_WE/∂v) for a position task, 6 for a pose
-    task (then ∂ω_WE/∂v), 3 (∂ω_WE/∂v) for an orientation task. The one definition of a task's
-    Jacobian: the controllers and the Generalized Jacobian (``gjm``) both use it."""
-    W, kV = plant.world_frame(), JacobianWrtVariable.kV
-    if kind == "position":
-        out[:] = plant.CalcJacobianTranslationalVelocity(context, kV, frame, _P_EoE, W, W)
-        return
-    J_s = plant.CalcJacobianSpatialVelocity(context, kV, frame, _P_EoE, W, W)
-    if kind == "orientation":
-        out[:] = J_s[:3]
-        return
-    out[:3] = J_s[3:]
-    out[3:] = J_s[:3]
+    task (then ∂ω_WE/∂v), 3 (∂ω_WE/∂v) for an orientation task (the rows of the controllers'
+    :class:`StackedTasks`; the Generalized Jacobian, ``gjm``, uses it)."""
+    _task_writer(plant, frame, kind, out)(context, None)
 
 
 def rotation_error(R_WE: np.ndarray, R_WEd: np.ndarray) -> np.ndarray:
@@ -125,32 +179,64 @@ class StackedTasks:
     stacked [y_d; ẏ_d; ÿ_d] (3m) gathered from a desired-trajectory vector. A pose task's
     orientation rows hold e_R as y with y_d = 0, ẏ_d = ω_d, ÿ_d = α_d (the module docstring).
     The one place the stacking is done: every controller and the offline path resolution
-    (``baselines``) use it."""
+    (``baselines``) use it. A controller keeps one :meth:`writer` per context (its views made
+    once) and gathers the desired rows in its compiled kernel (:attr:`desired_index`)."""
 
     def __init__(self, plant, tasks: Sequence[Task]):
         self._plant = plant
-        self._W = plant.world_frame()
-        self._p_EoE = np.zeros((3, 1))
         m = num_outputs(tasks)
-        # Where each task's rows and desired block are: (row, block start, frame, pose?), and
-        # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (orientation y_d: zero).
-        self._layout, gather, zero_rows, row = [], np.zeros((3, m), dtype=int), [], 0
+        # Where each task's rows and desired block are: (row, block start, frame, kind), and
+        # the gather of [y_d; ẏ_d; ÿ_d] (3m) from the desired vector (-1: zero, an
+        # orientation's y_d).
+        self._layout, gather, row = [], np.full((3, m), -1, dtype=np.int64), 0
         for task, start in zip(tasks, desired_starts(tasks), strict=True):
             self._layout.append((row, start, plant.GetFrameByName(task.frame), task.kind))
             rotation = row + 3 if task.kind == "pose" else row  # the orientation rows
             for part in range(3):  # y_d, ẏ_d, ÿ_d
                 if task.kind != "orientation":
                     gather[part, row : row + 3] = start + 3 * part + np.arange(3)
-                if task.kind != "position":  # (0, ω_d, α_d), after R_d
+                if task.kind != "position" and part > 0:  # (0, ω_d, α_d), after R_d
                     r_d = start + _ORIENTATION_START[task.kind]
                     gather[part, rotation : rotation + 3] = r_d + 6 + 3 * part + np.arange(3)
-            if task.kind != "position":
-                zero_rows += range(rotation, rotation + 3)
             row += task.size
-        self._gather, self._zero_rows = gather.ravel(), np.array(zero_rows, dtype=int)
-        from ffsat_drake.decoupling_law import rotation_error_into  # see rotation_error
+        self._desired_index = gather.ravel()
+        self._desired_index.flags.writeable = False
+        from ffsat_drake.decoupling_law import stack_desired_into  # see rotation_error
 
-        self._rotation_error_into = rotation_error_into
+        self._stack_desired_into = stack_desired_into
+
+    @property
+    def desired_index(self) -> np.ndarray:
+        """[y_d; ẏ_d; ÿ_d] (3m) as indices into the desired-trajectory vector, -1 where the
+        value is 0 (``decoupling_law.stack_desired_into`` gathers it)."""
+        return self._desired_index
+
+    def writer(
+        self, y: np.ndarray, J: np.ndarray, Jdot_v: np.ndarray | None = None
+    ) -> Callable[[Context, np.ndarray], None]:
+        """A function (context, desired) that writes y (m), J (m x nv) and, if given, J̇v (m) at
+        the context, for the desired-trajectory vector ``desired``, into these arrays (views
+        made once, here)."""
+        writers = [
+            _task_writer(
+                self._plant,
+                frame,
+                kind,
+                J[row : row + _SIZES[kind]],
+                y[row : row + _SIZES[kind]],
+                None if Jdot_v is None else Jdot_v[row : row + _SIZES[kind]],
+                start + _ORIENTATION_START.get(kind, 0),
+            )
+            for row, start, frame, kind in self._layout
+        ]
+        if len(writers) == 1:
+            return writers[0]
+
+        def write(context: Context, desired: np.ndarray) -> None:
+            for task_writer in writers:
+                task_writer(context, desired)
+
+        return write
 
     def fill(
         self,
@@ -162,28 +248,7 @@ class StackedTasks:
         Jdot_v: np.ndarray | None = None,
     ) -> None:
         """Writes y (m), J (m x nv), [y_d; ẏ_d; ÿ_d] (3m) and, if given, J̇v (m) at ``context``
-        for the desired-trajectory vector ``desired``."""
-        plant, W, p, kV = self._plant, self._W, self._p_EoE, JacobianWrtVariable.kV
-        np.take(desired, self._gather, out=stacked_desired)
-        stacked_desired[self._zero_rows] = 0.0
-        for row, start, frame, kind in self._layout:
-            jacobian_rows_into(plant, context, frame, kind, J[row : row + _SIZES[kind]])
-            if kind == "position":
-                y[row : row + 3] = plant.CalcPointsPositions(context, frame, p, W)[:, 0]
-                if Jdot_v is not None:
-                    Jdot_v[row : row + 3] = plant.CalcBiasTranslationalAcceleration(
-                        context, kV, frame, p, W, W
-                    )[:, 0]
-                continue
-            X_WE = plant.CalcRelativeTransform(context, W, frame)
-            rotation, r_d = (row + 3, start + 9) if kind == "pose" else (row, start)
-            if kind == "pose":
-                y[row : row + 3] = X_WE.translation()
-            self._rotation_error_into(
-                X_WE.rotation().matrix(), desired[r_d : r_d + 9], y[rotation : rotation + 3]
-            )
-            if Jdot_v is not None:
-                A = plant.CalcBiasSpatialAcceleration(context, kV, frame, _P_EoE, W, W)
-                if kind == "pose":
-                    Jdot_v[row : row + 3] = A.translational()
-                Jdot_v[rotation : rotation + 3] = A.rotational()
+        for the desired-trajectory vector ``desired`` (:meth:`writer` and
+        :attr:`desired_index`, made for this one call)."""
+        self.writer(y, J, Jdot_v)(context, desired)
+        self._stack_desired_into(desired, self._desired_index, stacked_desired)

@@ -93,6 +93,33 @@ def test_torque_matches_numpy_formula(law, paper):
         assert cond[0] == pytest.approx(s[0] / s[-1], rel=1e-12)
 
 
+def test_joint_pd_reads_its_path_and_rate_at_the_tick_time(paper):
+    """At a tick at time t the joint PD reads q_d and q̇_d at min(t, end) exactly as Drake's
+    path and its derivative give them (between breaks, on a break, at and past the end): the
+    torque against the formula with path.value(t) and path.derivative(1).value(t)."""
+    scenario = validate(with_changes(dataclasses.replace(paper[0], duration=2.0), law="joint_pd"))
+    controller = make_controller(scenario)
+    plant = make_robot_plant(scenario)
+    desired = trajectory_source(scenario).evaluate(np.array([0.0]))[0]
+    path, c = controller._path, scenario.controller
+    breaks = path.get_segment_times()
+    x = random_state(plant, np.random.default_rng(7))
+    _, _, _, qd_r = _numpy_terms(plant, x, desired)
+    q_r = x[joint_position_indices(plant)]
+    for t in (0.37, breaks[3], path.end_time(), path.end_time() + 0.5):
+        context = controller.CreateDefaultContext()
+        context.SetTime(t)
+        controller.GetInputPort("estimated_state").FixValue(context, x)
+        controller.GetInputPort("desired_trajectory").FixValue(context, desired)
+        u = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).CopyToVector()
+        s = min(t, path.end_time())
+        expected = c.kp * (path.value(s)[:, 0] - q_r) + c.kd * (
+            path.derivative(1).value(s)[:, 0] - qd_r
+        )
+        assert np.abs(u - expected).max() <= 1e-12 * np.abs(expected).max(), t
+    assert path.end_time() == pytest.approx(2.0)
+
+
 @pytest.mark.parametrize("law", ["gjm_rmrc", "gjm_transpose"])
 def test_non_finite_torque_stops_the_tick(law, paper):
     """A NaN in the desired trajectory (the state is checked before) reaches u through e: the
