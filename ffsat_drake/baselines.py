@@ -147,18 +147,23 @@ def _gain(value, name: str, size: int) -> np.ndarray:
 
 class _Scratch:
     """A controller's per-context cache value: its own plant context, y and J with the stacked
-    tasks' writer into them (its views made once), and the tick's result [u, e, ė, cond, σ_min]
-    with a view of each of the four held parts."""
+    tasks' writer into them (its views made once), the tick's result [u, e, ė, cond, σ_min]
+    with a view of each of the four held parts, and the hold's next discrete values
+    (``held``, written through views made once and set in one SetFrom)."""
 
-    def __init__(self, plant_context: Context, stacked: StackedTasks, m: int, nv: int, nu: int):
-        self.plant_context, self.stacked = plant_context, stacked
+    def __init__(self, plant_context: Context, stacked: StackedTasks, held: DiscreteValues):
+        self.plant_context, self.stacked, self.held = plant_context, stacked, held
+        m, nv = stacked.num_outputs, plant_context.get_continuous_state().num_v()
         self.y, self.J = np.zeros(m), np.zeros((m, nv))
         self.write_tasks = stacked.writer(self.y, self.J)  # (plant context, desired): y, J
+        nu = held.get_value(0).size
         self.result = np.zeros(nu + 2 * m + 2)
         self.parts = np.split(self.result, np.cumsum((nu, 2 * m, 1))[:3])
+        # The hold's next discrete values, a view of each group beside its part of the result.
+        self.held_parts = [(held.get_mutable_value(i), self.parts[i]) for i in range(4)]
 
     def __deepcopy__(self, memo):
-        return _Scratch(self.plant_context.Clone(), self.stacked, *self.J.shape, self.parts[0].size)
+        return _Scratch(self.plant_context.Clone(), self.stacked, self.held.Clone())
 
 
 class _GjmController(LeafSystem):
@@ -203,7 +208,7 @@ class _GjmController(LeafSystem):
         self._period = float(period)
         self._min_singular_value = float(min_singular_value)
         self._ticks, self._seconds = 0, 0.0
-        m, nv = self._m, plant.num_velocities()
+        m = self._m
 
         def model() -> Context:  # the controller's model: the plant's, or plant_context's
             return new_model_context(plant, plant_context)
@@ -211,7 +216,9 @@ class _GjmController(LeafSystem):
         self._scratch = self.DeclareCacheEntry(
             "the controller's plant context and work arrays",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Scratch(model(), stacked, m, nv, nu)),
+                allocate=lambda: AbstractValue.Make(
+                    _Scratch(model(), stacked, self.AllocateDiscreteVariables())
+                ),
                 calc=lambda context, value: None,
             ),
             prerequisites_of_calc={self.nothing_ticket()},
@@ -245,7 +252,9 @@ class _GjmController(LeafSystem):
         return self._ticks, self._seconds
 
     def _tick(self, context: Context, x, desired, y, J, M, result) -> int:
-        """The law's compiled tick (``_rmrc_tick``, ...) into ``result``; its status."""
+        """The law's compiled tick (``_rmrc_tick``, ...) into ``result``; its status. (Each
+        law keeps its kernel's fixed arguments, B, the base's indices, its gains, in
+        ``self._law``; the kernel is looked up by name at each tick.)"""
         raise NotImplementedError
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
@@ -274,8 +283,9 @@ class _GjmController(LeafSystem):
             else:
                 what = f"non-finite torque {u.tolist()}"
             self._raise(context, x, what)
-        for index, part in zip(self._held, scratch.parts, strict=True):
-            discrete_state.set_value(index, part)
+        for view, part in scratch.held_parts:
+            view[...] = part
+        discrete_state.SetFrom(scratch.held)  # the four groups, in one call
         self._ticks += 1
         self._seconds += time.perf_counter() - start
 
@@ -309,24 +319,11 @@ class GjmRmrcController(_GjmController):
             min_singular_value=min_singular_value,
             plant_context=plant_context,
         )
-        self._k = _gain(k, "k", self._m)
-        self._kv = _gain(kv, "kv", plant.num_actuators())
+        gains = (_gain(k, "k", self._m), _gain(kv, "kv", plant.num_actuators()))
+        self._law = (self._B, self._base_v, *gains, self._min_singular_value)
 
     def _tick(self, context, x, desired, y, J, M, result) -> int:
-        return _rmrc_tick(
-            x,
-            y,
-            J,
-            desired,
-            self._desired_index,
-            M,
-            self._B,
-            self._base_v,
-            self._k,
-            self._kv,
-            self._min_singular_value,
-            result,
-        )
+        return _rmrc_tick(x, y, J, desired, self._desired_index, M, *self._law, result)
 
 
 class GjmTransposeController(_GjmController):
@@ -354,25 +351,12 @@ class GjmTransposeController(_GjmController):
             min_singular_value=min_singular_value,
             plant_context=plant_context,
         )
-        self._kp, self._kd = _gain(kp, "kp", self._m), _gain(kd, "kd", self._m)
-        self._kv = _gain(kv, "kv", plant.num_actuators())
+        gains = (_gain(kp, "kp", self._m), _gain(kd, "kd", self._m))
+        gains += (_gain(kv, "kv", plant.num_actuators()),)
+        self._law = (self._B, self._base_v, *gains, self._min_singular_value)
 
     def _tick(self, context, x, desired, y, J, M, result) -> int:
-        return _transpose_tick(
-            x,
-            y,
-            J,
-            desired,
-            self._desired_index,
-            M,
-            self._B,
-            self._base_v,
-            self._kp,
-            self._kd,
-            self._kv,
-            self._min_singular_value,
-            result,
-        )
+        return _transpose_tick(x, y, J, desired, self._desired_index, M, *self._law, result)
 
 
 def resolve_joint_path(
@@ -482,25 +466,12 @@ class JointPdController(_GjmController):
         self._path = joint_path
         self._path_and_rate = _with_rate(joint_path)  # [q_d; q̇_d]: one evaluation a tick
         self._path_end = joint_path.end_time()
-        self._kp, self._kd = _gain(kp, "kp", n), _gain(kd, "kd", n)
+        self._law = (self._B, self._base_v, _gain(kp, "kp", n), _gain(kd, "kd", n), self._q_r)
 
     def _tick(self, context, x, desired, y, J, M, result) -> int:
-        return _joint_pd_tick(
-            x,
-            y,
-            J,
-            desired,
-            self._desired_index,
-            M,
-            self._B,
-            self._base_v,
-            self._kp,
-            self._kd,
-            self._q_r,
-            self._path_and_rate.value(min(context.get_time(), self._path_end)),
-            self._min_singular_value,
-            result,
-        )
+        path = self._path_and_rate.value(min(context.get_time(), self._path_end))
+        args = (*self._law, path, self._min_singular_value)
+        return _joint_pd_tick(x, y, J, desired, self._desired_index, M, *args, result)
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).

@@ -321,9 +321,13 @@ class InputOutputDecouplingController(LeafSystem):
         return self._ticks, self._seconds
 
     def _new_workspace(self) -> _Workspace:
-        """A new plant context with the model's mass properties, in its workspace."""
+        """A new plant context with the model's mass properties, in its workspace (with the
+        hold's next discrete values in sampled mode)."""
         plant_context = new_model_context(self._plant, self._plant_context)
-        return _Workspace(plant_context, self._sizes, self._Kp.shape[0], self._stacked)
+        held = None if self._mode == "continuous" else self.AllocateDiscreteVariables()
+        # The hold writes every group it has: the four parts and z (SetFrom sets them all).
+        assert held is None or held.num_groups() == len(self._held) + (self._ki is not None)
+        return _Workspace(plant_context, self._sizes, self._Kp.shape[0], self._stacked, held)
 
     def calc_law(self, estimated_state: npt.ArrayLike, desired_trajectory: npt.ArrayLike) -> dict:
         """The law at one input pair, outside a simulation (for analysis and tests):
@@ -440,17 +444,22 @@ class InputOutputDecouplingController(LeafSystem):
     def _calc_held_update(
         self, context: Context, discrete_state: DiscreteValues, integrate: bool = True
     ) -> None:
-        """The hold: samples the four parts from the inputs; a periodic tick also adds h e to z."""
+        """The hold: samples the four parts from the inputs; a periodic tick also adds h e to z.
+        The next values are written into the workspace's own DiscreteValues through views made
+        once, then set in one SetFrom (four set_value calls cost ~2x as much)."""
         start = time.perf_counter()
         workspace = self._workspace_cache.Eval(context)  # scratch: no prerequisites
         self._compute(context, workspace)
         self._ticks += 1
         self._seconds += time.perf_counter() - start
-        for index, part in zip(self._held, workspace.parts, strict=True):
-            discrete_state.set_value(index, part)
-        if integrate and self._ki is not None:
+        for view, part in workspace.held_parts:
+            view[...] = part
+        if self._ki is not None:  # SetFrom writes every group: z too
             z = context.get_discrete_state(self._z).value()
-            discrete_state.set_value(self._z, z + self._control_period * workspace.error[: z.size])
+            workspace.held_z[...] = (
+                z + self._control_period * workspace.error[: z.size] if integrate else z
+            )
+        discrete_state.SetFrom(workspace.held)
 
 
 class _Workspace:
@@ -459,7 +468,14 @@ class _Workspace:
     law's y, J, J̇v with the stacked tasks' writer into them (``write_tasks(plant_context,
     desired)``, its views made once)."""
 
-    def __init__(self, plant_context: Context, sizes: tuple[int, ...], m: int, stacked):
+    def __init__(
+        self,
+        plant_context: Context,
+        sizes: tuple[int, ...],
+        m: int,
+        stacked,
+        held: DiscreteValues | None = None,
+    ):
         self.plant_context, self.sizes, self.stacked = plant_context, sizes, stacked
         self.result = np.zeros(sum(sizes))
         self.parts = np.split(self.result, np.cumsum(sizes)[:-1])
@@ -468,9 +484,19 @@ class _Workspace:
         nv = plant_context.get_continuous_state().num_v()
         self.y, self.Jdot_v, self.J = np.zeros(m), np.zeros(m), np.zeros((m, nv))
         self.write_tasks = stacked.writer(self.y, self.J, self.Jdot_v)
+        # The hold's next discrete values (sampled mode: [u, e ė, cond, σ_min], then z if any),
+        # with a view of each group: (view, part) for the four parts, and z's view.
+        self.held = held
+        views = [] if held is None else [held.get_mutable_value(i) for i in range(len(sizes))]
+        self.held_parts = list(zip(views, self.parts, strict=True)) if views else []
+        with_z = held is not None and held.num_groups() > len(sizes)
+        self.held_z = held.get_mutable_value(len(sizes)) if with_z else None
 
     def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
-        clone = _Workspace(self.plant_context.Clone(), self.sizes, self.G.shape[0], self.stacked)
+        held = None if self.held is None else self.held.Clone()
+        clone = _Workspace(
+            self.plant_context.Clone(), self.sizes, self.G.shape[0], self.stacked, held
+        )
         clone.result[:] = self.result
         clone.G[:] = self.G
         return clone

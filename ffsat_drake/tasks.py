@@ -206,6 +206,11 @@ class StackedTasks:
         self._stack_desired_into = stack_desired_into
 
     @property
+    def num_outputs(self) -> int:
+        """m, the stacked outputs."""
+        return self._desired_index.size // 3
+
+    @property
     def desired_index(self) -> np.ndarray:
         """[y_d; ẏ_d; ÿ_d] (3m) as indices into the desired-trajectory vector, -1 where the
         value is 0 (``decoupling_law.stack_desired_into`` gathers it)."""

@@ -552,6 +552,33 @@ def test_sampled_contexts_do_not_share_the_workspace():
         np.testing.assert_array_equal(plant.GetPositionsAndVelocities(workspace.plant_context), x)
 
 
+def test_a_cloned_sampled_context_holds_its_own_next_values():
+    """The hold writes every group of its next values (the four parts and z) into the
+    workspace's DiscreteValues before setting them in one call (SetFrom sets every group): in
+    a context and its clone, updated from different states, z_1 = z_0 + h e_0 of each one's own
+    e, and the original, recomputed after its clone, gives its own values again."""
+    h, ki = 1e-3, 5.0
+    controller = paper_controller(plant=make_satellite_plant(), mode="sampled", ki=ki)
+    x1, x2 = _random_states(np.random.default_rng(8), 2)
+    desired = _Circle().evaluate(0.0)
+    context1 = controller.CreateDefaultContext()
+    controller.GetInputPort("desired_trajectory").FixValue(context1, desired)
+    controller.GetInputPort("estimated_state").FixValue(context1, x1)
+    first = controller.EvalUniquePeriodicDiscreteUpdate(context1)
+    first = [first.get_vector(i).CopyToVector() for i in range(5)]
+    context2 = context1.Clone()
+    controller.GetInputPort("estimated_state").FixValue(context2, x2)
+    second = controller.EvalUniquePeriodicDiscreteUpdate(context2)
+    second = [second.get_vector(i).CopyToVector() for i in range(5)]
+    assert np.abs(first[0] - second[0]).max() > 1e-3  # another state, another torque
+    controller.GetInputPort("estimated_state").FixValue(context1, x1.copy())  # recompute
+    again = controller.EvalUniquePeriodicDiscreteUpdate(context1)
+    for i in range(5):
+        np.testing.assert_array_equal(again.get_vector(i).CopyToVector(), first[i])
+    for held in (first, second):  # z_1 = z_0 + h e_0, z_0 = 0; e from the same update
+        np.testing.assert_array_equal(held[4], h * held[1][:3])
+
+
 # ---------------------------------------------------------------------------------------------
 # Dynamic singularities
 # ---------------------------------------------------------------------------------------------
