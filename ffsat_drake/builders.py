@@ -38,8 +38,8 @@ from ffsat_drake.config import (
     thrust_rows,
 )
 from ffsat_drake.estimators import JointKalmanFilter, StateLowPassFilter
+from ffsat_drake.excitation import JointExcitation
 from ffsat_drake.gjm import GeneralizedJacobian
-from ffsat_drake.identification import JointExcitation
 from ffsat_drake.io_decoupling import InputOutputDecouplingController
 from ffsat_drake.noise import make_measurement_noise
 from ffsat_drake.plant import (

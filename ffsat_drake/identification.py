@@ -21,7 +21,7 @@ m the mass [kg], c = p_FoPcm_F its centre of mass [m], I_o = I_PFo_F its rotatio
 Fo [kg m²] (the products with Drake's sign: I_xy = −Σ m x y). Momentum about the world origin
 Wo, expressed in world, (rotational, translational) as Drake's ``SpatialMomentum``.
 
-Consistency: a least-squares π need not be a body. :func:`project_to_physical` takes the
+Consistency: an estimated π need not be a body. :func:`project_to_physical` takes the
 nearest physical one: π is physical exactly when its pseudo-inertia J(π) (4 x 4, linear in π;
 Wensing, Kim and Slotine, IEEE RA-L 2017) is positive semidefinite, which holds m ≥ 0 and the
 inertia about the centre of mass to the triangle inequality; the projection is J's nearest
@@ -31,7 +31,7 @@ estimate with no positive mass even then is refused (NaN).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -39,17 +39,15 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia, UnitInertia
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from ffsat_drake.plant import (
-    base_velocity_indices,
-    check_plant,
-    joint_position_indices,
-    joint_velocity_indices,
-)
+from ffsat_drake.plant import check_plant, joint_position_indices
 from ffsat_drake.util import check_number, is_integer
 
 #: The order of π (the payload's parameters in its grasp frame F, about F's origin).
 PARAMETER_NAMES = ("m", "m*c_x", "m*c_y", "m*c_z", "I_xx", "I_yy", "I_zz", "I_xy", "I_xz", "I_yz")
 NUM_PARAMETERS = len(PARAMETER_NAMES)
+#: The joint-angle step [rad] of :meth:`MomentumRegressor.calc`'s second differences: their
+#: truncation error is ~1e-7 of the curvature, their rounding 1e-16 / step² of the momentum.
+ANGLE_STEP = 1e-3
 #: Relative singular value (of the stacked regressor, its columns scaled to unit norm) below
 #: which a direction of π counts as unobservable: a measurement error of 0.1 % of the momentum
 #: would move it by its own size. (The paper's robot with the payload at the tip: 0.023 with
@@ -156,9 +154,32 @@ class MomentumRegressor:
         self._context = (
             plant.CreateDefaultContext() if model_context is None else model_context.Clone()
         )
+        self._joint_q = joint_position_indices(plant)
 
-    def calc(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(Y, h) at the plant state x = [q; v]: Y 6 x 10, h 6 (rotational, translational)."""
+    def calc(self, x: np.ndarray, *, angle_variance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(Y, h) at the plant state x = [q; v]: Y 6 x 10, h 6 (rotational, translational).
+
+        With ``angle_variance`` σ² > 0 [rad²] (x's joint angles measured with independent
+        zero-mean errors of that variance), less their second-order mean ½ σ² Σ_j ∂²/∂q_j²
+        (central differences, step :data:`ANGLE_STEP`): Y and h are nonlinear in q, so noisy
+        angles bias them by that much on average, which the instrument cannot remove (it is
+        the same at every sample); corrected, their mean is the true state's to O(σ⁴). The
+        rates need none: Y and h are linear in v."""
+        Y, h = self._calc(x)
+        if angle_variance > 0:
+            curvature_Y, curvature_h = np.zeros_like(Y), np.zeros_like(h)
+            for j in self._joint_q:
+                for sign in (1.0, -1.0):
+                    moved = np.array(x, dtype=float)
+                    moved[j] += sign * ANGLE_STEP
+                    Y_j, h_j = self._calc(moved)
+                    curvature_Y += Y_j - Y
+                    curvature_h += h_j - h
+            scale = 0.5 * angle_variance / ANGLE_STEP**2
+            Y, h = Y - scale * curvature_Y, h - scale * curvature_h
+        return Y, h
+
+    def _calc(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         plant, context = self._plant, self._context
         plant.SetPositionsAndVelocities(context, x)
         h = plant.CalcSpatialMomentumInWorldAboutPoint(context, np.zeros(3)).get_coeffs()
@@ -179,10 +200,24 @@ class MomentumRegressor:
         Y[:3] += _skew(X_WF.translation()) @ Y[3:]
         return Y, h
 
+    def frame_origin(self, x: np.ndarray) -> np.ndarray:
+        """p_WoFo_W [m]: where the payload's frame F is at the plant state x."""
+        self._plant.SetPositionsAndVelocities(self._context, x)
+        return self._frame.CalcPoseInWorld(self._context).translation()
+
     def stack(self, states: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """The regressors and momenta of several states, stacked: (6K x 10, 6K)."""
         pairs = [self.calc(np.asarray(x, dtype=float)) for x in states]
         return np.vstack([Y for Y, _ in pairs]), np.concatenate([h for _, h in pairs])
+
+
+def about_point(Y: np.ndarray, h: np.ndarray, p_WP: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Y, h) of :meth:`MomentumRegressor.calc` (about Wo) about the point P at p_WP [m, in
+    world] instead: the rotational rows minus p_WP × the translational ones. Zero momentum is
+    zero about every point."""
+    shift = np.eye(6)
+    shift[:3, 3:] = -_skew(np.asarray(p_WP, dtype=float))
+    return shift @ Y, shift @ h
 
 
 def unobservable_parameters(Y: np.ndarray, *, rcond: float = DEFAULT_RCOND) -> list[str]:
@@ -213,158 +248,9 @@ def check_observable(Y: np.ndarray, *, rcond: float = DEFAULT_RCOND) -> None:
         )
 
 
-class JointExcitation:
-    """A short joint motion that starts and ends at rest: for joint j and s = (t − start) /
-    duration in [0, 1],
-
-        Δq_j(t) = (a / 2) sin²(π s) (sin(2π (j + 1) s) + sin(2π (j + 1 + n) s)),
-
-    zero outside (j = 0 … n − 1). Every joint moves at two frequencies of its own (no two joints
-    share one),
-    |Δq_j| ≤ a; Δq, Δq̇ and Δq̈ are 0 at both ends (the window and the whole periods), so it
-    joins the reference smoothly: added to the joint reference, it ends where the reference
-    was. The grasp it keeps is that of ``plant.attach_payload`` (a composite body, a weld): the
-    motion cannot break it; the forces a real gripper would feel are not checked here."""
-
-    def __init__(self, *, num_joints: int, start: float, duration: float, amplitude: float):
-        if not (is_integer(num_joints) and num_joints >= 1):
-            raise ValueError(f"num_joints = {num_joints!r}; expected an integer >= 1")
-        self._n = int(num_joints)
-        self._start = check_number("start", start, minimum=0.0, inclusive=True, unit=" s")
-        self._duration = check_number("duration", duration, minimum=0.0, inclusive=False, unit=" s")
-        self._amplitude = check_number(
-            "amplitude", amplitude, minimum=0.0, inclusive=False, unit=" rad"
-        )
-
-    @property
-    def num_joints(self) -> int:
-        return self._n
-
-    @property
-    def start(self) -> float:
-        return self._start
-
-    @property
-    def duration(self) -> float:
-        return self._duration
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Δq, Δq̇, Δq̈) at time t [s] (n each)."""
-        T = self._duration
-        s = (t - self._start) / T
-        if not 0.0 < s < 1.0:
-            return np.zeros(self._n), np.zeros(self._n), np.zeros(self._n)
-        # w = sin²(πs) and its derivatives in s.
-        w = np.sin(np.pi * s) ** 2
-        dw = np.pi * np.sin(2 * np.pi * s)
-        ddw = 2 * np.pi**2 * np.cos(2 * np.pi * s)
-        k = 2 * np.pi * np.array([[j + 1, j + 1 + self._n] for j in range(self._n)], dtype=float)
-        f = np.sin(k * s).sum(axis=1)
-        df = (k * np.cos(k * s)).sum(axis=1)
-        ddf = (-(k**2) * np.sin(k * s)).sum(axis=1)
-        a = 0.5 * self._amplitude
-        return (
-            a * w * f,
-            a * (dw * f + w * df) / T,
-            a * (ddw * f + 2 * dw * df + w * ddf) / T**2,
-        )
-
-
-class ExcitationSource(LeafSystem):
-    """A :class:`JointExcitation` as a source, to add to a joint reference.
-
-    .. pydrake_system::
-
-        name: ExcitationSource
-        output_ports:
-        - joint_offset
-        - joint_acceleration
-
-    ``joint_offset`` is (Δq, Δq̇) (2n, a joint servo's desired-state layout), and
-    ``joint_acceleration`` Δq̈ (n), at the context's time."""
-
-    def __init__(self, *, excitation: JointExcitation):
-        LeafSystem.__init__(self)
-        self._excitation = excitation
-        n = excitation.num_joints
-        self._offset_output = self.DeclareVectorOutputPort(
-            "joint_offset",
-            2 * n,
-            lambda context, output: output.SetFromVector(
-                np.concatenate(excitation(context.get_time())[:2])
-            ),
-            prerequisites_of_calc={self.time_ticket()},
-        )
-        self._acceleration_output = self.DeclareVectorOutputPort(
-            "joint_acceleration",
-            n,
-            lambda context, output: output.SetFromVector(excitation(context.get_time())[2]),
-            prerequisites_of_calc={self.time_ticket()},
-        )
-
-    def get_joint_offset_output_port(self):
-        return self._offset_output
-
-    def get_joint_acceleration_output_port(self):
-        return self._acceleration_output
-
-
-def planned_states(
-    plant: MultibodyPlant,
-    context: Context,
-    excitation: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]],
-    times: Sequence[float],
-    *,
-    step: float = 0.01,
-) -> list[np.ndarray]:
-    """The states x = [q; v] the robot passes through at ``times`` when its joints follow
-    ``context``'s joint positions plus ``excitation`` (a :class:`JointExcitation`, or any
-    function of t giving (Δq, Δq̇, Δq̈)) from ``context``'s state at rest, the
-    base moving as zero momentum makes it (v_b = J_b q̇_r, J_b = −H_b⁻¹ H_bm, ``gjm``); ``context``'s
-    mass properties are the model it is planned with (the robot and a guess of the payload).
-    The base pose is integrated by the classical Runge-Kutta method at ``step`` [s]
-    (the excitation's fastest component has a period of duration / (2n))."""
-    check_plant(plant)
-    context = context.Clone()
-    q_r0 = plant.GetPositions(context)[joint_position_indices(plant)]
-    joint_q, joint_v = joint_position_indices(plant), joint_velocity_indices(plant)
-    base_v = base_velocity_indices(plant)
-    B = plant.MakeActuationMatrix()
-
-    def velocities(t: float, q: np.ndarray) -> np.ndarray:
-        dq, dqdot, _ = excitation(t)
-        q = q.copy()
-        q[joint_q] = q_r0 + dq
-        plant.SetPositions(context, q)
-        M = plant.CalcMassMatrix(context)
-        J_b = -np.linalg.solve(M[np.ix_(base_v, base_v)], (M @ B)[base_v])
-        v = np.zeros(plant.num_velocities())
-        v[joint_v] = dqdot
-        v[base_v] = J_b @ dqdot
-        return q, v
-
-    def qdot(t: float, q: np.ndarray) -> np.ndarray:
-        q, v = velocities(t, q)
-        return plant.MapVelocityToQDot(context, v)
-
-    q = plant.GetPositions(context).copy()
-    step = check_number("step", step, minimum=0.0, inclusive=False, unit=" s")
-    t, states = 0.0, []
-    for t_k in sorted(times):
-        while t < t_k - 1e-12:
-            h = min(step, t_k - t)
-            k1 = qdot(t, q)
-            k2 = qdot(t + h / 2, q + h / 2 * k1)
-            k3 = qdot(t + h / 2, q + h / 2 * k2)
-            k4 = qdot(t + h, q + h * k3)
-            q = q + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            t += h
-        states.append(np.concatenate(velocities(t, q)))
-    return states
-
-
 class MomentumPayloadEstimator(LeafSystem):
-    """The held payload's 10 inertial parameters by least squares on momentum conservation.
+    """The held payload's 10 inertial parameters from momentum conservation, by instrumental
+    variables: the regressor of the previous samples is the instrument.
 
     .. pydrake_system::
 
@@ -377,23 +263,38 @@ class MomentumPayloadEstimator(LeafSystem):
 
     ``measured_state`` is the plant's state x = [q; v] as measured (joint sensor and base
     sensor, noise included). Every ``period`` from ``start`` to ``start + duration`` (both
-    included) it adds the sample's Y π = −h (:class:`MomentumRegressor`; zero momentum: the
-    robot started at rest) to the normal equations Σ YᵀY π = −Σ Yᵀh (discrete state: ΣYᵀY,
-    ΣYᵀh, Σhᵀh and the count N). Outputs, from the samples so far:
+    included) the sample k gives Y_k π = −h_k (:class:`MomentumRegressor`; zero momentum: the
+    robot started at rest). The noise of the measured rates and angles is in Y_k as well as in
+    h_k (errors in variables), so least squares, π = −(Σ YᵀY)⁻¹ Σ Yᵀh, is biased: on the
+    paper's robot under Table 1's scenario 4 noise the mass came out 1.2–5 % low, 30–40 σ.
+    The instrument Z_k = Y_{k−l}, the regressor ``lag`` samples earlier, is as correlated with
+    Y_k as the motion is smooth and, the noise being drawn afresh every ``lag`` samples,
+    independent of the noise in sample k, so
 
-    - ``payload_estimate`` (10, :data:`PARAMETER_NAMES`): the least-squares π̂ projected onto
-      the nearest physical one (:func:`project_to_physical`); NaN while the samples leave a
-      parameter unobservable (:func:`unobservable_parameters`) or if the projection refuses.
-    - ``payload_covariance`` (100: the 10 x 10 matrix, row-major): σ̂² (ΣYᵀY)⁻¹ of the
-      unprojected π̂, with σ̂² = ‖Y π̂ + h‖² / (6N − 10) the residual variance pooled over the
-      six momentum components (ordinary least squares: it takes their errors as independent
-      and alike, which the noise only approximates); NaN with the estimate.
+        π̂ = −(Σ Z_kᵀ Y_k)⁻¹ Σ Z_kᵀ h_k
 
-    Noise in the measured rates enters Y as well as h (errors in variables): least squares is
-    then biased by O(noise²), which the covariance leaves out. On the paper's robot with the
-    issue's payload and excitation, at 1e-5 rad/s of joint and gyro noise, the mass comes out
-    1.6e-4 of itself (≈ 1 σ) low (6e-5 from the joint rates, 1e-4 from the gyro); a larger
-    excitation shrinks it as (noise / rate)².
+    is consistent (it is least squares exactly when there is no noise). Both are taken about
+    the point where the payload's frame was at sample k − l (:func:`about_point`), not about
+    Wo: about Wo the rotational rows carry the lever arm p_WoFo × the translational ones, whose
+    noise (1 cm at the payload from 0.01 rad at the joints) buries the payload's own I_o ω;
+    about Fo the inertia's σ is 15 times smaller (the paper's robot, scenario 4's noise, 10 s),
+    the mass's half. (The point is the earlier sample's, so independent of sample k's noise.)
+    Discrete state: the
+    sums Σ ZᵀY, Σ Zᵀh, the columns' Σ Z², Σ Y², Σ vec(G) vec(G)ᵀ of G = Zᵀ[Y h] (110 x 110),
+    their count N, and the last ``lag`` regressors. Outputs, from the samples so far:
+
+    - ``payload_estimate`` (10, :data:`PARAMETER_NAMES`): π̂ projected onto the nearest
+      physical one (:func:`project_to_physical`); NaN while the samples leave a parameter
+      unobservable (Σ ZᵀY's singular values, rows and columns scaled to unit Z and Y column
+      norms, below ``DEFAULT_RCOND``² of the largest) or if the projection refuses.
+    - ``payload_covariance`` (100: the 10 x 10 matrix, row-major): the sandwich (White's,
+      robust to errors that differ between the six momentum components and with the motion)
+      (ΣZᵀY)⁻¹ (Σ Zᵀ r rᵀ Z) (ΣZᵀY)⁻ᵀ of the unprojected π̂, r = Y π̂ + h each sample's
+      residual; NaN with the estimate. The errors r_k are independent (each sample's own
+      noise), so it is the scatter of π̂ between runs.
+
+    Noise that is not drawn afresh (an encoder's quantisation, a filtered rate) correlates
+    the instrument with the error and leaves a bias.
     """
 
     def __init__(
@@ -404,6 +305,8 @@ class MomentumPayloadEstimator(LeafSystem):
         start: float,
         duration: float,
         period: float,
+        lag: int,
+        angle_variance: float,
         model_context: Context | None = None,
     ):
         """Args:
@@ -411,6 +314,11 @@ class MomentumPayloadEstimator(LeafSystem):
         frame: the frame the payload is held at (F of :data:`PARAMETER_NAMES`).
         start, duration: the window [s] (start >= 0, duration > 0).
         period: the sample period [s] (> 0).
+        lag: the instrument's lag in samples (an integer >= 1): at least the noise's sample
+            period over ``period``.
+        angle_variance: the variance [rad²] of the measured joint angles' noise (>= 0), whose
+            second-order bias each sample's Y and h are corrected for
+            (:meth:`MomentumRegressor.calc`).
         model_context: a context of ``plant`` with the robot's mass properties without the
             payload (the plant's own if None).
         """
@@ -421,15 +329,23 @@ class MomentumPayloadEstimator(LeafSystem):
             "duration", duration, minimum=0.0, inclusive=False, unit=" s"
         )
         self._period = check_number("period", period, minimum=0.0, inclusive=False, unit=" s")
+        if not (is_integer(lag) and lag >= 1):
+            raise ValueError(f"lag = {lag!r}; expected an integer >= 1")
+        self._lag = int(lag)
+        self._angle_variance = check_number(
+            "angle_variance", angle_variance, minimum=0.0, inclusive=True, unit=" rad²"
+        )
         n = NUM_PARAMETERS
         self._measured_state = self.DeclareVectorInputPort(
             "measured_state", plant.num_multibody_states()
         )
-        self._sums = self.DeclareDiscreteState(n * n + n + 2)
+        self._sums = self.DeclareDiscreteState(n * n + 3 * n + (n * (n + 1)) ** 2 + 1)
+        # Y_{k-l..k-1} (each about its own frame origin) and those origins, then the count.
+        self._previous = self.DeclareDiscreteState((6 * n + 3) * self._lag + 1)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._start, self._accumulate)
-        # One solve of the normal equations per update, shared by the two outputs.
+        # One solve per update, shared by the two outputs.
         self._solution = self.DeclareCacheEntry(
-            "the least-squares estimate and its covariance",
+            "the estimate and its covariance",
             ValueProducer(allocate=lambda: AbstractValue.Make((None, None)), calc=self._resolve),
             {self.discrete_state_ticket(self._sums)},
         )
@@ -450,18 +366,33 @@ class MomentumPayloadEstimator(LeafSystem):
     def get_payload_covariance_output_port(self):
         return self._covariance_output
 
-    def _unpack(self, context: Context) -> tuple[np.ndarray, np.ndarray, float, float]:
-        n = NUM_PARAMETERS
+    def _unpack(self, context: Context) -> list[np.ndarray]:
+        """[ΣZᵀY (10 x 10), ΣZᵀh, ΣZ², ΣY² (10 each), Σ vec(G) vec(G)ᵀ (110 x 110), [N]]."""
+        n, m = NUM_PARAMETERS, NUM_PARAMETERS * (NUM_PARAMETERS + 1)
         z = context.get_discrete_state(self._sums).value()
-        return z[: n * n].reshape(n, n), z[n * n : n * n + n], z[-2], z[-1]
+        sizes = np.cumsum([n * n, n, n, n, m * m])
+        ZY, Zh, ZZ, YY, GG, count = np.split(z, sizes)
+        return [ZY.reshape(n, n), Zh, ZZ, YY, GG.reshape(m, m), count]
 
-    def _accumulate(self, context: Context, discrete_state) -> None:
+    def _accumulate(self, context: Context, state) -> None:
         if context.get_time() > self._end + 1e-9 * self._period:
             return
-        Y, h = self._regressor.calc(self._measured_state.Eval(context))
-        A, b, c, count = self._unpack(context)
-        update = np.concatenate([(A + Y.T @ Y).ravel(), b + Y.T @ h, [c + h @ h, count + 1]])
-        discrete_state.set_value(self._sums, update)
+        x = self._measured_state.Eval(context)
+        Y, h = self._regressor.calc(x, angle_variance=self._angle_variance)
+        p_WF = self._regressor.frame_origin(x)
+        previous = context.get_discrete_state(self._previous).value()
+        seen, history = previous[-1], previous[:-1].reshape(self._lag, 6 * NUM_PARAMETERS + 3)
+        own = np.concatenate([about_point(Y, h, p_WF)[0].ravel(), p_WF])
+        state.set_value(self._previous, np.concatenate([history[1:].ravel(), own, [seen + 1]]))
+        if seen < self._lag:  # no instrument yet
+            return
+        Z, p_WF = history[0, :-3].reshape(6, NUM_PARAMETERS), history[0, -3:]
+        Y, h = about_point(Y, h, p_WF)
+        G = (Z.T @ np.column_stack([Y, h])).ravel()
+        ZY, Zh, ZZ, YY, GG, count = self._unpack(context)
+        sums = (ZY + Z.T @ Y, Zh + Z.T @ h, ZZ + (Z**2).sum(0), YY + (Y**2).sum(0))
+        sums += (GG + np.outer(G, G), count + 1)
+        state.set_value(self._sums, np.concatenate([part.ravel() for part in sums]))
 
     def _resolve(self, context: Context, value: AbstractValue) -> None:
         """The cache's (the sums' bytes, solution): solved again only if the sums changed (the
@@ -471,20 +402,21 @@ class MomentumPayloadEstimator(LeafSystem):
             value.set_value((key, self._solve(context)))
 
     def _solve(self, context: Context) -> tuple[np.ndarray, np.ndarray] | None:
-        """(π̂, covariance) of the least-squares problem, or None while it is not determined."""
-        A, b, c, count = self._unpack(context)
+        """(π̂, covariance), or None while the samples do not determine π."""
+        ZY, Zh, ZZ, YY, GG, (count,) = self._unpack(context)
         n = NUM_PARAMETERS
-        scale = np.sqrt(np.diag(A))
-        if count * 6 <= n or np.any(scale == 0):
+        z_scale, y_scale = np.sqrt(ZZ), np.sqrt(YY)
+        if count * 6 <= n or np.any(z_scale == 0) or np.any(y_scale == 0):
             return None
-        A_scaled = A / np.outer(scale, scale)  # unit diagonal: the column-scaled regressor's
-        eigenvalues = np.linalg.eigvalsh(A_scaled)
-        if eigenvalues[0] < DEFAULT_RCOND**2 * eigenvalues[-1]:
+        scaled = ZY / np.outer(z_scale, y_scale)  # of the unit-norm columns of Z and Y
+        s = np.linalg.svd(scaled, compute_uv=False)
+        if s[-1] < DEFAULT_RCOND**2 * s[0]:
             return None
-        inverse = np.linalg.inv(A_scaled) / np.outer(scale, scale)
-        pi = -inverse @ b
-        residual = max(c + 2 * pi @ b + pi @ A @ pi, 0.0)  # ‖Yπ + h‖² summed
-        return pi, inverse * residual / (6 * count - n)
+        inverse = np.linalg.inv(scaled) / np.outer(y_scale, z_scale)  # (ΣZᵀY)⁻¹
+        pi = -inverse @ Zh
+        p = np.append(pi, 1.0)  # Zᵀr = G p, so Σ Zᵀ r rᵀ Z = Σ G p pᵀ Gᵀ
+        meat = np.einsum("acbd,c,d->ab", GG.reshape(n, n + 1, n, n + 1), p, p)
+        return pi, inverse @ meat @ inverse.T
 
     def _calc_estimate(self, context: Context, output: BasicVector) -> None:
         solved = self._solution.Eval(context)[1]
@@ -500,19 +432,18 @@ class MomentumPayloadEstimator(LeafSystem):
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
 __all__ = [
+    "ANGLE_STEP",
     "DEFAULT_RCOND",
-    "ExcitationSource",
     "IdentificationError",
-    "JointExcitation",
     "MomentumPayloadEstimator",
     "MomentumRegressor",
+    "about_point",
     "NUM_PARAMETERS",
     "PARAMETER_NAMES",
     "check_observable",
     "is_physical",
     "parameters_of",
     "payload_parameters",
-    "planned_states",
     "project_to_physical",
     "pseudo_inertia",
     "spatial_inertia_of",

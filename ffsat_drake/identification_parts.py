@@ -17,11 +17,13 @@ from pydrake.systems.framework import Context, DiagramBuilder
 
 from ffsat_drake.builders import (
     joint_excitation,
+    joint_noise_bounds,
     model_context,
     payload_frame,
     robot_args,
 )
 from ffsat_drake.config import IDENTIFIED, ConfigError, Scenario
+from ffsat_drake.excitation import planned_states
 from ffsat_drake.identification import (
     NUM_PARAMETERS,
     IdentificationError,
@@ -29,7 +31,6 @@ from ffsat_drake.identification import (
     MomentumRegressor,
     check_observable,
     payload_parameters,
-    planned_states,
 )
 from ffsat_drake.payload_model import PayloadModelSwitch
 from ffsat_drake.plant import make_satellite_plant
@@ -63,6 +64,8 @@ def add_identification(scenario: Scenario, *, builder: DiagramBuilder, wiring) -
             start=window[0],
             duration=window[1] - window[0],
             period=period,
+            lag=instrument_lag(scenario),
+            angle_variance=joint_noise_bounds(scenario)[0] ** 2 / 3,  # uniform: δ0² / 3
             model_context=model_context(scenario, plant, with_payload=False),
         ),
     )
@@ -91,10 +94,17 @@ def add_identification(scenario: Scenario, *, builder: DiagramBuilder, wiring) -
     builder.Connect(wiring.payload_model, wiring.controller.GetInputPort("payload_model"))
 
 
+def instrument_lag(scenario: Scenario) -> int:
+    """The estimator's instrument lag in control periods: the regressor of one noise draw
+    earlier (``noise.period``, which the joint sensor and the base sensor draw at), so that the
+    instrument's noise is independent of the sample's."""
+    return max(1, int(np.ceil(scenario.noise.period / scenario.controller.period - 1e-9)))
+
+
 def check_identification(scenario: Scenario, plant: MultibodyPlant, context: Context) -> None:
     """ConfigError (one line) if the identification's excitation cannot identify every
     parameter: it needs one task output per joint (J* square: the joint motion it plans is the
-    one the reference makes), and the planned motion (``identification.planned_states``, the
+    one the reference makes), and the planned motion (``excitation.planned_states``, the
     joints following the excitation from the initial pose with the base free, in the model
     without the payload) must leave no parameter unobservable
     (``identification.check_observable`` on :data:`CHECK_SAMPLES` states over the window)."""
@@ -127,4 +137,4 @@ def check_identification(scenario: Scenario, plant: MultibodyPlant, context: Con
 
 
 # The public names: docs/reference/api.md renders them (tests/test_docs.py).
-__all__ = ["CHECK_SAMPLES", "add_identification", "check_identification"]
+__all__ = ["CHECK_SAMPLES", "add_identification", "check_identification", "instrument_lag"]

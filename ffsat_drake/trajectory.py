@@ -239,7 +239,7 @@ class DesiredTrajectorySource(Diagram):
 class ExcitedTrajectorySource(Diagram):
     """A :class:`DesiredTrajectorySource` built to run ``start`` late (its circles' and
     orientations' ``delay``), held at its value at ``start`` before it, plus a joint
-    ``excitation`` (an ``identification.JointExcitation``: Δq, Δq̇, Δq̈ at t) carried into the
+    ``excitation`` (an ``excitation.JointExcitation``: Δq, Δq̇, Δq̈ at t) carried into the
     position tasks' reference through ``gain`` (m x n: the Generalized Jacobian J* at the
     initial pose, so that a tracked reference moves the joints by Δq to first order, ẏ = J* q̇):
 

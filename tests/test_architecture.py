@@ -32,6 +32,7 @@ LAYERS = {
     "ffsat_drake.trajectory": 1,
     "ffsat_drake.estimators": 1,
     "ffsat_drake.identification": 1,
+    "ffsat_drake.excitation": 1,
     "ffsat_drake.payload_model": 1,
     "ffsat_drake.loop_analysis": 1,
     "ffsat_drake.config": 2,

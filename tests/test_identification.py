@@ -15,21 +15,25 @@ from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    LogVectorOutput,
+    TrajectorySource,
+)
+from pydrake.trajectories import PiecewisePolynomial
 
 from ffsat_drake.config import Robot
+from ffsat_drake.excitation import ExcitationSource, JointExcitation, planned_states
 from ffsat_drake.identification import (
     PARAMETER_NAMES,
-    ExcitationSource,
     IdentificationError,
-    JointExcitation,
     MomentumPayloadEstimator,
     MomentumRegressor,
     check_observable,
     is_physical,
     parameters_of,
     payload_parameters,
-    planned_states,
     project_to_physical,
     pseudo_inertia,
     spatial_inertia_of,
@@ -41,6 +45,7 @@ from ffsat_drake.plant import (
     attach_payload,
     joint_position_indices,
     joint_state_indices,
+    joint_velocity_indices,
     make_satellite_plant,
     set_default_joint_positions,
 )
@@ -272,7 +277,9 @@ def _identify(*, noise: float = 0.0, seed: int = 0):
         builder.Connect(joints.get_noisy_signal_output_port(), base.GetInputPort("signal"))
         measured = base.GetOutputPort("noisy_signal")
     estimator = builder.AddSystem(
-        MomentumPayloadEstimator(plant=plant, frame=FRAME, period=0.01, **_window())
+        MomentumPayloadEstimator(
+            plant=plant, frame=FRAME, period=0.01, lag=1, angle_variance=noise**2 / 3, **_window()
+        )
     )
     builder.Connect(measured, estimator.get_measured_state_input_port())
     estimates = LogVectorOutput(estimator.get_payload_estimate_output_port(), builder, 0.5)
@@ -309,27 +316,159 @@ def test_noiseless_run_identifies_the_payload():
 @pytest.mark.slow
 def test_noisy_run_is_within_its_covariance():
     """With seeded sensor noise (Table 1's scenario 1 joint noise, 1e-4 rad and 1e-5 rad/s, and
-    a star tracker and gyro of the same amplitudes): every parameter within 4 standard
+    a star tracker and gyro of the same amplitudes): every parameter within 3 standard
     deviations of the truth (the covariance's own), and those deviations small: the mass to
-    0.1 %. Measured: |z| ≤ 0.54 (seed 1), mass σ 1.4e-3 kg; I_xx, the weakest, σ 0.017 kg m²
-    (a third of its value: 0.05 rad of excitation under this noise). Why 4 and not 2: over
-    seeds 1-7 |z| reached 3.3, the mass sat 1.3 σ low on average and the rms z of m, m c_x,
-    m c_z was 1.3-1.8: the rates' noise is in the regressor too (errors in variables), which
-    biases least squares by O(noise²) (at 1e-6 rad the shift is gone) and which the residual
-    variance does not see."""
+    0.1 %. Measured: |z| ≤ 0.55 (seed 1; seeds 2, 3: 1.81, 1.22), mass σ 1.3e-3 kg. Least
+    squares needed 4 σ here: over seeds 1-7 its |z| reached 3.3, the rates' noise in the
+    regressor (errors in variables) biasing it; the instrumental variables are not."""
     _, estimates, covariance = _identify(noise=1e-4, seed=1)
     pi = payload_parameters(**PAYLOAD)
     sigma = np.sqrt(np.diag(covariance.reshape(10, 10)))
-    assert np.all(np.abs(estimates[-1] - pi) <= 4 * sigma)
+    assert np.all(np.abs(estimates[-1] - pi) <= 3 * sigma)
     assert 4 * sigma[0] < 1e-3 * pi[0]
     assert np.abs(estimates[-1] - pi)[0] > 1e-8  # the noise did reach the estimate
+
+
+def _estimate_from_samples(plant, samples, *, period: float, lag: int, angle_variance=0.0):
+    """The estimator fed ``samples`` (K x nx, sample k at t = k period, held around it by a
+    zero-order hold) over [0, (K − 1) period]: (its estimate, its covariance 10 x 10)."""
+    builder = DiagramBuilder()
+    K = len(samples)
+    breaks = (np.arange(K + 1) - 0.5) * period
+    held = PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([samples, samples[-1]]).T)
+    source = builder.AddSystem(TrajectorySource(held))
+    estimator = builder.AddSystem(
+        MomentumPayloadEstimator(
+            plant=plant,
+            frame=FRAME,
+            start=0.0,
+            duration=(K - 1) * period,
+            period=period,
+            lag=lag,
+            angle_variance=angle_variance,
+        )
+    )
+    builder.Connect(source.get_output_port(), estimator.get_measured_state_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo((K - 0.75) * period)
+    context = estimator.GetMyContextFromRoot(simulator.get_context())
+    return (
+        estimator.get_payload_estimate_output_port().Eval(context),
+        estimator.get_payload_covariance_output_port().Eval(context).reshape(10, 10),
+    )
+
+
+def test_instrumental_variables_remove_the_errors_in_variables_bias():
+    """The issue's payload on the planned excitation (2 s, 0.1 rad, sampled every 5 ms), with
+    Table 1's scenario 4 joint noise (uniform, 1e-2 rad and 1e-3 rad/s, a fresh draw per
+    sample) added to the true states, 20 seeds. Against numpy on the same samples (the point
+    from the plant's frame pose, the shift written out): the system's estimate is
+    −(ΣZᵀY)⁻¹ΣZᵀh, Z the previous sample's regressor, both about the previous sample's frame
+    origin, each sample corrected for the angles' second-order bias (1e-9). Over the seeds
+    least squares (numpy, about Wo) is biased, the mass many standard errors low; the
+    instrumental variables are not (every parameter's mean error
+    within 3.9 standard errors: 99.9 % for 19 degrees of freedom), the logged σ is the seeds'
+    scatter (their ratio within the 99.9 % chi-square interval for 20 seeds, [0.47, 1.6];
+    measured 0.97-1.34, and 0.86-1.09 over 60 seeds). Without noise: the truth to 1e-9 of
+    |π|."""
+    plant = make_satellite_plant()
+    context = _paper_context(plant)
+    excitation = JointExcitation(num_joints=3, start=0.0, duration=2.0, amplitude=0.1)
+    period = 5e-3
+    states = np.array(planned_states(plant, context, excitation, np.arange(401) * period))
+    pi = payload_parameters(**PAYLOAD)
+    estimate, _ = _estimate_from_samples(plant, states, period=period, lag=1)
+    np.testing.assert_allclose(estimate, pi, rtol=0, atol=1e-9 * np.linalg.norm(pi))
+    regressor = MomentumRegressor(plant=plant, frame=FRAME)
+    joint_q = joint_position_indices(plant)
+    joint_v = plant.num_positions() + joint_velocity_indices(plant)
+    frame, frame_context = plant.GetFrameByName(FRAME), plant.CreateDefaultContext()
+    rng = np.random.default_rng(32)
+    variance = (1e-2) ** 2 / 3  # of the uniform angle noise
+    iv, ls, sigma = [], [], []
+    for seed in range(20):
+        noisy = states.copy()
+        noisy[:, joint_q] += rng.uniform(-1e-2, 1e-2, (len(states), 3))
+        noisy[:, joint_v] += rng.uniform(-1e-3, 1e-3, (len(states), 3))
+        estimate, covariance = _estimate_from_samples(
+            plant, noisy, period=period, lag=1, angle_variance=variance
+        )
+        Yw, hw = regressor.stack(noisy)
+        ls.append(np.linalg.lstsq(Yw, -hw, rcond=None)[0])
+        corrected = [regressor.calc(x, angle_variance=variance) for x in noisy]
+        Yw, hw = np.array([Y for Y, _ in corrected]), np.array([h for _, h in corrected])
+        Z, Yk, hk = [], [], []  # equation k + 1 and its instrument, about p_k
+        for k in range(len(noisy) - 1):
+            plant.SetPositions(frame_context, noisy[k, : plant.num_positions()])
+            p = frame.CalcPoseInWorld(frame_context).translation()
+            Z.append(np.vstack([Yw[k, :3] - np.cross(p, Yw[k, 3:].T).T, Yw[k, 3:]]))
+            Yk.append(np.vstack([Yw[k + 1, :3] - np.cross(p, Yw[k + 1, 3:].T).T, Yw[k + 1, 3:]]))
+            hk.append(np.concatenate([hw[k + 1, :3] - np.cross(p, hw[k + 1, 3:]), hw[k + 1, 3:]]))
+        Z, Yk, hk = np.vstack(Z), np.vstack(Yk), np.concatenate(hk)
+        expected = -np.linalg.solve(Z.T @ Yk, Z.T @ hk)
+        if seed < 3:
+            np.testing.assert_allclose(estimate, project_to_physical(expected), rtol=1e-9)
+        iv.append(expected)
+        sigma.append(np.sqrt(np.diag(covariance)))
+    iv, ls, sigma = np.array(iv) - pi, np.array(ls) - pi, np.array(sigma)
+    standard_error = iv.std(axis=0, ddof=1) / np.sqrt(20)
+    assert np.all(np.abs(iv.mean(axis=0)) <= 3.9 * standard_error)
+    assert ls.mean(axis=0)[0] < -10 * ls.std(axis=0, ddof=1)[0] / np.sqrt(20)
+    ratio = iv.std(axis=0, ddof=1) / sigma.mean(axis=0)
+    assert np.all((0.47 <= ratio) & (ratio <= 1.6)), ratio
+
+
+def test_corrected_regressor_is_unbiased_over_the_angle_noise():
+    """The mean of the corrected (Y, h) over uniform joint-angle noise (δ0 = 0.01 rad, Table 1's
+    scenario 4; the exact mean by Gauss-Legendre quadrature, 5 points per joint) is the
+    true state's to O(σ⁴) (σ² = 3.3e-5: within 1e-9 of its size; measured 5.7e-11), where the
+    uncorrected one is off by the second-order bias (over 1e-6 of it; measured 1.6e-6): at a
+    random state of the paper's robot."""
+    plant = make_satellite_plant()
+    regressor = MomentumRegressor(plant=plant, frame=FRAME)
+    x = _random_state(plant, np.random.default_rng(3))
+    joint_q = joint_position_indices(plant)
+    delta = 1e-2
+    nodes, weights = np.polynomial.legendre.leggauss(5)
+    true_Y, true_h = regressor.calc(x)
+    size = np.abs(true_Y).max() + np.abs(true_h).max()
+    for variance, tolerance, at_least in ((delta**2 / 3, 1e-9, None), (0.0, None, 1e-6)):
+        mean_Y, mean_h = np.zeros_like(true_Y), np.zeros_like(true_h)
+        for i, j, k in np.ndindex(5, 5, 5):
+            moved = x.copy()
+            moved[joint_q] += delta * nodes[[i, j, k]]
+            Y, h = regressor.calc(moved, angle_variance=variance)
+            w = weights[i] * weights[j] * weights[k] / 8
+            mean_Y, mean_h = mean_Y + w * Y, mean_h + w * h
+        error = max(np.abs(mean_Y - true_Y).max(), np.abs(mean_h - true_h).max()) / size
+        if tolerance is not None:
+            assert error <= tolerance, error
+        else:
+            assert error >= at_least, error
 
 
 def test_estimator_arguments():
     plant = make_satellite_plant()
     with pytest.raises(ValueError, match=r"frame = 'gripper': the plant has no such frame"):
-        MomentumPayloadEstimator(plant=plant, frame="gripper", start=0.0, duration=1, period=0.1)
+        MomentumPayloadEstimator(
+            plant=plant,
+            frame="gripper",
+            start=0.0,
+            duration=1,
+            period=0.1,
+            lag=1,
+            angle_variance=0.0,
+        )
     with pytest.raises(ValueError, match=r"duration = 0.0; expected a finite number > 0"):
-        MomentumPayloadEstimator(plant=plant, frame=FRAME, start=0.0, duration=0.0, period=0.1)
+        MomentumPayloadEstimator(
+            plant=plant, frame=FRAME, start=0.0, duration=0.0, period=0.1, lag=1, angle_variance=0.0
+        )
     with pytest.raises(ValueError, match=r"period = -1; expected a finite number > 0"):
-        MomentumPayloadEstimator(plant=plant, frame=FRAME, start=0.0, duration=1, period=-1)
+        MomentumPayloadEstimator(
+            plant=plant, frame=FRAME, start=0.0, duration=1, period=-1, lag=1, angle_variance=0
+        )
+    with pytest.raises(ValueError, match=r"lag = 0; expected an integer >= 1"):
+        MomentumPayloadEstimator(
+            plant=plant, frame=FRAME, start=0.0, duration=1, period=1, lag=0, angle_variance=0
+        )

@@ -25,7 +25,8 @@ from ffsat_drake.config import (
     validate,
     without_neutral,
 )
-from ffsat_drake.identification import JointExcitation, payload_parameters
+from ffsat_drake.excitation import JointExcitation
+from ffsat_drake.identification import payload_parameters
 from ffsat_drake.simulation import build_diagram, make_simulator, simulate
 from ffsat_drake.trajectory import CircleTrajectorySource
 
@@ -350,3 +351,35 @@ def test_the_estimator_solves_no_more_after_the_window(paper):
     simulator.AdvanceTo(1.0)  # 400 ticks and 40 logged samples later
     assert len(solves) == after_window and max(solves) <= 0.5 + 1e-3 + 1e-9  # its last read
     np.testing.assert_array_equal(port.Eval(context), estimate)
+
+
+def test_the_shipped_study_meets_the_criteria_with_an_honest_covariance():
+    """``studies/identification/parameters.csv``, Table 1's scenario 4 noise over the issue's
+    10 s window (20 seeds): the issue's criteria (the mass within 1 %, the centre of mass
+    within 2 % of the reach, the principal inertia within 5 %, median), no parameter biased
+    (the mean of (π̂ − π)/σ within Student's 99 % interval of its seeds) and the logged σ the
+    seeds' scatter (their ratio within the 99 % chi-square interval for 20 seeds). The rows
+    themselves are the simulator's (``test_a_study_row_reproduces``)."""
+    import csv
+
+    from scipy import stats
+    from scripts import ROOT
+
+    from ffsat_drake.identification import PARAMETER_NAMES
+
+    with (ROOT / "studies/identification/parameters.csv").open(encoding="utf-8") as f:
+        rows = [r for r in csv.DictReader(f) if (r["scenario"], r["window"]) == ("94", "10.0")]
+    assert len(rows) == 20
+    assert max(float(r["mass_error"]) for r in rows) <= 0.01
+    assert max(float(r["com_error_of_reach"]) for r in rows) <= 0.02
+    assert np.median([float(r["inertia_error"]) for r in rows]) <= 0.05
+    truth = payload_parameters(mass=OBJECT.mass, inertia=OBJECT.inertia, offset=OBJECT.offset)
+    estimate = np.array([[float(r[f"estimate_{n}"]) for n in PARAMETER_NAMES] for r in rows])
+    sigma = np.array([[float(r[f"sigma_{n}"]) for n in PARAMETER_NAMES] for r in rows])
+    z = (estimate - truth) / sigma
+    n = len(rows)
+    t = stats.t.ppf(0.995, n - 1)
+    assert np.all(np.abs(z.mean(axis=0)) <= t * z.std(axis=0, ddof=1) / np.sqrt(n))
+    ratio = estimate.std(axis=0, ddof=1) / sigma.mean(axis=0)
+    low, high = np.sqrt(stats.chi2.ppf([0.005, 0.995], n - 1) / (n - 1))
+    assert np.all((low <= ratio) & (ratio <= high)), ratio

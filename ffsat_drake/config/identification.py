@@ -25,10 +25,11 @@ class NoIdentification:
 
 @dataclass
 class Momentum(_Normalised):
-    """The held object's 10 inertial parameters by least squares on the conserved momentum
-    (``identification.MomentumPayloadEstimator``), from the measured state (the joint sensor's
-    and the base sensor's noise included) sampled every control period in the window; during
-    it a joint motion (``identification.JointExcitation``, mapped into the task's reference)
+    """The held object's 10 inertial parameters from the conserved momentum, by instrumental
+    variables (``identification.MomentumPayloadEstimator``), from the measured state (the
+    joint sensor's and the base sensor's noise included) sampled every control period in the
+    window, the instrument one ``noise.period`` earlier; during
+    it a joint motion (``excitation.JointExcitation``, mapped into the task's reference)
     excites every parameter. ``simulation.check_scenario`` plans that motion and refuses one
     that leaves a parameter unobservable.
 

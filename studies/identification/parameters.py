@@ -40,12 +40,13 @@ HERE = Path(__file__).parent
 #: scenario id -> its noise class's name.
 SCENARIOS = {90: "none (Table 1's 0)", 94: "Table 1's 4", 97: "Table 1's 7",
              98: "Table 1's 7 + star tracker and gyro"}  # fmt: skip
-#: (scenario, window [s], excitation [rad]) in the order measured: the noiseless one once
-#: (every seed is the same run), then scenario 4's noise (the issue's 0.05 rad, and larger).
-PLAN = ((90, 2.0, 0.05), (90, 5.0, 0.05), (90, 10.0, 0.05), (94, 10.0, 0.05), (94, 2.0, 0.05),
-        (94, 5.0, 0.15), (97, 10.0, 0.05), (94, 5.0, 0.05), (94, 10.0, 0.15), (98, 10.0, 0.05),
-        (97, 5.0, 0.05), (97, 2.0, 0.05))  # fmt: skip
-SEEDS = 20
+#: (scenario, window [s], excitation [rad], seeds) in the order measured: the noiseless one
+#: once (every seed is the same run), scenario 4's noise at the issue's 10 s and 0.05 rad over
+#: 20 seeds (the issue's criteria), then fewer seeds (machine time) for the shorter windows,
+#: base sensing and torque noise alone.
+PLAN = ((90, 2.0, 0.05, 1), (90, 5.0, 0.05, 1), (90, 10.0, 0.05, 1),
+        (94, 10.0, 0.05, 20), (94, 2.0, 0.05, 5), (94, 5.0, 0.05, 5), (98, 10.0, 0.05, 5),
+        (97, 10.0, 0.05, 3))  # fmt: skip
 WINDOWS = (2.0, 5.0, 10.0)
 COLUMNS = ["scenario", "window", "excitation", "seed", "mass_error", "com_error_of_reach",
            "inertia_error",
@@ -107,12 +108,12 @@ def measure(out: Path) -> None:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         if new:
             writer.writeheader()
-        for sid, window, excitation in PLAN:
+        for sid, window, excitation, seeds in PLAN:
             scenario = scenarios[sid]
             plant = make_robot_plant(scenario)
             frame = scenario.robot.end_effectors[0].frame
             reach = arm_reach(plant, plant.CreateDefaultContext(), frame)[1]
-            for k in range(1 if sid == 90 else SEEDS):
+            for k in range(seeds):
                 seed = seed_of(scenario, k)
                 if (sid, window, excitation, seed) in done:
                     continue
