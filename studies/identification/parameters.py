@@ -45,7 +45,7 @@ SCENARIOS = {90: "none (Table 1's 0)", 94: "Table 1's 4", 97: "Table 1's 7",
 #: 20 seeds (the issue's criteria), then fewer seeds (machine time) for the shorter windows,
 #: base sensing and torque noise alone.
 PLAN = ((90, 2.0, 0.05, 1), (90, 5.0, 0.05, 1), (90, 10.0, 0.05, 1),
-        (94, 10.0, 0.05, 20), (94, 2.0, 0.05, 5), (94, 5.0, 0.05, 5), (98, 10.0, 0.05, 5),
+        (94, 10.0, 0.05, 20), (94, 2.0, 0.05, 20), (94, 5.0, 0.05, 20), (98, 10.0, 0.05, 5),
         (97, 10.0, 0.05, 3))  # fmt: skip
 WINDOWS = (2.0, 5.0, 10.0)
 COLUMNS = ["scenario", "window", "excitation", "seed", "mass_error", "com_error_of_reach",
