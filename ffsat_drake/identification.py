@@ -279,9 +279,13 @@ class MomentumPayloadEstimator(LeafSystem):
     noise (1 cm at the payload from 0.01 rad at the joints) buries the payload's own I_o ω;
     about Fo the inertia's σ is 15 times smaller (the paper's robot, scenario 4's noise, 10 s),
     the mass's half. (The point is the earlier sample's, so independent of sample k's noise.)
-    Discrete state: the
-    sums Σ ZᵀY, Σ Zᵀh, the columns' Σ Z², Σ Y², Σ vec(G) vec(G)ᵀ of G = Zᵀ[Y h] (110 x 110),
-    their count N, and the last ``lag`` regressors. Outputs, from the samples so far:
+    What no instrument removes, the angle noise's second-order mean in Y and h (the same at
+    every sample; I_xx came out 4–5 σ low), is subtracted from each sample
+    (``angle_variance``, :meth:`MomentumRegressor.calc`).
+
+    Discrete state: the sums Σ ZᵀY, Σ Zᵀh, the columns' Σ Z², Σ Y², Σ vec(G) vec(G)ᵀ of
+    G = Zᵀ[Y h] (110 x 110), their count N, and the last ``lag`` regressors (each about its
+    frame origin) with those origins. Outputs, from the samples so far:
 
     - ``payload_estimate`` (10, :data:`PARAMETER_NAMES`): π̂ projected onto the nearest
       physical one (:func:`project_to_physical`); NaN while the samples leave a parameter
