@@ -295,7 +295,7 @@ def record_animation(
     elsewhere (both before simulating), SingularityError if the arm reaches a dynamic
     singularity (nothing is written then).
     """
-    from ffsat_drake.simulation import build_diagram, make_simulator
+    from ffsat_drake.simulation import build_diagram, make_simulator, run_to_end
 
     path = check_html_path(path)
     if not (math.isfinite(frame_rate) and frame_rate > 0):
@@ -318,8 +318,7 @@ def record_animation(
     draw_scene_extras(meshcat, scenario)
     simulator = make_simulator(built, scenario)
     visualizer.StartRecording(set_transforms_while_recording=True)
-    simulator.Initialize()
-    simulator.AdvanceTo(scenario.duration)
+    run_to_end(simulator, built.monitors, duration=scenario.duration)  # a target's grasp too
     visualizer.StopRecording()
     visualizer.PublishRecording()
     write_atomically(path, lambda f: f.write(meshcat.StaticHtml()), mode="w")

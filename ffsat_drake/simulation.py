@@ -207,10 +207,7 @@ def simulate(
             return EventStatus.Succeeded()
 
         monitors.append(monitor)
-    if monitors:
-        simulator.set_monitor(functools.partial(_all_monitors, monitors))
-    simulator.Initialize()
-    simulator.AdvanceTo(scenario.duration)
+    run_to_end(simulator, monitors, duration=scenario.duration)
     if out_of_time[0]:
         raise _wall_time_limit(simulator, scenario, max_wall_time)
     logs = {key: logger.FindLog(context) for key, logger in built.loggers.items()}
@@ -221,6 +218,17 @@ def simulate(
     meta["controller"] = {"evaluations": ticks, "seconds": seconds}
     results["meta"] = np.array(json.dumps(meta))
     return results
+
+
+def run_to_end(simulator: Simulator, monitors: Sequence[Callable], *, duration: float) -> None:
+    """Initializes ``simulator`` and advances it to ``duration`` [s] with ``monitors`` (the
+    scenario's parts' ones first, ``ScenarioDiagram.monitors``: a target's weld switch, which
+    changes the run) as its one monitor; one of them may end the run early. What every run of a
+    built scenario does: :func:`simulate`, and ``animation.record_animation``'s recording."""
+    if monitors:
+        simulator.set_monitor(functools.partial(_all_monitors, list(monitors)))
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
 
 
 def _all_monitors(monitors, context: Context) -> EventStatus:
@@ -387,5 +395,6 @@ __all__ = [
     "make_simulator",
     "check_scenario",
     "simulate",
+    "run_to_end",
     "run_one",
 ]

@@ -262,3 +262,25 @@ def test_the_payload_is_drawn_where_it_is_held(tmp_path):
 def test_no_payload_no_sphere(page):
     commands = _commands(page.read_text(encoding="utf-8"))
     assert not [c for c in commands if str(c.get("path", "")).endswith("/payload")]
+
+
+def test_a_capture_is_recorded_with_its_grasp(tmp_path):
+    """A target scenario's page records the object too, and the run as ``simulate`` runs it:
+    the parts' monitors included, so the weld switches on and ``capture.end: grasp`` ends the
+    recording one log period after the hold, as it ends the simulated run (without the
+    monitors the recording would run its full 3 s, the object never held)."""
+    from pathlib import Path
+
+    from ffsat_drake.simulation import simulate
+
+    study = Path(__file__).parents[1] / "studies" / "capture" / "scenarios.yaml"
+    scenario = load_scenarios(study)[100]  # the box at rest, 5 cm away, no noise
+    end = simulate(scenario)["t"][-1]
+    assert end < 0.5 * scenario.duration
+    path = animation.record_animation(scenario, tmp_path / "capture.html")
+    [recording] = [c for c in _commands(path.read_text()) if c["type"] == "set_animation"]
+    clips = {a["path"].rsplit("/", 1)[-1]: a["clip"] for a in recording["animations"]}
+    assert "target" in clips, sorted(clips)
+    fps = animation.DEFAULT_FRAME_RATE
+    times = [k["time"] for k in clips["link3"]["tracks"][0]["keys"]]
+    assert abs(times[-1] - end * fps) <= 1  # frame numbers: the run's end, to a frame
