@@ -87,6 +87,7 @@ nav:
       - Your own robot: notebooks/own_robot.ipynb
       - Compare the laws: notebooks/compare_laws.ipynb
       - Disturbances: notebooks/disturbances.ipynb
+      - Catch a tumbling box: notebooks/capture.ipynb
   - Studies:
       - The laws compared: studies/laws/README.md
       - The base held by wheels: studies/free_flying/README.md

@@ -73,6 +73,8 @@ def test_notebook_executes(name, tmp_path):
     if name == "compare_laws.ipynb":
         assert "has the smallest steady RMS |e|" in text  # the comparison's statement per class
         assert "720 of 720 runs done" in text  # the shipped campaign, read in full
+    if name == "capture.ipynb":  # the box caught in all four runs, at 5 deg/s, noise or not
+        assert text.count("captured True") == 4, text
     if name == "disturbances.ipynb":
         assert "smallest stable velocity_cutoff: 516 rad/s" in text  # the model's bound
         assert "delay margin: 30.8 ms" in text  # 31.3 ms less half a period
