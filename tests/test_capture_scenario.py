@@ -260,7 +260,7 @@ def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_moment
     phase goes approach -> grasp -> detumble, the weld holds the handle, no contact force acts
     (the weld is no contact), and the stack's angular momentum (logged ``momentum``: robot
     and object, about their centre of mass) changes through the grasp by less than
-    :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 2.7e-4)."""
+    :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 1.2e-4)."""
     scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.7,
                                   angular_velocity=[0.0, 0.0, 0.02])  # fmt: skip
     results = simulate(scenario)

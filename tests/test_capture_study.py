@@ -130,7 +130,7 @@ def test_the_scaled_noise_misses_and_says_why():
 def test_the_grasp_momentum_table_is_the_scripts_output(capsys):
     """grasp_momentum.md's rows for 0 and 10 °/s without noise are the script's output; the
     net change of the stack's angular momentum through the grasp grows with the angle the
-    weld closes (0.9° at rest against 6.5° at 10 °/s)."""
+    weld closes (0.94° at rest against 6.31° at 10 °/s)."""
     assert momentum.main(["--scenarios", "100", "103"]) == 0
     text = capsys.readouterr().out
     shipped = (STUDY / "grasp_momentum.md").read_text(encoding="utf-8").splitlines()

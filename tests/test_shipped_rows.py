@@ -6,6 +6,7 @@ runs their wheels' metrics too, the boxes' the capture's."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -42,5 +43,6 @@ def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
     assert report["status"] == "ok", report["error"]
     assert set(METRICS) <= set(report["metrics"])
     for metric in report["metrics"]:
-        if metric not in TIMING_METRICS:
-            assert report["metrics"][metric] == row[metric], metric
+        if metric not in TIMING_METRICS:  # NaN (a capture run's detumble_time) matches NaN
+            value, shipped = report["metrics"][metric], row[metric]
+            assert value == shipped or (math.isnan(value) and math.isnan(shipped)), metric
