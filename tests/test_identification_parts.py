@@ -383,3 +383,28 @@ def test_the_shipped_study_meets_the_criteria_with_an_honest_covariance():
     ratio = estimate.std(axis=0, ddof=1) / sigma.mean(axis=0)
     low, high = np.sqrt(stats.chi2.ppf([0.005, 0.995], n - 1) / (n - 1))
     assert np.all((low <= ratio) & (ratio <= high)), ratio
+
+
+def test_the_tracking_pages_table_is_the_scripts_output():
+    """The table on studies/identification/tracking/README.md (and on the study's page) is
+    tracking_summary.py's on the shipped folder, whose identified rows are the
+    instrumental-variable estimator's: the identified 0.875 kg object's steady error is the
+    known one's within 0.1 % in every seed (least squares' was 0.994-1.008)."""
+    from scripts import ROOT, load_script
+
+    from ffsat_drake.campaigns.store import read_campaign
+
+    summary = load_script("studies/identification/tracking_summary.py")
+    folder = ROOT / "studies" / "identification" / "tracking"
+    rows = summary.read(folder)
+    table = summary.table(rows)
+    for page in (folder / "README.md", folder.parent / "README.md"):
+        assert table in page.read_text(), page
+    rows = read_campaign(folder / "campaign.csv", columns=None)
+    runs = {(r["seed"], r["payload.known"]): r for r in rows if r["payload.mass"] == "0.875"}
+    ratios = [
+        float(runs[(seed, "identified")]["rms_e_steady"]) / float(r["rms_e_steady"])
+        for (seed, known), r in runs.items()
+        if known == "True" and (seed, "identified") in runs
+    ]
+    assert len(ratios) == 11 and max(abs(x - 1.0) for x in ratios) < 1e-3
