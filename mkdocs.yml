@@ -10,6 +10,8 @@ exclude_docs: |
 not_in_nav: |
   /studies/**/conclusion.md
   /studies/**/vs_*.md
+  /studies/**/summary.md
+  /studies/capture/grasp_momentum.md
 
 theme:
   name: material
@@ -85,9 +87,11 @@ nav:
       - Your own robot: notebooks/own_robot.ipynb
       - Compare the laws: notebooks/compare_laws.ipynb
       - Disturbances: notebooks/disturbances.ipynb
+      - Catch a tumbling box: notebooks/capture.ipynb
   - Studies:
       - The laws compared: studies/laws/README.md
       - The base held by wheels: studies/free_flying/README.md
+      - Detumbling a held box: studies/detumble/README.md
       - Disturbance studies: studies/disturbances/README.md
       - Encoders: studies/disturbances/encoders/README.md
       - Measurement delay: studies/disturbances/delay/README.md
@@ -97,6 +101,8 @@ nav:
       - Gyro: studies/disturbances/base_rate/README.md
       - Identifying a payload: studies/identification/README.md
       - The identified model on the circle: studies/identification/tracking/README.md
+      - Catching a tumbling box: studies/capture/README.md
+      - Capture, the noise scaled: studies/capture/noise_scale/README.md
   - Reference:
       - Configuration: reference/configuration.md
       - Python API: reference/api.md

@@ -198,6 +198,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._base_v = base_velocity_indices(plant)
         self._paper_shape = m == 3 and nu == 3 and tasks[0].kind == "position"
         self._stacked = StackedTasks(plant, tasks)
+        self._desired_index, self._no_ki_z = self._stacked.desired_index, np.zeros(m)
         self._sizes = (nu, 2 * m, 1, 1)
 
     def _declare_ports(self) -> None:
@@ -219,7 +220,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._workspace_cache = self.DeclareCacheEntry(
             "the plant context at the estimated state and u, e, edot, cond, sigma_min of Gbar",
             ValueProducer(
-                allocate=lambda: AbstractValue.Make(_Workspace(self._model(), self._sizes, m)),
+                allocate=lambda: AbstractValue.Make(self._new_workspace()),
                 calc=self._calc_result if continuous else lambda context, value: None,
             ),
             prerequisites_of_calc=(
@@ -319,9 +320,14 @@ class InputOutputDecouplingController(LeafSystem):
         and the wall time they took."""
         return self._ticks, self._seconds
 
-    def _model(self) -> Context:
-        """A new plant context with the model's mass properties."""
-        return new_model_context(self._plant, self._plant_context)
+    def _new_workspace(self) -> _Workspace:
+        """A new plant context with the model's mass properties, in its workspace (with the
+        hold's next discrete values in sampled mode)."""
+        plant_context = new_model_context(self._plant, self._plant_context)
+        held = None if self._mode == "continuous" else self.AllocateDiscreteVariables()
+        # The hold writes every group it has: the four parts and z (SetFrom sets them all).
+        assert held is None or held.num_groups() == len(self._held) + (self._ki is not None)
+        return _Workspace(plant_context, self._sizes, self._Kp.shape[0], self._stacked, held)
 
     def calc_law(self, estimated_state: npt.ArrayLike, desired_trajectory: npt.ArrayLike) -> dict:
         """The law at one input pair, outside a simulation (for analysis and tests):
@@ -332,7 +338,7 @@ class InputOutputDecouplingController(LeafSystem):
         self._desired_trajectory_input.FixValue(
             context, np.asarray(desired_trajectory, dtype=float)
         )
-        workspace = _Workspace(self._model(), self._sizes, self._Kp.shape[0])
+        workspace = self._new_workspace()
         self._compute(context, workspace)
         m = self._Kp.shape[0]
         return {
@@ -386,20 +392,13 @@ class InputOutputDecouplingController(LeafSystem):
                 workspace.G,
             )
         else:
-            self._stacked.fill(
-                plant_context,
-                desired,
-                workspace.y,
-                workspace.J,
-                workspace.stacked_desired,
-                workspace.Jdot_v,
-            )
-            if ki_z is not None:  # [y_d; ẏ_d; ÿ_d - Ki z]
-                workspace.stacked_desired[-ki_z.size :] -= ki_z
+            workspace.write_tasks(plant_context, desired)  # y, J, J̇v
             checked = general_law(
                 x,
                 workspace.y,
-                workspace.stacked_desired,
+                desired,
+                self._desired_index,
+                self._no_ki_z if ki_z is None else ki_z,
                 workspace.J,
                 workspace.Jdot_v,
                 plant.CalcMassMatrix(plant_context),
@@ -445,36 +444,59 @@ class InputOutputDecouplingController(LeafSystem):
     def _calc_held_update(
         self, context: Context, discrete_state: DiscreteValues, integrate: bool = True
     ) -> None:
-        """The hold: samples the four parts from the inputs; a periodic tick also adds h e to z."""
+        """The hold: samples the four parts from the inputs; a periodic tick also adds h e to z.
+        The next values are written into the workspace's own DiscreteValues through views made
+        once, then set in one SetFrom (four set_value calls cost ~2x as much)."""
         start = time.perf_counter()
         workspace = self._workspace_cache.Eval(context)  # scratch: no prerequisites
         self._compute(context, workspace)
         self._ticks += 1
         self._seconds += time.perf_counter() - start
-        for index, part in zip(self._held, workspace.parts, strict=True):
-            discrete_state.set_value(index, part)
-        if integrate and self._ki is not None:
+        for view, part in workspace.held_parts:
+            view[...] = part
+        if self._ki is not None:  # SetFrom writes every group: z too
             z = context.get_discrete_state(self._z).value()
-            discrete_state.set_value(self._z, z + self._control_period * workspace.error[: z.size])
+            workspace.held_z[...] = (
+                z + self._control_period * workspace.error[: z.size] if integrate else z
+            )
+        discrete_state.SetFrom(workspace.held)
 
 
 class _Workspace:
     """A controller's per-context cache value: its plant context, the result
-    [u, e, ė, cond, σ_min] with a view of each part, and Ḡ (for the error message)."""
+    [u, e, ė, cond, σ_min] with a view of each part, Ḡ (for the error message), and the general
+    law's y, J, J̇v with the stacked tasks' writer into them (``write_tasks(plant_context,
+    desired)``, its views made once)."""
 
-    def __init__(self, plant_context: Context, sizes: tuple[int, ...], m: int):
-        self.plant_context = plant_context
-        self.sizes = sizes
+    def __init__(
+        self,
+        plant_context: Context,
+        sizes: tuple[int, ...],
+        m: int,
+        stacked,
+        held: DiscreteValues | None = None,
+    ):
+        self.plant_context, self.sizes, self.stacked = plant_context, sizes, stacked
         self.result = np.zeros(sum(sizes))
         self.parts = np.split(self.result, np.cumsum(sizes)[:-1])
         self.u, self.error, self.cond, self.sigma_min = self.parts
         self.G = np.zeros((m, sizes[0]))
         nv = plant_context.get_continuous_state().num_v()
-        self.y, self.Jdot_v, self.stacked_desired = np.zeros(m), np.zeros(m), np.zeros(3 * m)
-        self.J = np.zeros((m, nv))
+        self.y, self.Jdot_v, self.J = np.zeros(m), np.zeros(m), np.zeros((m, nv))
+        self.write_tasks = stacked.writer(self.y, self.J, self.Jdot_v)
+        # The hold's next discrete values (sampled mode: [u, e ė, cond, σ_min], then z if any),
+        # with a view of each group: (view, part) for the four parts, and z's view.
+        self.held = held
+        views = [] if held is None else [held.get_mutable_value(i) for i in range(len(sizes))]
+        self.held_parts = list(zip(views, self.parts, strict=True)) if views else []
+        with_z = held is not None and held.num_groups() > len(sizes)
+        self.held_z = held.get_mutable_value(len(sizes)) if with_z else None
 
     def __deepcopy__(self, memo):  # the Clone of a context clones its cache value
-        clone = _Workspace(self.plant_context.Clone(), self.sizes, self.G.shape[0])
+        held = None if self.held is None else self.held.Clone()
+        clone = _Workspace(
+            self.plant_context.Clone(), self.sizes, self.G.shape[0], self.stacked, held
+        )
         clone.result[:] = self.result
         clone.G[:] = self.G
         return clone

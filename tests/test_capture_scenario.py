@@ -1,6 +1,7 @@
 """A tumbling target in a scenario (issue #31): the ``target:`` and ``capture:`` fields, their
 one-line refusals before anything runs, and the paper's scenarios untouched by them."""
 
+import csv
 import dataclasses
 import subprocess
 import sys
@@ -256,10 +257,10 @@ GRASP_MOMENTUM_RESIDUAL = 5e-4
 def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_momentum():
     """The box 1 cm from the end effector, tumbling at 0.02 rad/s: the arm closes the gap on
     the predicted grapple frame, the monitor switches the weld on within the tolerances, the
-    phase goes approach -> grasp -> hold, the weld holds the handle, no contact force acts
+    phase goes approach -> grasp -> detumble, the weld holds the handle, no contact force acts
     (the weld is no contact), and the stack's angular momentum (logged ``momentum``: robot
     and object, about their centre of mass) changes through the grasp by less than
-    :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 2.7e-4)."""
+    :data:`GRASP_MOMENTUM_RESIDUAL` of the object's (measured 1.2e-4)."""
     scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.7,
                                   angular_velocity=[0.0, 0.0, 0.02])  # fmt: skip
     results = simulate(scenario)
@@ -273,7 +274,10 @@ def test_a_slow_tumble_is_caught_through_simulate_and_the_stack_keeps_its_moment
     errors = _grapple_errors(results)
     before, held = np.flatnonzero(phase == 0)[-1], np.flatnonzero(phase == 2)
     assert (errors[: before + 1, 0] > weld.position_tolerance / 10).all()  # it was apart
-    assert errors[held, 0].max() < 1e-6 and errors[held, 1].max() < 1e-5  # then held
+    # then held: SAP halves the weld's residual every step, so 2 x HOLD_STEPS steps after the
+    # switch the closing speed (~0.04 m/s: the 0.6 mm gap over a few steps) is down ~1e-6
+    late = held[t[held] >= t_grasp + 2 * HOLD_STEPS * scenario.capture.time_step]
+    assert errors[held, 0].max() < 1e-6 and errors[late, 1].max() < 1e-6
     assert results["contact_force"].shape == (len(t), 3)
     assert (results["contact_force"] == 0).all()
     L = results["momentum"][:, :3]
@@ -363,6 +367,31 @@ def test_a_targets_run_key_holds_its_models_content_not_its_path(tmp_path):
     assert "end" not in without_neutral(scenario_to_dict(finer))["capture"]
     ending = dataclasses.replace(scenario, capture=Capture(time_step=5e-4, end="grasp"))
     assert without_neutral(scenario_to_dict(ending))["capture"]["end"] == "grasp"
+
+
+def test_run_reports_a_missed_grasp_in_its_summary_and_exits_1(tmp_path):
+    """``run`` on a box 5 cm off for 0.3 s (too short to close the gap): the progress line and
+    summary.csv say ``missed`` with the error, the arrays are saved, and the command exits 1
+    (not every run ok), as for a failed run."""
+    scenario = _near_end_effector([0.0, 0.05, 0.0], duration=0.3)
+    path = _scenario_file(
+        tmp_path,
+        "  controller: !IoDecoupling {kp: 100.0, kd: 20.0}\n"
+        f"  target: {{model_file: {BOX}, position: {scenario.target.position}, "
+        f"rpy: {scenario.target.rpy}}}\n",
+    )
+    path.write_text(path.read_text(encoding="utf-8").replace("duration: 1", "duration: 0.3"))
+    out = tmp_path / "out"
+    done = subprocess.run(
+        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    assert "scenario 80: missed" in done.stdout and "no grasp by t = 0.3 s" in done.stdout
+    (row,) = list(csv.DictReader((out / "summary.csv").open(encoding="utf-8")))
+    assert row["status"] == MISSED and row["error"].startswith("no grasp by t = 0.3 s")
+    assert (out / "scenario_80.npz").is_file()
 
 
 def test_a_weld_switched_on_too_late_to_hold_is_missed_and_a_held_one_is_not():
@@ -546,3 +575,15 @@ def test_only_a_campaign_with_a_target_has_the_capture_columns():
     assert all(list(row) == columns for row in rows)
     stats = [s for s in campaign_statistics(runs, rows) if s["metric"] in CAPTURE_METRICS]
     assert len(stats) == len(CAPTURE_METRICS) and all(s["mean"] == 1.5 for s in stats)
+
+
+def test_the_first_command_reads_the_object_as_measured_at_t0():
+    """The controller's first tick (its initialization update, which the discrete plant's first
+    step applies) sees the grapple frame where it is: the tracking error it computes at t = 0
+    equals the logged y - y_d there (the end effector against the handle, 1 cm apart), not a
+    distance to a predictor state not yet latched (3.08 m: the world's origin)."""
+    scenario = _near_end_effector([0.0, 0.01, 0.0], duration=0.01)
+    results = simulate(scenario)
+    first = results["e_controller"][0, :3]
+    assert np.linalg.norm(first) == pytest.approx(0.01, rel=1e-9)
+    np.testing.assert_allclose(first, results["e"][0, :3], rtol=0, atol=1e-12)

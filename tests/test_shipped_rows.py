@@ -1,10 +1,12 @@
 """The shipped studies' numbers are this code's: one row of the laws comparison, one of a
-disturbance study and one of the base held by reaction wheels, simulated again at their full
-duration, give every metric of the shipped row exactly (bit for bit: the CSV stores floats as
-their repr), but the timings; the wheeled run its wheels' metrics too."""
+disturbance study, one of the base held by reaction wheels, one of the capture study and one of
+a held box detumbled, simulated again at their full duration, give every metric of the shipped
+row exactly (bit for bit: the CSV stores floats as their repr), but the timings; the wheeled
+runs their wheels' metrics too, the boxes' the capture's."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
@@ -26,6 +28,10 @@ STUDIES = Path(__file__).parents[1] / "studies"
          {"scenario": 61, "seed": 16061, "measurement_delay": "10"}),
         # the base held by the wheels under Table 1's large torque noise: the wheels' metrics too
         ("free_flying/campaign.yaml", "free_flying", {"scenario": 8, "seed": 1008}),
+        # the box caught at 5 deg/s under scenario 4's noise: the capture's metrics too
+        ("capture/campaign.yaml", "capture", {"scenario": 142, "seed": 1142}),
+        # a tumbling box held and detumbled by the wheels: the capture's metrics too
+        ("detumble/campaign.yaml", "detumble", {"scenario": 90, "seed": 1090}),
     ],
 )  # fmt: skip
 def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
@@ -37,5 +43,6 @@ def test_a_shipped_row_is_simulated_again_exactly(campaign_file, folder, match):
     assert report["status"] == "ok", report["error"]
     assert set(METRICS) <= set(report["metrics"])
     for metric in report["metrics"]:
-        if metric not in TIMING_METRICS:
-            assert report["metrics"][metric] == row[metric], metric
+        if metric not in TIMING_METRICS:  # NaN (a capture run's detumble_time) matches NaN
+            value, shipped = report["metrics"][metric], row[metric]
+            assert value == shipped or (math.isnan(value) and math.isnan(shipped)), metric
