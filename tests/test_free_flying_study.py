@@ -196,22 +196,32 @@ def test_the_shipped_campaign_meets_the_prediction():
 
 
 def test_the_shipped_tables_are_the_scripts_output(capsys):
-    """The README's tables (vs_free_floating.md) are held_vs_free.py's output on the shipped
-    folders."""
+    """The record (vs_free_floating.md) is held_vs_free.py's output on the shipped folders, and
+    the README shows its tables."""
     assert held_vs_free.main([str(STUDY), str(LAWS)]) == 0
-    assert capsys.readouterr().out == (STUDY / "vs_free_floating.md").read_text()
+    out = capsys.readouterr().out
+    assert out == (STUDY / "vs_free_floating.md").read_text()
+    readme = (STUDY / "README.md").read_text()
+    for table in out.strip().split("\n\n"):
+        rows = [line.strip() for line in table.splitlines()]
+        assert all(row in readme for row in rows), table
 
 
 def test_the_shipped_campaign_says_what_its_page_says():
-    """The page's claims on the shipped rows: the base held under 0.01° in every run, where the
-    free-floating one turns by over 100°; no wheel at a limit; the end effector's held / free
-    ratio's interval contains 1 in every noisy scenario (within 2 % of 1 without noise); the
-    base's error grows with the torque noise as the noise (8 ÷ 7: 10 inside its interval) and
-    with the state noise as its square (4 ÷ 1: 10⁴ inside, 100 far below)."""
+    """The page's claims on the shipped rows: Table 1's nine scenarios; the base held under 0.01°
+    in every run, where the free-floating one turns by over 100°; no wheel at a limit; holding
+    the base never makes the end effector measurably worse (no held / free ratio's interval
+    above 1; within 2 % of 1 without noise), the interval containing 1 in all but at most one
+    of the eight noisy scenarios (one miss of eight at 95 %: chance alone, 34 % of the time);
+    the base's error grows with the torque noise as the noise (8 ÷ 7: 10 inside its interval)
+    and with the state noise as its square (4 ÷ 1: 10⁴ inside, 100 far below), and two noises
+    add in mean square (each measured interval overlaps its √(a² + b²) prediction's)."""
+    campaign = load_campaign(STUDY / "campaign.yaml")
     rows = held_vs_free.comparison(STUDY, LAWS)
-    assert [r["scenario"] for r in rows] == load_campaign(STUDY / "campaign.yaml").scenarios
+    assert [r["scenario"] for r in rows] == campaign.scenarios == list(range(9))
+    misses = set()
     for r in rows:
-        assert r["ok"] == r["runs"] == load_campaign(STUDY / "campaign.yaml").seeds
+        assert r["ok"] == r["runs"] == campaign.seeds
         assert r["held_attitude_max"] < 0.01 and r["free_attitude"]["mean"] > 100.0
         assert r["wheel_limit_time"] == 0.0
         for metric in ("rms_e_steady", "max_e_steady"):
@@ -219,7 +229,15 @@ def test_the_shipped_campaign_says_what_its_page_says():
             if r["scenario"] == 0:  # noiseless: one deterministic run per law, 1 % apart
                 assert ratio["ratio"] == pytest.approx(1.0, abs=0.02), metric
             else:
-                assert ratio["ci_low"] <= 1.0 <= ratio["ci_high"], (r["scenario"], metric)
+                assert ratio["ci_low"] <= 1.0, (r["scenario"], metric)
+                if ratio["ci_high"] < 1.0:
+                    misses.add(r["scenario"])
+    assert len(misses) <= 1, misses
     scaled = {(s["a"], s["b"]): s for s in held_vs_free.scalings(STUDY)}
     assert scaled[(8, 7)]["ci_low"] <= 10.0 <= scaled[(8, 7)]["ci_high"]
     assert 100.0 < scaled[(4, 1)]["ci_low"] <= 1e4 <= scaled[(4, 1)]["ci_high"]
+    combined = held_vs_free.combinations(STUDY)
+    assert [c["scenario"] for c in combined] == [2, 3, 5, 6]
+    for c in combined:
+        (_, low, high), (_, p_low, p_high) = c["measured"], c["predicted"]
+        assert low <= p_high and p_low <= high, c

@@ -125,7 +125,7 @@ def _payload_outcome(row: dict) -> str | None:
         ("disturbances/base_attitude", "disturbances/base_attitude.yaml", 5 * 20, None),
         ("disturbances/base_rate", "disturbances/base_rate.yaml", 4 * 20, None),
         ("disturbances/payload", "disturbances/payload.yaml", 11 * 2 * 20, _payload_outcome),
-        ("free_flying", "free_flying/campaign.yaml", 5 * 7, None),  # scenarios x seeds
+        ("free_flying", "free_flying/campaign.yaml", 9 * 15, None),  # scenarios x seeds
     ],
 )
 def test_the_shipped_campaigns_are_what_this_code_plans(folder, campaign_file, size, outcome):
