@@ -34,7 +34,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import Saturation
 from scipy.optimize import lsq_linear, nnls
 
-from ffsat_drake.plant import BASE_BODY, check_plant
+from ffsat_drake.plant import BASE_BODY, actuated_joints, check_plant
 from ffsat_drake.util import check_number, is_integer
 
 #: The model instance that holds the wheels (its own actuation input and state output ports).
@@ -155,6 +155,13 @@ def wheel_joints(plant: MultibodyPlant) -> list[Joint]:
     if instance is None:
         return []
     return [plant.get_joint(i) for i in plant.GetActuatedJointIndices(instance)]
+
+
+def arm_joints(plant: MultibodyPlant) -> list[Joint]:
+    """The driven joints that are not reaction wheels, in actuator order (every driven joint if
+    the plant has no wheels)."""
+    wheels = wheels_instance(plant)
+    return [j for j in actuated_joints(plant) if j.model_instance() != wheels]
 
 
 class WheelLimits(LeafSystem):
@@ -434,6 +441,7 @@ __all__ = [
     "add_reaction_wheels",
     "wheels_instance",
     "wheel_joints",
+    "arm_joints",
     "WheelLimits",
     "Thrusters",
     "thrust_matrix",

@@ -363,7 +363,9 @@ class GraspSwitch:
     before the switch)."""
 
     def __init__(self, *, grasp: WeldGrasp, phase: CapturePhase, time_step: float):
-        self._grasp, self._phase, self._hold_after = grasp, phase, HOLD_STEPS * time_step
+        self._grasp, self._phase = grasp, phase
+        #: Seconds from the weld's switch to "detumble": :data:`HOLD_STEPS` plant steps.
+        self.hold_after = HOLD_STEPS * time_step
         self.event: tuple[float, float, float] | None = None
         self.closest = ClosestApproach()
 
@@ -381,7 +383,7 @@ class GraspSwitch:
             self.event = (t, *errors)
             self._grasp.activate(plant.GetMyMutableContextFromRoot(root))
             self._set(root, GRASP)
-        elif t >= self.event[0] + self._hold_after * (1 - 1e-9):
+        elif t >= self.event[0] + self.hold_after * (1 - 1e-9):
             self._set(root, DETUMBLE)
         return EventStatus.Succeeded()
 

@@ -263,11 +263,7 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
     switch = GraspSwitch(grasp=built.grasp, phase=phase, time_step=scenario.capture.time_step)
     wiring.monitors.append(switch)
     if scenario.capture.end == "grasp":
-        wiring.monitors.append(
-            end_once_held(
-                switch, time_step=scenario.capture.time_step, log_period=scenario.log_period
-            )
-        )
+        wiring.monitors.append(end_once_held(switch, log_period=scenario.log_period))
 
     def phases(samples: np.ndarray) -> dict[str, np.ndarray]:
         event = np.full(3, np.nan) if switch.event is None else np.array(switch.event)
@@ -281,12 +277,12 @@ def add_grasp(scenario: Scenario, *, builder: DiagramBuilder, wiring) -> None:
     wiring.log("contact_force", force.GetOutputPort("contact_force"), _as("contact_force"))
 
 
-def end_once_held(switch: GraspSwitch, *, time_step: float, log_period: float):
+def end_once_held(switch: GraspSwitch, *, log_period: float):
     """A Simulator monitor (after ``switch`` among ``simulate``'s) that ends the run one
-    ``log_period`` after the weld holds (:data:`capture.HOLD_STEPS` plant steps of
-    ``time_step`` after ``switch``'s switch), so that the logs' last sample has the phase
+    ``log_period`` after the weld holds (``switch.hold_after``: :data:`capture.HOLD_STEPS`
+    plant steps after its switch), so that the logs' last sample has the phase
     ``capture.DETUMBLE`` (``capture.end: grasp``); ``simulate`` returns the results up to there."""
-    hold_after = HOLD_STEPS * time_step + log_period
+    hold_after = switch.hold_after + log_period
 
     def monitor(root: Context) -> EventStatus:
         if switch.event is not None and root.get_time() >= switch.event[0] + hold_after * (

@@ -36,11 +36,11 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RotationalInertia, SpatialInertia
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, ValueProducer
 
-from ffsat_drake.actuators import wheels_instance
+from ffsat_drake.actuators import arm_joints, wheels_instance
 from ffsat_drake.capture import DETUMBLE, GRASP, HOLD, CapturePhase
 from ffsat_drake.identification import NUM_PARAMETERS, parameters_of
 from ffsat_drake.payload_model import PayloadModelInput
-from ffsat_drake.plant import actuated_joints, base_velocity_indices, new_model_context
+from ffsat_drake.plant import base_velocity_indices, new_model_context
 from ffsat_drake.util import check_number
 
 
@@ -125,7 +125,7 @@ class DetumbleLaw(LeafSystem):
         self._plant, self._kp, self._kd = plant, omega**2, 2.0 * omega
         self._B = plant.MakeActuationMatrix()
         wheels = wheels_instance(plant)
-        arm = [j for j in actuated_joints(plant) if j.model_instance() != wheels]
+        arm = arm_joints(plant)
         self._arm_q = np.array([j.position_start() for j in arm])
         self._arm_v = np.array([j.velocity_start() for j in arm])
         self._base_w = base_velocity_indices(plant)[:3]
@@ -208,8 +208,7 @@ class RestMonitor:
         self._dwell = check_number("dwell", dwell, minimum=0.0, inclusive=True, unit=" s")
         self.below_since: float | None = None
         wheels = wheels_instance(plant)
-        arm = [j for j in actuated_joints(plant) if j.model_instance() != wheels]
-        self._arm_v = np.array([j.velocity_start() for j in arm])
+        self._arm_v = np.array([j.velocity_start() for j in arm_joints(plant)])
         self._base_w = base_velocity_indices(plant)[:3] if wheels is not None else None
 
     def __call__(self, root: Context) -> EventStatus:
