@@ -130,13 +130,16 @@ def test_a_bad_target_or_capture_field_is_one_error_naming_it(tmp_path, body, ex
     assert expected in message and "\n" not in message, message
 
 
+def _run(path: Path, *, out: Path) -> subprocess.CompletedProcess:
+    """``python -m ffsat_drake.run`` on scenario 80 of the file ``path``, into ``out``."""
+    command = [sys.executable, "-m", "ffsat_drake.run", "--config", str(path),
+               "--scenarios", "80", "--out", str(out)]  # fmt: skip
+    return subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=ROOT)
+
+
 def test_the_command_refuses_a_bad_target_in_one_line_exit_2(tmp_path):
     path = _scenario_file(tmp_path, f"  target: {{model_file: {BOX}, rpy: [0, 0]}}\n")
-    done = subprocess.run(
-        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
-         "--out", str(tmp_path / "out")],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    done = _run(path, out=tmp_path / "out")
     assert done.returncode == 2 and done.stdout == "", done.stderr
     assert (
         done.stderr.count("\n") == 1
@@ -382,11 +385,7 @@ def test_run_reports_a_missed_grasp_in_its_summary_and_exits_1(tmp_path):
     )
     path.write_text(path.read_text(encoding="utf-8").replace("duration: 1", "duration: 0.3"))
     out = tmp_path / "out"
-    done = subprocess.run(
-        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
-         "--out", str(out)],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    done = _run(path, out=out)
     assert done.returncode == 1, done.stderr
     assert "scenario 80: missed" in done.stdout and "no grasp by t = 0.3 s" in done.stdout
     (row,) = list(csv.DictReader((out / "summary.csv").open(encoding="utf-8")))
@@ -494,11 +493,7 @@ def test_a_target_the_arm_cannot_reach_in_the_run_is_refused_in_one_line(tmp_pat
     away = "velocity: [0.1, 0.0, 0.0]"
     path = _scenario_file(tmp_path, f"  target: {{model_file: {BOX}, position: [5.0, 0.0, 0.0], "
                                     f"{away}}}\n")  # fmt: skip
-    done = subprocess.run(
-        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
-         "--out", str(tmp_path / "out")],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    done = _run(path, out=tmp_path / "out")
     assert done.returncode == 2 and done.stdout == "", done.stderr
     assert done.stderr.count("\n") == 1, done.stderr
     assert "target: its grapple frame 'handle' comes no nearer than" in done.stderr
@@ -538,11 +533,7 @@ def test_a_target_model_without_its_body_or_frame_is_refused_in_one_line(
     tmp_path, fields, expected
 ):
     path = _scenario_file(tmp_path, f"  target: {{{fields}}}\n")
-    done = subprocess.run(
-        [sys.executable, "-m", "ffsat_drake.run", "--config", str(path), "--scenarios", "80",
-         "--out", str(tmp_path / "out")],
-        capture_output=True, text=True, timeout=300, cwd=ROOT,
-    )  # fmt: skip
+    done = _run(path, out=tmp_path / "out")
     assert done.returncode == 2 and done.stdout == "", done.stderr
     assert done.stderr.count("\n") == 1 and expected in done.stderr, done.stderr
 
